@@ -1,0 +1,5 @@
+import sys
+
+from sgdn.cli import main
+
+sys.exit(main())

@@ -1,0 +1,66 @@
+"""The ``sgdn`` command line.
+
+Every module in :mod:`sgdn.commands` is a subcommand. A command module defines
+
+* ``NAME``: the subcommand as typed (``"eval-predictions"``),
+* ``HELP``: a one-line description,
+* ``add_arguments(parser)``: declares its flags,
+* ``run(args) -> int``: does the work and returns the exit code.
+
+Modules are discovered, so adding a command never edits this file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+import sgdn.commands
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed without a traceback."""
+
+
+def _command_modules() -> list:
+    modules = []
+    for info in sorted(pkgutil.iter_modules(sgdn.commands.__path__), key=lambda i: i.name):
+        if info.name.startswith("_"):
+            continue
+        modules.append(importlib.import_module(f"sgdn.commands.{info.name}"))
+    return modules
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from sgdn import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="sgdn", description="Grasp detection with oriented base-fixed triangles."
+    )
+    parser.add_argument("--version", action="version", version=f"sgdn {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in _command_modules():
+        sub = subparsers.add_parser(module.NAME, help=module.HELP, description=module.HELP)
+        module.add_arguments(sub)
+        sub.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except (UserError, FileNotFoundError, ValueError) as error:
+        print(f"sgdn {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

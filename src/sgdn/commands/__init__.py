@@ -1,0 +1,1 @@
+"""Subcommands of the ``sgdn`` CLI; see :mod:`sgdn.cli` for the module contract."""
