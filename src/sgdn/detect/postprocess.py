@@ -1,0 +1,220 @@
+"""From the network's maps to triangle grasps (paper section V-B and its multi-grasp figure).
+
+Input: a ``GraspOutputs``-like named structure (see :mod:`sgdn.model`) for a batch of ``B``
+images of ``H x W`` network-input pixels:
+
+* ``confidence``: logits ``float [B, 2, H, W]``; the grasp probability is the softmax's
+  channel 1, i.e. ``sigmoid(logit_1 - logit_0)``;
+* ``angle``: logits ``float [B, k, H, W]``, one sigmoid per class; class ``i`` is centred on
+  ``i * 2*pi / k`` (:func:`sgdn.encoding.bin_to_angle`);
+* ``width``: ``float [B, 1, H, W]``, the encoded width (pixels / 150,
+  :func:`sgdn.encoding.decode_width`).
+
+Output grasps are in **network-input pixel coordinates**: ``x`` = column, ``y`` = row (pixel
+centres at integer coordinates), ``theta`` radians counter-clockwise on screen towards the
+single-finger apex, ``width`` in pixels, ``score`` = the grasp probability at the point. Map
+them to the original image with :func:`sgdn.data.transforms.map_grasp`.
+
+All the work stays on the tensors' device (torch ops) until one small final transfer of at
+most ``B x top_k`` values per field, so decoding costs a fraction of the network's time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+
+from sgdn.encoding import bin_to_angle, decode_width
+from sgdn.geometry import DEFAULT_BASE_PX, TriangleGrasp
+
+ANGLE_THRESHOLD = 0.5
+"""A class counts as one of the point's valid directions when its probability exceeds this."""
+
+
+@dataclass(frozen=True)
+class GraspDecoding:
+    """One decoded grasp point: the best triangle and every likely direction at that point.
+
+    * ``grasp``: the triangle along the most probable angle class (score = grasp probability);
+    * ``angles``: centre angles (radians, ``[0, 2*pi)``) of every class whose probability is
+      above 0.5 at the point, most probable first (a point may have two valid directions);
+      may be empty when no class reaches 0.5 (``grasp`` still uses the most probable one);
+    * ``angle_scores``: their probabilities, same order;
+    * ``row``, ``col``: the integer pixel of the point in the network input.
+    """
+
+    grasp: TriangleGrasp
+    angles: tuple[float, ...]
+    angle_scores: tuple[float, ...]
+    row: int
+    col: int
+
+    def alternatives(self) -> list[TriangleGrasp]:
+        """One triangle per likely direction (the best first), same point, width and score."""
+        g = self.grasp
+        angles = self.angles or (g.theta,)
+        return [TriangleGrasp(g.x, g.y, a, g.width, g.base, g.score) for a in angles]
+
+
+def _check_outputs(outputs: Any) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    try:
+        confidence, angle, width = outputs.confidence, outputs.angle, outputs.width
+    except AttributeError:
+        raise TypeError(
+            "expected GraspOutputs (named fields confidence, angle, width), "
+            f"got {type(outputs).__name__}"
+        ) from None
+    if confidence.dim() != 4 or confidence.shape[1] != 2:
+        raise ValueError(f"confidence logits must be [B, 2, H, W], got {tuple(confidence.shape)}")
+    b, _, h, w = confidence.shape
+    if angle.dim() != 4 or angle.shape[0] != b or angle.shape[2:] != (h, w):
+        raise ValueError(f"angle logits must be [{b}, k, {h}, {w}], got {tuple(angle.shape)}")
+    if tuple(width.shape) != (b, 1, h, w):
+        raise ValueError(f"width must be [{b}, 1, {h}, {w}], got {tuple(width.shape)}")
+    return confidence, angle, width
+
+
+def grasp_probability(confidence_logits: torch.Tensor) -> torch.Tensor:
+    """Grasp probability ``[B, H, W]``: softmax channel 1 of ``[B, 2, H, W]`` logits."""
+    logits = confidence_logits.float()
+    return torch.sigmoid(logits[:, 1] - logits[:, 0])
+
+
+def _gather_points(
+    outputs: Any, flat_index: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Angle probabilities ``[B, N, k]``, best class ``[B, N]`` and width px ``[B, N]`` at
+    flat pixel indices ``[B, N]`` (on the device)."""
+    _, angle, width = _check_outputs(outputs)
+    b, k = angle.shape[:2]
+    n = flat_index.shape[1]
+    angle_logits = angle.reshape(b, k, -1).gather(2, flat_index[:, None, :].expand(b, k, n))
+    angle_probs = torch.sigmoid(angle_logits.float()).transpose(1, 2)
+    width_px = decode_width(width.reshape(b, -1).gather(1, flat_index).float()).clamp(min=0.0)
+    return angle_probs, angle_probs.argmax(dim=2), width_px
+
+
+def _decodings(
+    scores: torch.Tensor,
+    flat_index: torch.Tensor,
+    outputs: Any,
+    threshold: float,
+    base: float,
+    image_width: int,
+) -> list[list[GraspDecoding]]:
+    """Build decodings for ``[B, N]`` candidate points; entries with score <= threshold drop."""
+    angle_probs, best_bin, width_px = _gather_points(outputs, flat_index)
+    num_bins = angle_probs.shape[2]
+    # One transfer of the small per-point values.
+    packed = torch.cat(
+        [
+            scores[..., None].float(),
+            flat_index[..., None].float(),
+            best_bin[..., None].float(),
+            width_px[..., None],
+            angle_probs,
+        ],
+        dim=2,
+    ).cpu()
+    results: list[list[GraspDecoding]] = []
+    for per_image in packed:
+        found = []
+        for row_values in per_image:
+            score = float(row_values[0])
+            if not score > threshold:
+                continue
+            index = int(row_values[1])
+            row, col = divmod(index, image_width)
+            probs = row_values[4:]
+            theta = float(bin_to_angle(int(row_values[2]), num_bins))
+            order = torch.argsort(probs, descending=True)
+            likely = [int(i) for i in order if float(probs[i]) > ANGLE_THRESHOLD]
+            grasp = TriangleGrasp(
+                float(col), float(row), theta, float(row_values[3]), base=base, score=score
+            )
+            found.append(
+                GraspDecoding(
+                    grasp=grasp,
+                    angles=tuple(float(bin_to_angle(i, num_bins)) for i in likely),
+                    angle_scores=tuple(float(probs[i]) for i in likely),
+                    row=row,
+                    col=col,
+                )
+            )
+        results.append(found)
+    return results
+
+
+def decode_best(
+    outputs: Any, confidence_threshold: float = 0.5, base: float = DEFAULT_BASE_PX
+) -> list[GraspDecoding | None]:
+    """The best grasp per image (paper section V-B), with every likely direction at its point.
+
+    Candidates are pixels whose grasp probability exceeds ``confidence_threshold``; the most
+    confident one is the grasp point (ties: the first in row-major order); its angle is the most
+    probable class there, its width the decoded width. An image without candidate gives
+    ``None``: an explicit "no grasp", never an exception and never a made-up grasp.
+    """
+    confidence, _, _ = _check_outputs(outputs)
+    prob = grasp_probability(confidence).flatten(1)
+    score, index = prob.max(dim=1)
+    decoded = _decodings(
+        score[:, None], index[:, None], outputs, confidence_threshold, base, confidence.shape[3]
+    )
+    return [found[0] if found else None for found in decoded]
+
+
+def best_grasps(
+    outputs: Any, confidence_threshold: float = 0.5, base: float = DEFAULT_BASE_PX
+) -> list[TriangleGrasp | None]:
+    """The best :class:`TriangleGrasp` per batch image, or ``None`` where no pixel exceeds
+    ``confidence_threshold``; network-input pixels. See :func:`decode_best`."""
+    return [
+        d.grasp if d is not None else None for d in decode_best(outputs, confidence_threshold, base)
+    ]
+
+
+def peak_decodings(
+    outputs: Any,
+    top_k: int,
+    min_distance: int = 5,
+    threshold: float = 0.5,
+    base: float = DEFAULT_BASE_PX,
+) -> list[list[GraspDecoding]]:
+    """Up to ``top_k`` grasps per image at local maxima of the grasp probability.
+
+    A pixel is a peak when its probability exceeds ``threshold`` and equals the maximum of its
+    ``(2 * min_distance + 1)`` square window (max-pool peak picking, on the device); peaks are
+    returned by descending score. Plateaus of exactly equal values may give several adjacent
+    peaks. Images without a peak give an empty list.
+    """
+    if top_k < 1:
+        raise ValueError(f"top_k must be >= 1, got {top_k}")
+    if min_distance < 0:
+        raise ValueError(f"min_distance must be >= 0 pixels, got {min_distance}")
+    confidence, _, _ = _check_outputs(outputs)
+    prob = grasp_probability(confidence)
+    window = 2 * int(min_distance) + 1
+    pooled = F.max_pool2d(prob[:, None], window, stride=1, padding=int(min_distance))[:, 0]
+    peaks = (prob == pooled) & (prob > threshold)
+    masked = torch.where(peaks, prob, torch.full_like(prob, -1.0)).flatten(1)
+    k = min(int(top_k), masked.shape[1])
+    score, index = masked.topk(k, dim=1)
+    return _decodings(score, index, outputs, threshold, base, confidence.shape[3])
+
+
+def peak_grasps(
+    outputs: Any,
+    top_k: int,
+    min_distance: int = 5,
+    threshold: float = 0.5,
+    base: float = DEFAULT_BASE_PX,
+) -> list[list[TriangleGrasp]]:
+    """Multi-grasp: :func:`peak_decodings` as plain triangles, best first, per image."""
+    return [
+        [d.grasp for d in found]
+        for found in peak_decodings(outputs, top_k, min_distance, threshold, base)
+    ]

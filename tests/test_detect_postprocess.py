@@ -1,0 +1,111 @@
+"""Decoding the network's maps into triangle grasps, on hand-built output tensors."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import pytest
+import torch
+
+from sgdn.detect.postprocess import best_grasps, decode_best, peak_decodings, peak_grasps
+from sgdn.encoding import angle_to_bin, encode_width
+
+try:
+    from sgdn.model import GraspOutputs
+except ImportError:  # the model package may not exist yet in a partial checkout
+
+    class GraspOutputs(NamedTuple):
+        confidence: torch.Tensor
+        angle: torch.Tensor
+        width: torch.Tensor
+
+
+K = 36
+
+
+def blank(batch=1, height=32, width=40, k=K):
+    confidence = torch.zeros(batch, 2, height, width)
+    confidence[:, 0] = 4.0  # background everywhere: p(grasp) = sigmoid(-4) ~ 0.018
+    angle = torch.full((batch, k, height, width), -6.0)
+    widths = torch.zeros(batch, 1, height, width)
+    return GraspOutputs(confidence, angle, widths)
+
+
+def put(outputs, b, row, col, prob, theta, width_px, extra_angles=()):
+    logit = math.log(prob / (1 - prob))
+    outputs.confidence[b, 0, row, col] = 0.0
+    outputs.confidence[b, 1, row, col] = logit
+    outputs.angle[b, angle_to_bin(theta, K), row, col] = 3.0
+    for a in extra_angles:
+        outputs.angle[b, angle_to_bin(a, K), row, col] = 1.0
+    outputs.width[b, 0, row, col] = encode_width(width_px)
+
+
+def test_best_grasp_is_most_confident_pixel_with_its_angle_and_width():
+    out = blank(batch=2)
+    put(out, 0, 10, 25, 0.9, theta=math.radians(100), width_px=60.0)
+    put(out, 0, 20, 5, 0.7, theta=math.radians(10), width_px=30.0)
+    put(out, 1, 3, 4, 0.55, theta=math.radians(350), width_px=45.0)
+    g0, g1 = best_grasps(out, confidence_threshold=0.5)
+    assert (g0.x, g0.y) == (25.0, 10.0)  # x = column, y = row
+    assert g0.theta == pytest.approx(math.radians(100))
+    assert g0.width == pytest.approx(60.0, abs=1e-3)
+    assert g0.score == pytest.approx(0.9, abs=1e-5)
+    assert g0.base == 40.0
+    assert (g1.x, g1.y) == (4.0, 3.0)
+    assert g1.theta == pytest.approx(math.radians(350))
+
+
+def test_no_candidate_gives_none():
+    out = blank(batch=2)
+    put(out, 1, 5, 5, 0.6, theta=0.0, width_px=20.0)
+    result = best_grasps(out, confidence_threshold=0.5)
+    assert result[0] is None and result[1] is not None
+    assert best_grasps(out, confidence_threshold=0.7) == [None, None]
+
+
+def test_every_angle_above_half_is_reported_most_probable_first():
+    out = blank()
+    put(out, 0, 8, 8, 0.95, theta=math.radians(40), width_px=50, extra_angles=[math.radians(220)])
+    (decoding,) = decode_best(out)
+    assert decoding.grasp.theta == pytest.approx(math.radians(40))
+    assert [math.degrees(a) for a in decoding.angles] == pytest.approx([40.0, 220.0])
+    assert decoding.angle_scores[0] > decoding.angle_scores[1] > 0.5
+    assert [g.theta for g in decoding.alternatives()] == pytest.approx(list(decoding.angles))
+
+
+def test_peaks_respect_min_distance_and_order():
+    out = blank(height=48, width=48)
+    put(out, 0, 10, 10, 0.9, theta=0.0, width_px=40)
+    put(out, 0, 10, 13, 0.8, theta=1.0, width_px=40)  # within 5 px of the stronger one
+    put(out, 0, 30, 30, 0.85, theta=2.0, width_px=70)
+    put(out, 0, 40, 5, 0.45, theta=3.0, width_px=70)  # below threshold
+    (grasps,) = peak_grasps(out, top_k=10, min_distance=5)
+    assert [(g.x, g.y) for g in grasps] == [(10.0, 10.0), (30.0, 30.0)]
+    assert grasps[1].width == pytest.approx(70.0, abs=1e-3)
+    (close,) = peak_grasps(out, top_k=10, min_distance=1)
+    assert len(close) == 3
+    (one,) = peak_grasps(out, top_k=1, min_distance=1)
+    assert [(g.x, g.y) for g in one] == [(10.0, 10.0)]
+
+
+def test_peaks_empty_image_and_bad_arguments():
+    out = blank(batch=2)
+    assert peak_decodings(out, top_k=5) == [[], []]
+    with pytest.raises(ValueError, match="top_k"):
+        peak_grasps(out, top_k=0)
+    with pytest.raises(TypeError, match="GraspOutputs"):
+        best_grasps(torch.zeros(1, 2, 4, 4))
+    with pytest.raises(ValueError, match=r"\[B, 2, H, W\]"):
+        best_grasps(
+            GraspOutputs(torch.zeros(1, 3, 4, 4), torch.zeros(1, K, 4, 4), torch.zeros(1, 1, 4, 4))
+        )
+
+
+def test_negative_width_output_is_clamped():
+    out = blank()
+    put(out, 0, 2, 2, 0.9, theta=0.0, width_px=10)
+    out.width[0, 0, 2, 2] = -0.5
+    (grasp,) = best_grasps(out)
+    assert grasp.width == 0.0
