@@ -1,0 +1,289 @@
+"""Pixel-level triangle labels: the authors' text format, labels from rectangles, and targets.
+
+Conventions: arrays are ``[row, col]``; rectangles are ``(N, 5)`` ``[x, y, angle, opening, jaw]``
+with ``x`` = column and ``y`` = row (see :mod:`sgdn.geometry`); angles are radians,
+counter-clockwise on screen; label angles live in ``[0, 2*pi)``; widths are pixels.
+
+The authors' per-pixel text format (one line per labelled pixel, ``row col`` first, may be
+floats and are rounded to the nearest pixel):
+
+* ``row col width``: unconstrained angle (round objects, every direction works);
+* ``row col theta width``: one direction only;
+* ``row col theta1 theta2 width``: two directions (``theta2 = theta1 + pi``).
+
+Several lines for the same pixel union their angles (up to ``S`` = 4 slots, see
+:data:`sgdn.encoding.MAX_ANGLES_PER_PIXEL`); the pixel's width is the mean of their widths, and
+an unconstrained line makes the pixel unconstrained.
+
+**Region rule** for parallel-jaw rectangles (:func:`label_from_rectangles`): the paper labels
+the thin region where the fingers close, not the whole rectangle. For a rectangle with centre
+``c``, closing direction ``u`` (its angle), opening ``o`` and jaw ``j``, the grasp region is the
+centred strip ``|<p - c, u>| <= t / 2`` and ``|<p - c, n>| <= jaw_fraction * j / 2`` with
+thickness ``t = max(min_thickness_px, opening_fraction * o)`` (defaults: 0.15 of the opening,
+at least 3 px; the whole jaw). A pixel belongs to it when its centre does. Symmetric rectangles
+give both directions ``theta`` and ``theta + pi``; directional ones only ``theta``. The width is
+the opening. Angles closer than :data:`SAME_ANGLE_TOL` are one angle.
+
+**Overflow**: a pixel keeps the first ``S`` distinct angles in rectangle order; further angles
+are dropped and counted (``return_dropped=True`` returns the count).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sgdn.data.sample import GraspLabel
+from sgdn.encoding import MAX_ANGLES_PER_PIXEL
+
+TWO_PI = 2.0 * math.pi
+SAME_ANGLE_TOL = 1e-3
+"""Radians: two label angles closer than this (on the circle) are the same angle."""
+
+
+@dataclass(frozen=True)
+class RegionRule:
+    """Which part of a parallel-jaw rectangle becomes triangle-label pixels (module docstring)."""
+
+    opening_fraction: float = 0.15  # the strip where fingers close is thin along the opening
+    min_thickness_px: float = 3.0  # so small rectangles still give a connected strip
+    jaw_fraction: float = 1.0  # the whole jaw length: every point on the jaw line is a centre
+
+    def thickness(self, opening: np.ndarray) -> np.ndarray:
+        return np.maximum(self.min_thickness_px, self.opening_fraction * np.asarray(opening))
+
+
+# --------------------------------------------------------------------------------------------
+# Accumulating angles per pixel
+
+
+class _LabelBuilder:
+    """Accumulates pixels, angles and widths into a dense :class:`GraspLabel`."""
+
+    def __init__(self, shape: tuple[int, int], slots: int = MAX_ANGLES_PER_PIXEL) -> None:
+        self.label = GraspLabel.empty(int(shape[0]), int(shape[1]), slots)
+        self.width_sum = np.zeros(shape, np.float64)
+        self.width_count = np.zeros(shape, np.int32)
+        self.num_dropped = 0
+
+    def add(self, rows: np.ndarray, cols: np.ndarray, angles, width) -> None:
+        """Add ``angles`` (a sequence, or None for unconstrained) at the pixels ``rows, cols``."""
+        rows = np.asarray(rows, np.int64)
+        cols = np.asarray(cols, np.int64)
+        if rows.size == 0:
+            return
+        # one entry per distinct pixel, so the slot search below sees each pixel once
+        flat = np.unique(rows * self.label.shape[1] + cols)
+        rows, cols = np.divmod(flat, self.label.shape[1])
+        lab = self.label
+        lab.confidence[rows, cols] = 1
+        self.width_sum[rows, cols] += np.broadcast_to(np.asarray(width, np.float64), rows.shape)
+        self.width_count[rows, cols] += 1
+        if angles is None:
+            lab.any_angle[rows, cols] = True
+            return
+        for angle in angles:
+            self._add_angle(rows, cols, float(np.mod(angle, TWO_PI)))
+
+    def _add_angle(self, rows: np.ndarray, cols: np.ndarray, angle: float) -> None:
+        slots = self.label.angles[:, rows, cols]  # [S, P]
+        diff = np.abs(np.mod(slots - angle + math.pi, TWO_PI) - math.pi)
+        present = np.any(diff < SAME_ANGLE_TOL, axis=0)  # NaN compares False
+        empty = np.isnan(slots)
+        has_room = empty.any(axis=0)
+        first_empty = np.argmax(empty, axis=0)
+        write = ~present & has_room
+        self.num_dropped += int(np.count_nonzero(~present & ~has_room))
+        self.label.angles[first_empty[write], rows[write], cols[write]] = angle
+
+    def finish(self) -> GraspLabel:
+        counted = self.width_count > 0
+        self.label.width[counted] = self.width_sum[counted] / self.width_count[counted]
+        return self.label
+
+
+# --------------------------------------------------------------------------------------------
+# The authors' text format
+
+
+def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
+    """Read a per-pixel label file (module docstring) into a label of ``shape = (H, W)``.
+
+    Raises ``ValueError`` naming the file and the line for a malformed line or a pixel outside
+    the image, ``FileNotFoundError`` for a missing file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"label file {path} does not exist")
+    height, width = int(shape[0]), int(shape[1])
+    builder = _LabelBuilder((height, width))
+    expected = "'row col width', 'row col theta width' or 'row col theta1 theta2 width'"
+    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+        fields = line.replace(",", " ").split()
+        if not fields:
+            continue
+        if len(fields) not in (3, 4, 5):
+            raise ValueError(f"{path}:{line_no}: expected {expected}, got {line.strip()!r}")
+        try:
+            values = [float(v) for v in fields]
+        except ValueError:
+            raise ValueError(
+                f"{path}:{line_no}: expected numbers ({expected}), got {line.strip()!r}"
+            ) from None
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"{path}:{line_no}: non-finite value in {line.strip()!r}")
+        row, col = int(round(values[0])), int(round(values[1]))
+        if not (0 <= row < height and 0 <= col < width):
+            raise ValueError(
+                f"{path}:{line_no}: pixel (row {row}, col {col}) is outside the "
+                f"{height}x{width} image"
+            )
+        if values[-1] < 0:
+            raise ValueError(f"{path}:{line_no}: width must be >= 0, got {values[-1]}")
+        angles = None if len(values) == 3 else values[2:-1]
+        builder.add(np.array([row]), np.array([col]), angles, values[-1])
+    return builder.finish()
+
+
+def _pair_angles(angles: list[float]) -> list[list[float]]:
+    """Group angles into ``[theta, theta + pi]`` pairs where possible, singles otherwise."""
+    remaining = sorted(angles)
+    groups: list[list[float]] = []
+    while remaining:
+        first = remaining.pop(0)
+        partner = next(
+            (a for a in remaining if abs(np.mod(a - first, TWO_PI) - math.pi) < SAME_ANGLE_TOL),
+            None,
+        )
+        if partner is None:
+            groups.append([first])
+        else:
+            remaining.remove(partner)
+            groups.append([first, partner])
+    return groups
+
+
+def format_label_lines(label: GraspLabel) -> list[str]:
+    """The text-format lines of ``label``, in row-major pixel order."""
+    lines = []
+    rows, cols = np.nonzero(label.confidence)
+    for row, col in zip(rows.tolist(), cols.tolist(), strict=True):
+        width = f"{float(label.width[row, col]):.4f}"
+        if label.any_angle[row, col]:
+            lines.append(f"{row} {col} {width}")
+        angles = [float(a) for a in label.angles[:, row, col] if np.isfinite(a)]
+        for group in _pair_angles(angles):
+            lines.append(f"{row} {col} {' '.join(f'{a:.6f}' for a in group)} {width}")
+    return lines
+
+
+def write_label_file(path: str | Path, label: GraspLabel) -> Path:
+    """Write ``label`` in the authors' per-pixel text format (atomically)."""
+    from sgdn.io import atomic_write_text
+
+    lines = format_label_lines(label)
+    return atomic_write_text(path, "\n".join(lines) + ("\n" if lines else ""))
+
+
+# --------------------------------------------------------------------------------------------
+# Labels from parallel-jaw rectangles
+
+
+def rectangle_region_pixels(
+    rect: np.ndarray, shape: tuple[int, int], region: RegionRule = RegionRule()
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(rows, cols)`` of the pixels in the grasp region of one rectangle (module docstring)."""
+    x, y, angle, opening, jaw = (float(v) for v in rect)
+    half_t = float(region.thickness(opening)) / 2.0
+    half_j = region.jaw_fraction * jaw / 2.0
+    reach = math.hypot(half_t, half_j) + 1.0
+    height, width = shape
+    r0, r1 = max(0, int(math.floor(y - reach))), min(height, int(math.ceil(y + reach)) + 1)
+    c0, c1 = max(0, int(math.floor(x - reach))), min(width, int(math.ceil(x + reach)) + 1)
+    if r0 >= r1 or c0 >= c1:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    rows, cols = np.mgrid[r0:r1, c0:c1]
+    dx, dy = cols - x, rows - y
+    along = dx * math.cos(angle) - dy * math.sin(angle)  # u = (cos a, -sin a)
+    across = dx * math.sin(angle) + dy * math.cos(angle)  # n = (sin a, cos a)
+    inside = (np.abs(along) <= half_t + 1e-9) & (np.abs(across) <= half_j + 1e-9)
+    return rows[inside], cols[inside]
+
+
+def label_from_rectangles(
+    rectangles: np.ndarray,
+    shape: tuple[int, int],
+    directional: bool = False,
+    region: RegionRule = RegionRule(),
+    return_dropped: bool = False,
+):
+    """Triangle label of ``shape = (H, W)`` from ``(N, 5)`` rectangles (module docstring).
+
+    ``directional=False`` (parallel-jaw ground truth): every region carries ``theta`` and
+    ``theta + pi``. ``directional=True``: only ``theta``. With ``return_dropped`` returns
+    ``(label, num_dropped_angles)`` (angles beyond the ``S`` slots of a pixel).
+    """
+    rects = np.asarray(rectangles, dtype=np.float64).reshape(-1, 5)
+    builder = _LabelBuilder(shape)
+    for rect in rects:
+        rows, cols = rectangle_region_pixels(rect, shape, region)
+        theta = rect[2]
+        angles = [theta] if directional else [theta, theta + math.pi]
+        builder.add(rows, cols, angles, rect[3])
+    label = builder.finish()
+    return (label, builder.num_dropped) if return_dropped else label
+
+
+# --------------------------------------------------------------------------------------------
+# Compact training targets (sgdn.encoding contract) and their decode
+
+
+def label_to_targets(label: GraspLabel, slots: int = MAX_ANGLES_PER_PIXEL) -> dict[str, np.ndarray]:
+    """Compact targets of one image: the contract of :mod:`sgdn.encoding` without the batch axis.
+
+    Returns ``{"confidence": uint8 [H, W], "angles": float16 [S, H, W] (NaN = empty slot,
+    radians in [0, 2*pi)), "any_angle": bool [H, W], "width": float16 [H, W] (pixels)}``. The
+    label's slots are padded with NaN or must fit into ``slots`` (a used slot beyond raises).
+    float16 keeps angles to about 0.004 rad and widths below 256 px to 0.125 px.
+    """
+    angles = label.angles
+    if angles.shape[0] > slots:
+        if np.isfinite(angles[slots:]).any():
+            raise ValueError(
+                f"label uses {angles.shape[0]} angle slots, more than the {slots} of the targets"
+            )
+        angles = angles[:slots]
+    elif angles.shape[0] < slots:
+        pad = np.full((slots - angles.shape[0], *label.shape), np.nan, angles.dtype)
+        angles = np.concatenate([angles, pad])
+    on = label.confidence > 0
+    return {
+        "confidence": on.astype(np.uint8),
+        "angles": np.where(on[None], angles, np.nan).astype(np.float16),
+        "any_angle": label.any_angle & on,
+        "width": np.where(on, label.width, 0.0).astype(np.float16),
+    }
+
+
+def targets_to_label(targets: dict) -> GraspLabel:
+    """Decode compact targets (numpy or torch, without batch axis) back into a label."""
+
+    def as_numpy(value):
+        return value.cpu().numpy() if hasattr(value, "cpu") else np.asarray(value)
+
+    angles = as_numpy(targets["angles"]).astype(np.float32)
+    angles = np.where(np.isnan(angles), np.nan, np.mod(angles, TWO_PI)).astype(np.float32)
+    return GraspLabel(
+        confidence=as_numpy(targets["confidence"]).astype(np.uint8),
+        angles=angles,
+        any_angle=as_numpy(targets["any_angle"]).astype(bool),
+        width=as_numpy(targets["width"]).astype(np.float32),
+    )
+
+
+def label_from_targets(targets: dict) -> GraspLabel:
+    """Alias of :func:`targets_to_label`."""
+    return targets_to_label(targets)
