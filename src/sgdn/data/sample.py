@@ -90,6 +90,8 @@ class Sample:
     * ``label``: the pixel-level triangle label, or None when the loader has none.
     * ``object_id``: object identity for object-wise splits, or None when unknown.
     * ``source``: the file the sample was read from, for messages.
+    * ``affine``: ``float64 [2, 3]`` mapping the original image's pixel ``(x, y)`` to this
+      sample's pixels after a transform (:mod:`sgdn.data.transforms`), or None (untransformed).
     """
 
     image_id: str
@@ -102,6 +104,7 @@ class Sample:
     label: GraspLabel | None = None
     object_id: str | None = None
     source: str = ""
+    affine: np.ndarray | None = None
 
     def ground_truth(self) -> GroundTruth:
         return GroundTruth(self.rectangles, self.directional, self.label)
