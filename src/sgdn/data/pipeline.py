@@ -1,0 +1,78 @@
+"""The torch ``Dataset`` of compact training targets (the contract of :mod:`sgdn.encoding`).
+
+An item is a dict of tensors for one image of ``H x W`` network-input pixels:
+
+* ``"image"``: ``uint8 [3, H, W]`` RGB;
+* ``"confidence"``: ``uint8 [H, W]``; ``"angles"``: ``float16 [S, H, W]`` (NaN = empty slot);
+  ``"any_angle"``: ``bool [H, W]``; ``"width"``: ``float16 [H, W]`` in pixels;
+* ``"affine"``: ``float32 [2, 3]``, original pixel ``(x, y)`` -> input pixel;
+* ``"index"``: ``int64`` scalar, the position in the wrapped dataset, so a trainer can look up
+  ``dataset.image_ids[index]`` and ``dataset.ground_truth(image_id)``.
+
+Items batch with the default ``collate`` and work in worker processes. Randomness comes from
+torch's generator (one draw per item), so ``torch.manual_seed`` and DataLoader worker seeding
+make augmentation reproducible and different per epoch and worker.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+
+from sgdn.data.labels import label_from_rectangles, label_to_targets
+from sgdn.data.sample import Sample
+
+Transform = Callable[[Sample, np.random.Generator], Sample]
+
+
+def sample_with_label(sample: Sample) -> Sample:
+    """``sample`` with a triangle label; one from its rectangles when it has none."""
+    if sample.label is not None:
+        return sample
+    from dataclasses import replace
+
+    label = label_from_rectangles(
+        sample.rectangles, sample.image.shape[:2], directional=sample.directional
+    )
+    return replace(sample, label=label)
+
+
+def sample_to_tensors(sample: Sample, index: int) -> dict[str, torch.Tensor]:
+    """The item dict (module docstring) of a transformed, labelled sample."""
+    targets = label_to_targets(sample.label)
+    image = np.ascontiguousarray(np.asarray(sample.image, np.uint8).transpose(2, 0, 1))
+    affine = np.eye(3)[:2] if sample.affine is None else sample.affine
+    item = {"image": torch.from_numpy(image)}
+    item.update({name: torch.from_numpy(np.ascontiguousarray(v)) for name, v in targets.items()})
+    item["affine"] = torch.as_tensor(affine, dtype=torch.float32)
+    item["index"] = torch.tensor(index, dtype=torch.int64)
+    return item
+
+
+class GraspTargetDataset(torch.utils.data.Dataset):
+    """Compact training targets of ``dataset[indices[i]]`` after ``transform``.
+
+    ``dataset``: any sgdn dataset (``len``, ``[i] -> Sample``); ``transform``: a train or eval
+    transform of :mod:`sgdn.data.transforms` (``transform(sample, rng) -> Sample``);
+    ``indices``: the positions to use (a split), all by default.
+    """
+
+    def __init__(self, dataset, transform: Transform, indices: Sequence[int] | None = None) -> None:
+        self.dataset = dataset
+        self.transform = transform
+        self.indices = list(range(len(dataset))) if indices is None else [int(i) for i in indices]
+        for i in self.indices:
+            if not 0 <= i < len(dataset):
+                raise IndexError(f"index {i} is outside the dataset of {len(dataset)} samples")
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        index = self.indices[i]
+        sample = sample_with_label(self.dataset[index])
+        seed = int(torch.randint(0, 2**62, (1,)).item())
+        out = self.transform(sample, np.random.default_rng(seed))
+        return sample_to_tensors(out, index)
