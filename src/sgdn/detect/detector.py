@@ -1,0 +1,333 @@
+"""The Python API: images in, triangle grasps (and 7D poses) in original pixels out.
+
+>>> detector = GraspDetector.from_checkpoint("demo_out/checkpoint.pt")  # doctest: +SKIP
+>>> result = detector.detect("scene.png", top_k=5)  # doctest: +SKIP
+>>> result.best  # TriangleGrasp in the image's own pixels, or None  # doctest: +SKIP
+
+Images are ``uint8 [H, W, 3]`` RGB numpy arrays or paths of image files (read with OpenCV and
+converted from BGR). Each image is cropped and resized to the network input with the
+evaluation transform (a label-free crop, :func:`sgdn.data.transforms.eval_affine`), decoded by
+:mod:`sgdn.detect.postprocess` and mapped back with the inverse affine, so every grasp is in
+the original image's pixel coordinates (``x`` = column, ``y`` = row, ``theta`` radians
+counter-clockwise on screen towards the single finger, ``width`` pixels).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from sgdn.data.transforms import eval_affine, invert_affine, map_grasp, warp_image
+from sgdn.detect.postprocess import (
+    GraspDecoding,
+    decode_best,
+    grasp_probability,
+    peak_decodings,
+)
+from sgdn.geometry import DEFAULT_BASE_PX, TriangleGrasp
+from sgdn.pose import GripperPose, grasp_to_pose
+
+ImageInput = np.ndarray | str | Path
+
+
+# --- inputs ---------------------------------------------------------------------------------
+
+
+def load_rgb(image: ImageInput) -> np.ndarray:
+    """An ``uint8 [H, W, 3]`` RGB array from an array or an image file path.
+
+    Raises ``TypeError``/``ValueError``/``FileNotFoundError`` saying what was expected.
+    """
+    if isinstance(image, str | Path):
+        import cv2
+
+        path = Path(image)
+        if not path.is_file():
+            raise FileNotFoundError(f"image file {path} does not exist")
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"{path}: not an image OpenCV can read (expected PNG, JPEG, ...)")
+        return np.ascontiguousarray(bgr[:, :, ::-1])
+    if not isinstance(image, np.ndarray):
+        raise TypeError(
+            "expected an RGB image as a numpy uint8 array [H, W, 3] or an image file path, "
+            f"got {type(image).__name__}"
+        )
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"expected an RGB image [H, W, 3], got an array of shape {image.shape}")
+    if image.dtype != np.uint8:
+        raise ValueError(
+            f"expected a uint8 RGB image (values 0-255), got dtype {image.dtype}; "
+            "convert with (image * 255).round().astype(np.uint8) if it is in [0, 1]"
+        )
+    return image
+
+
+def parse_intrinsics(intrinsics: Any) -> tuple[float, float, float, float]:
+    """``(fx, fy, cx, cy)`` from 4 numbers, a 3x3 camera matrix or a dict with those keys."""
+    if isinstance(intrinsics, dict):
+        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in intrinsics]
+        if missing:
+            raise ValueError(f"intrinsics dict lacks {missing}; expected fx, fy, cx, cy")
+        return tuple(float(intrinsics[k]) for k in ("fx", "fy", "cx", "cy"))  # type: ignore[return-value]
+    values = np.asarray(intrinsics, dtype=np.float64)
+    if values.shape == (3, 3):
+        return (values[0, 0], values[1, 1], values[0, 2], values[1, 2])
+    if values.shape == (4,):
+        return tuple(float(v) for v in values)  # type: ignore[return-value]
+    raise ValueError(
+        f"intrinsics must be (fx, fy, cx, cy), a 3x3 camera matrix or a dict, got shape {values.shape}"
+    )
+
+
+# --- results --------------------------------------------------------------------------------
+
+
+@dataclass
+class Detection:
+    """Detections of one image, in its original pixel coordinates.
+
+    * ``grasps``: best first (one for ``top_k=1``, up to ``top_k`` peaks otherwise); empty when
+      no pixel exceeds the confidence threshold ("no grasp");
+    * ``angles``: per grasp, every likely direction at its point (radians, best first);
+    * ``poses``: per grasp, its :class:`~sgdn.pose.GripperPose`, or None where it could not be
+      computed (``pose_errors`` says why); None when no depth/intrinsics were given;
+    * ``affine``: the 2x3 map from original to network-input pixels;
+    * ``maps``: when requested, ``{"confidence", "angle", "width"}`` float arrays at the
+      network input (grasp probability, most probable angle in radians, width in pixels).
+    """
+
+    grasps: list[TriangleGrasp]
+    angles: list[tuple[float, ...]]
+    image_size: tuple[int, int]  # (height, width)
+    affine: np.ndarray
+    poses: list[GripperPose | None] | None = None
+    pose_errors: list[str | None] | None = None
+    maps: dict[str, np.ndarray] | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def best(self) -> TriangleGrasp | None:
+        """The most confident grasp, or None when there is none."""
+        return self.grasps[0] if self.grasps else None
+
+    def as_dict(self) -> dict:
+        """JSON-friendly form (grasps as PRED.json records, poses as :meth:`GripperPose.as_dict`)."""
+        out: dict[str, Any] = {
+            "image_size": {"height": self.image_size[0], "width": self.image_size[1]},
+            "grasps": [g.as_dict() for g in self.grasps],
+            "angles": [list(a) for a in self.angles],
+        }
+        if self.poses is not None:
+            out["poses"] = [p.as_dict() if p is not None else None for p in self.poses]
+            out["pose_errors"] = self.pose_errors
+        return out
+
+
+def _maps_from_outputs(outputs: Any, index: int) -> dict[str, np.ndarray]:
+    from sgdn.encoding import bin_to_angle, decode_width
+
+    prob = grasp_probability(outputs.confidence[index : index + 1])[0]
+    k = outputs.angle.shape[1]
+    angle = bin_to_angle(outputs.angle[index].argmax(dim=0), k)
+    width = decode_width(outputs.width[index, 0].float()).clamp(min=0)
+    return {
+        "confidence": prob.cpu().numpy(),
+        "angle": angle.cpu().numpy(),
+        "width": width.cpu().numpy(),
+    }
+
+
+def eval_scale(cfg: Any) -> float:
+    """The evaluation resize of an experiment: network input side over the crop side in
+    original pixels (1.0 when they agree, as in the paper's 320 px crops)."""
+    crop = getattr(cfg.data, "crop", None)
+    return float(cfg.model.input_size) / float(crop) if crop else 1.0
+
+
+class GraspDetector:
+    """A trained SGDN model wrapped for inference on images of any size.
+
+    ``model`` maps float ``[B, 3, S, S]`` RGB in ``[0, 1]`` to ``GraspOutputs``; ``input_size``
+    is ``S``; ``crop`` is the label-free evaluation crop (``"center"`` or ``"object"``) and
+    ``scale`` the resize applied before it (:func:`sgdn.data.transforms.eval_affine`: an
+    ``S x S`` window of ``S / scale`` original pixels).
+    ``confidence_threshold`` and ``min_distance`` (pixels at the network input) drive decoding.
+    """
+
+    def __init__(
+        self,
+        model: torch.nn.Module,
+        input_size: int,
+        crop: str = "center",
+        scale: float = 1.0,
+        device: str | torch.device = "cpu",
+        confidence_threshold: float = 0.5,
+        min_distance: int = 5,
+        base: float = DEFAULT_BASE_PX,
+        config: Any = None,
+    ):
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.input_size = int(input_size)
+        self.crop = crop
+        self.scale = float(scale)
+        self.confidence_threshold = float(confidence_threshold)
+        self.min_distance = int(min_distance)
+        self.base = float(base)
+        self.config = config
+
+    @classmethod
+    def from_checkpoint(
+        cls, path: str | Path, device: str | torch.device = "cpu", **kwargs: Any
+    ) -> GraspDetector:
+        """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only).
+
+        Input size, evaluation crop, scale (``input_size / data.crop``) and confidence
+        threshold come from the checkpoint's config unless given as keyword arguments.
+        """
+        from sgdn.train.checkpoint import load_model
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"checkpoint {path} does not exist")
+        if str(device) == "auto":
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        model, cfg = load_model(path, device=device)
+        kwargs.setdefault("input_size", cfg.model.input_size)
+        kwargs.setdefault("crop", cfg.data.eval_crop)
+        kwargs.setdefault("scale", eval_scale(cfg))
+        kwargs.setdefault("confidence_threshold", cfg.train.confidence_threshold)
+        return cls(model, device=device, config=cfg, **kwargs)
+
+    @property
+    def num_angle_bins(self) -> int | None:
+        cfg = self.config
+        return cfg.model.num_angle_bins if cfg is not None else None
+
+    # -- stages ------------------------------------------------------------------------------
+
+    def preprocess(self, images: Sequence[np.ndarray]) -> tuple[torch.Tensor, list[np.ndarray]]:
+        """Crop/resize RGB uint8 images to a float batch ``[B, 3, S, S]`` in [0, 1] on the device,
+        and the affines (original -> input pixels)."""
+        affines, warped = [], []
+        for image in images:
+            affine = np.asarray(
+                eval_affine(image, self.input_size, self.crop, self.scale), np.float64
+            )
+            affines.append(affine)
+            warped.append(warp_image(image, affine, self.input_size))
+        batch = torch.from_numpy(np.stack(warped)).to(self.device).permute(0, 3, 1, 2)
+        return batch.float().div_(255.0), affines
+
+    @torch.inference_mode()
+    def network(self, batch: torch.Tensor) -> Any:
+        """The model's ``GraspOutputs`` for an input batch."""
+        return self.model(batch)
+
+    def decode(self, outputs: Any, top_k: int = 1) -> list[list[GraspDecoding]]:
+        """Decodings per image in network-input pixels (best grasp, or up to ``top_k`` peaks)."""
+        if top_k < 1:
+            raise ValueError(f"top_k must be >= 1, got {top_k}")
+        if top_k == 1:
+            best = decode_best(outputs, self.confidence_threshold, self.base)
+            return [[d] if d is not None else [] for d in best]
+        return peak_decodings(
+            outputs, top_k, self.min_distance, self.confidence_threshold, self.base
+        )
+
+    # -- the API -----------------------------------------------------------------------------
+
+    def detect(
+        self,
+        rgb: ImageInput | Sequence[ImageInput],
+        depth: np.ndarray | Sequence[np.ndarray | None] | None = None,
+        intrinsics: Any = None,
+        top_k: int = 1,
+        camera_to_world: np.ndarray | None = None,
+        top_down: bool = False,
+        return_maps: bool = False,
+    ) -> Detection | list[Detection]:
+        """Detect grasps in one image (array or path) or a batch (list, or ``[B, H, W, 3]``).
+
+        Returns one :class:`Detection` for one image, a list for a batch. With ``depth``
+        (``float [H, W]`` metres, one per image) and ``intrinsics`` (``(fx, fy, cx, cy)`` of
+        the original image), every grasp also gets a 7D pose (:func:`sgdn.pose.grasp_to_pose`).
+        """
+        single = isinstance(rgb, str | Path) or (isinstance(rgb, np.ndarray) and rgb.ndim == 3)
+        if single:
+            items = [rgb]
+        elif isinstance(rgb, np.ndarray) and rgb.ndim == 4:
+            items = list(rgb)
+        elif isinstance(rgb, list | tuple):
+            items = list(rgb)
+        else:
+            load_rgb(rgb)  # raises the explanatory error
+            raise TypeError(f"unsupported image input {type(rgb).__name__}")
+        images = [load_rgb(item) for item in items]
+        if not images:
+            return []
+        if (depth is None) != (intrinsics is None):
+            raise ValueError("7D poses need both depth and intrinsics (got only one of them)")
+        depths = self._depth_list(depth, len(images), single)
+        intr = parse_intrinsics(intrinsics) if intrinsics is not None else None
+        batch, affines = self.preprocess(images)
+        outputs = self.network(batch)
+        decoded = self.decode(outputs, top_k)
+        results = []
+        for index, (image, affine, found) in enumerate(zip(images, affines, decoded, strict=True)):
+            back = invert_affine(affine)
+            grasps = [map_grasp(d.grasp, back) for d in found]
+            angles = [self._map_angles(d, back) for d in found]
+            result = Detection(grasps, angles, image.shape[:2], affine)
+            if intr is not None and depths[index] is not None:
+                self._add_poses(result, depths[index], intr, camera_to_world, top_down)
+            if return_maps:
+                result.maps = _maps_from_outputs(outputs, index)
+            results.append(result)
+        return results[0] if single else results
+
+    __call__ = detect
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    @staticmethod
+    def _depth_list(depth: Any, count: int, single: bool) -> list[np.ndarray | None]:
+        if depth is None:
+            return [None] * count
+        if single:
+            return [np.asarray(depth)]
+        if isinstance(depth, np.ndarray) and depth.ndim == 3:
+            depth = list(depth)
+        if not isinstance(depth, list | tuple) or len(depth) != count:
+            raise ValueError(f"a batch of {count} images needs a list of {count} depth maps")
+        return [None if d is None else np.asarray(d) for d in depth]
+
+    @staticmethod
+    def _map_angles(decoding: GraspDecoding, back: np.ndarray) -> tuple[float, ...]:
+        g = decoding.grasp
+        return tuple(
+            map_grasp(TriangleGrasp(g.x, g.y, a, max(g.width, 1.0), g.base), back).theta
+            for a in decoding.angles
+        )
+
+    @staticmethod
+    def _add_poses(result, depth, intrinsics, camera_to_world, top_down) -> None:
+        if depth.shape[:2] != tuple(result.image_size):
+            raise ValueError(
+                f"depth map shape {depth.shape} does not match the image {tuple(result.image_size)}"
+            )
+        poses, errors = [], []
+        for grasp in result.grasps:
+            try:
+                poses.append(grasp_to_pose(grasp, depth, intrinsics, camera_to_world, top_down))
+                errors.append(None)
+            except ValueError as error:  # reported per grasp: missing depth around the point
+                poses.append(None)
+                errors.append(str(error))
+        result.poses, result.pose_errors = poses, errors
