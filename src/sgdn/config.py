@@ -1,0 +1,239 @@
+"""Typed experiment configuration: one dataclass per concern, YAML files that mirror them.
+
+An experiment file (``configs/*.yaml``) has the sections ``model``, ``loss``, ``train`` and
+``data`` whose keys are the fields of :class:`ModelConfig`, :class:`LossConfig`,
+:class:`TrainConfig` and :class:`DataConfig`; missing keys take the defaults below (the paper's
+choices where the paper gives one). Command-line overrides are ``section.field=value`` strings
+(``train.epochs=3``, ``model.aspp_rates=[6,12,18]``), values parsed as YAML.
+
+Checkpoints carry :func:`config_to_dict` of the experiment, so a model is always rebuilt from
+the exact configuration it was trained with (:func:`config_from_dict`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+try:  # the data helper's augmentation config; a stand-in with the same role until it lands
+    from sgdn.data.transforms import AugmentConfig
+except ImportError:  # pragma: no cover - only while sgdn.data.transforms does not exist
+
+    @dataclass
+    class AugmentConfig:  # type: ignore[no-redef]
+        """Placeholder of :class:`sgdn.data.transforms.AugmentConfig` (online augmentation)."""
+
+        crop_size: int = 320
+        rotate: bool = True
+        zoom_range: tuple[float, float] = (0.9, 1.1)
+        scale: float = 1.0
+
+
+@dataclass
+class ModelConfig:
+    """The SGDN network (paper section IV); defaults are the paper's model."""
+
+    backbone: str = "resnet101"  # ImageNet ResNet-101 in the paper; see sgdn.model.BACKBONES
+    num_angle_bins: int = 120  # k: 36, 72 or 120 in the paper
+    input_size: int = 320  # square network input in pixels; a multiple of 16
+    output_stride: int = 16  # backbone stride at the ASPP (16 in the paper; 8 also works)
+    aspp_rates: tuple[int, ...] = (6, 12, 18)  # atrous rates at output stride 16
+    aspp_channels: int = 256  # DeepLabv3+ ASPP width
+    low_level_channels: int = 48  # DeepLabv3+ projection of the stride-4 features
+    head_channels: int = 256  # hidden width of each head's first 3x3 conv (not in the paper)
+    pretrained: str | None = None  # "imagenet": torchvision's weights (download, cached)
+    backbone_weights: str | None = None  # local state-dict file for the backbone (offline)
+
+
+@dataclass
+class LossConfig:
+    """The three loss terms (paper section IV-B) and which pixels each covers.
+
+    The paper's reading: confidence is a 2-class softmax cross-entropy over every pixel (grasp
+    vs not); angle is a sigmoid (multi-label) cross-entropy and width a mean squared error on
+    the encoded width, both only where a grasp is labelled (their targets are undefined
+    elsewhere). Each term is a mean over the pixels (and for angle, classes) it covers; the
+    total is the weighted sum.
+    """
+
+    confidence_weight: float = 1.0
+    angle_weight: float = 1.0
+    width_weight: float = 1.0
+    angle_pixels: str = "grasp"  # "grasp": labelled pixels only; "all": every pixel (target 0)
+    width_pixels: str = "grasp"  # "grasp" or "all" (width target 0 off-grasp)
+    positive_weight: float = 1.0  # class weight of "graspable" in the confidence term
+
+    def __post_init__(self) -> None:
+        for name in ("angle_pixels", "width_pixels"):
+            if getattr(self, name) not in ("grasp", "all"):
+                raise ValueError(
+                    f"loss.{name} must be 'grasp' or 'all', got {getattr(self, name)!r}"
+                )
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation and run control (paper section V-C for the defaults)."""
+
+    epochs: int = 1500  # paper
+    batch_size: int = 12  # paper (per process under torchrun)
+    # Initial learning rate: not given in the paper. 1e-4 is the usual Adam rate for
+    # fine-tuning an ImageNet DeepLab backbone with freshly initialised heads; with the paper's
+    # halvings it ends at 6.25e-6 after epoch 1000.
+    lr: float = 1e-4
+    lr_milestones: tuple[int, ...] = (200, 500, 800, 1000)  # epochs where lr is multiplied
+    lr_gamma: float = 0.5  # paper: halved at each milestone
+    weight_decay: float = 0.0
+    seed: int = 0
+    val_every: int = 10  # epochs between validations (and always after the last epoch)
+    confidence_threshold: float = 0.5  # validation: best pixel must exceed this probability
+    num_workers: int = 4  # DataLoader workers per process (0: load in the main process)
+    device: str = "auto"  # "auto" (cuda if available), "cpu", "cuda", "cuda:1", ...
+    amp: str = "auto"  # "auto" (bf16 on a supporting GPU), "bf16" or "off"; CPU is always off
+    channels_last: bool = True  # memory format on GPU only
+    max_minutes: float | None = None  # wall-clock budget: stop after the epoch that passes it
+    max_steps_per_epoch: int | None = None  # cap on batches per epoch (smoke runs, benchmarks)
+    checkpoint_every: int = 1  # epochs between writes of last.pt
+
+    def __post_init__(self) -> None:
+        if self.amp not in ("auto", "bf16", "off"):
+            raise ValueError(f"train.amp must be 'auto', 'bf16' or 'off', got {self.amp!r}")
+        if self.batch_size < 1 or self.epochs < 1:
+            raise ValueError("train.batch_size and train.epochs must be >= 1")
+
+
+@dataclass
+class DataConfig:
+    """Which data, which split, and how images become network inputs."""
+
+    spec: str | None = None  # FORMAT:PATH (see sgdn.data.open_dataset); None: passed in code
+    split: str = "image-wise"  # "image-wise" or "object-wise"
+    split_seed: int = 0
+    test_fraction: float = 0.25  # paper: 75 % train, 25 % test
+    # Online augmentation (crop centred on the labels, rotation, zoom); its crop_size is the
+    # network input side and must equal model.input_size.
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    eval_crop: str = "center"  # label-free crop of validation images: "center" or "object"
+
+    def __post_init__(self) -> None:
+        if self.split not in ("image-wise", "object-wise"):
+            raise ValueError(f"data.split must be image-wise or object-wise, got {self.split!r}")
+
+
+@dataclass
+class ExperimentConfig:
+    """One experiment: the network, its loss, its training and its data."""
+
+    name: str = "sgdn"
+    model: ModelConfig = field(default_factory=ModelConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+
+
+def config_to_dict(cfg: Any) -> dict:
+    """A dataclass config as plain dicts/lists/scalars (YAML, JSON and ``weights_only`` safe)."""
+
+    def plain(value: Any) -> Any:
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        if isinstance(value, (tuple, list)):
+            return [plain(v) for v in value]
+        if isinstance(value, dict):
+            return {str(k): plain(v) for k, v in value.items()}
+        if isinstance(value, Path):
+            return str(value)
+        return value
+
+    return plain(cfg)
+
+
+def _coerce(value: Any, hint: Any, where: str) -> Any:
+    """Convert a plain value to the field's type (lists to tuples, nested dicts to dataclasses)."""
+    if dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise ValueError(f"{where} must be a mapping of {hint.__name__} fields, got {value!r}")
+        return _from_dict(hint, value, where)
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{where} must be a list, got {value!r}")
+        args = typing.get_args(hint)
+        item = args[0] if args else Any
+        return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(value, args[0], where) if len(args) == 1 else value
+    if hint is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if hint in (int, float, str, bool) and not isinstance(value, hint):
+        raise ValueError(f"{where} must be {hint.__name__}, got {value!r}")
+    return value
+
+
+def _from_dict(cls: type, data: dict, where: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} in {where or 'config'}; valid keys: {names}")
+    kwargs = {
+        key: _coerce(value, hints[key], f"{where}.{key}" if where else key)
+        for key, value in data.items()
+    }
+    return cls(**kwargs)
+
+
+def config_from_dict(data: dict) -> ExperimentConfig:
+    """Rebuild an :class:`ExperimentConfig` from :func:`config_to_dict` output (or YAML)."""
+    return _from_dict(ExperimentConfig, dict(data or {}), "")
+
+
+def apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
+    """Apply ``section.field=value`` strings (value parsed as YAML) to a plain config dict."""
+    for override in overrides:
+        key, sep, text = override.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"override {override!r} must look like section.field=value")
+        parts = key.strip().split(".")
+        node = data
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"override {override!r}: {part!r} is not a section")
+        node[parts[-1]] = yaml.safe_load(text) if text.strip() else None
+    return data
+
+
+def load_config(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> ExperimentConfig:
+    """Read an experiment YAML file (``None``: the defaults) and apply ``overrides``."""
+    data: dict = {}
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"config file {path} does not exist")
+        with open(path, encoding="utf-8") as handle:
+            try:
+                data = yaml.safe_load(handle) or {}
+            except yaml.YAMLError as error:
+                raise ValueError(f"{path}: not valid YAML: {error}") from error
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a mapping with model/loss/train/data sections")
+    data = apply_overrides(data, overrides)
+    try:
+        return config_from_dict(data)
+    except (TypeError, ValueError) as error:
+        where = f"{path}: " if path is not None else ""
+        raise ValueError(f"{where}{error}") from error
+
+
+def dump_config(cfg: ExperimentConfig) -> str:
+    """The resolved configuration as YAML text (what a run directory stores)."""
+    return yaml.safe_dump(config_to_dict(cfg), sort_keys=False)

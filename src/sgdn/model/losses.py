@@ -1,0 +1,94 @@
+"""The SGDN losses (paper section IV-B), one named term each.
+
+* ``confidence``: softmax cross-entropy of the 2-class logits against ``confidence`` (0/1),
+  over every pixel, optionally weighting the graspable class by ``positive_weight``;
+* ``angle``: sigmoid (multi-label) cross-entropy of the ``k`` angle logits against the
+  multi-hot target expanded on the device by :func:`sgdn.encoding.expand_angle_targets`;
+  mean over classes and the covered pixels (``angle_pixels``: grasp pixels or all);
+* ``width``: mean squared error of the width output against :func:`encode_width` of the
+  width label (pixels / 150), over the covered pixels (``width_pixels``);
+* ``total``: ``confidence_weight * confidence + angle_weight * angle + width_weight * width``.
+
+A term whose pixel set is empty in the batch (no grasp pixel) is 0 and still carries a
+gradient graph, so every step back-propagates the same structure.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from sgdn.config import LossConfig
+from sgdn.encoding import encode_width, expand_angle_targets
+from sgdn.model.sgdn import GraspOutputs
+
+LOSS_TERMS = ("confidence", "angle", "width", "total")
+
+
+def _masked_mean(values: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Mean of ``values [B, C, H, W]`` over channels and the pixels where ``mask [B, H, W]``."""
+    if mask is None:
+        return values.mean()
+    weights = mask.unsqueeze(1).to(values.dtype)
+    count = weights.sum() * values.shape[1]
+    return (values * weights).sum() / count.clamp(min=1.0)
+
+
+class SGDNLoss(nn.Module):
+    """``forward(outputs, targets) -> {"confidence", "angle", "width", "total"}`` (scalars).
+
+    ``targets`` follows the compact contract of :mod:`sgdn.encoding` (``confidence uint8
+    [B, H, W]``, ``angles float16 [B, S, H, W]``, ``any_angle bool [B, H, W]``, ``width float16
+    [B, H, W]`` in pixels) at the output size; losses are computed in float32.
+    """
+
+    def __init__(self, cfg: LossConfig, num_angle_bins: int):
+        super().__init__()
+        self.cfg = cfg
+        self.num_angle_bins = num_angle_bins
+        self.register_buffer(
+            "class_weights", torch.tensor([1.0, float(cfg.positive_weight)]), persistent=False
+        )
+
+    def forward(
+        self, outputs: GraspOutputs, targets: Mapping[str, torch.Tensor]
+    ) -> dict[str, torch.Tensor]:
+        grasp = targets["confidence"].bool()
+        if outputs.confidence.shape[-2:] != grasp.shape[-2:]:
+            raise ValueError(
+                f"outputs are {tuple(outputs.confidence.shape[-2:])} pixels but targets are "
+                f"{tuple(grasp.shape[-2:])}: both must be at the network input size"
+            )
+        confidence = F.cross_entropy(
+            outputs.confidence.float(), grasp.long(), weight=self.class_weights
+        )
+        angle_target = expand_angle_targets(
+            targets["angles"], targets["any_angle"], self.num_angle_bins
+        )
+        angle_bce = F.binary_cross_entropy_with_logits(
+            outputs.angle.float(), angle_target, reduction="none"
+        )
+        angle = _masked_mean(angle_bce, grasp if self.cfg.angle_pixels == "grasp" else None)
+        width_target = encode_width(torch.nan_to_num(targets["width"].float())).unsqueeze(1)
+        width_se = (outputs.width.float() - width_target).square()
+        width = _masked_mean(width_se, grasp if self.cfg.width_pixels == "grasp" else None)
+        total = (
+            self.cfg.confidence_weight * confidence
+            + self.cfg.angle_weight * angle
+            + self.cfg.width_weight * width
+        )
+        return {"confidence": confidence, "angle": angle, "width": width, "total": total}
+
+
+def check_finite(terms: Mapping[str, torch.Tensor], where: str = "") -> None:
+    """Raise ``FloatingPointError`` naming the first non-finite loss term."""
+    for name in LOSS_TERMS:
+        value = terms.get(name)
+        if value is not None and not torch.isfinite(value).all():
+            raise FloatingPointError(
+                f"non-finite {name} loss ({float(value)}){' ' + where if where else ''}; "
+                f"training stopped (lower train.lr, check the labels of this batch)"
+            )
