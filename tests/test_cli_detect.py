@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import cv2
@@ -24,7 +25,7 @@ def checkpoint(tmp_path_factory):
     cfg = ExperimentConfig(
         model=ModelConfig(backbone="resnet18", num_angle_bins=36, input_size=SIZE)
     )
-    cfg.data.crop = SIZE
+    cfg.data.augment = dataclasses.replace(cfg.data.augment, crop_size=SIZE)
     model = build_model(cfg.model)
     path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
     save_checkpoint(path, model, None, None, 0, cfg)
@@ -106,3 +107,41 @@ def test_predict_errors_are_user_errors(checkpoint, tmp_path, capsys):
         ]
     )
     assert code == 2 and "--intrinsics" in capsys.readouterr().err
+
+
+def write_cornell(root, num=4):
+    """A Cornell-layout folder: 01/pcd01NNr.png with one rectangle per image."""
+    folder = root / "01"
+    folder.mkdir(parents=True)
+    for i in range(num):
+        write_image(folder / f"pcd01{i:02d}r.png", seed=i)
+        cx, cy = 40 + 3 * i, 40
+        corners = [(cx - 15, cy - 5), (cx + 15, cy - 5), (cx + 15, cy + 5), (cx - 15, cy + 5)]
+        (folder / f"pcd01{i:02d}cpos.txt").write_text("".join(f"{x} {y}\n" for x, y in corners))
+    return root
+
+
+def test_eval_json_failures_and_predictions_rescore(checkpoint, tmp_path, capsys):
+    data = f"cornell:{write_cornell(tmp_path / 'cornell')}"
+    out = tmp_path / "eval.json"
+    pred = tmp_path / "pred.json"
+    failures = tmp_path / "failures"
+    code = main(
+        ["eval", "--checkpoint", str(checkpoint), "--data", data, "--split", "all",
+         "--json", str(out), "--failures", str(failures), "--predictions-out", str(pred),
+         "--threshold", "0.0", "--iou-threshold", "0.0", "--angle-threshold", "180"]
+    )  # fmt: skip
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "accuracy" in printed and "fps" in printed
+    result = json.loads(out.read_text())
+    assert {"accuracy", "num_images", "num_correct", "per_image", "settings"} <= set(result)
+    assert result["num_images"] == 4 and result["num_angle_bins"] == 36
+    wrong = [i for i, ok in result["per_image"].items() if not ok]
+    assert sorted(p.stem for p in failures.glob("*.png")) == sorted(wrong)
+    rescore = tmp_path / "rescore.json"
+    main(["eval-predictions", "--predictions", str(pred), "--data", data, "--json", str(rescore),
+          "--iou-threshold", "0.0", "--angle-threshold", "180"])  # fmt: skip
+    assert json.loads(rescore.read_text())["per_image"] == result["per_image"]
+    code = main(["eval", "--checkpoint", str(checkpoint), "--data", data, "--json", str(out)])
+    assert code == 0 and json.loads(out.read_text())["num_images"] == 1  # 25 % of 4 held out

@@ -144,10 +144,10 @@ def _maps_from_outputs(outputs: Any, index: int) -> dict[str, np.ndarray]:
 
 
 def eval_scale(cfg: Any) -> float:
-    """The evaluation resize of an experiment: network input side over the crop side in
-    original pixels (1.0 when they agree, as in the paper's 320 px crops)."""
-    crop = getattr(cfg.data, "crop", None)
-    return float(cfg.model.input_size) / float(crop) if crop else 1.0
+    """The evaluation resize of an experiment, the one its validation used
+    (``data.augment.scale``: 1.0 for the paper's 320 px crops of Cornell)."""
+    augment = getattr(cfg.data, "augment", None)
+    return float(getattr(augment, "scale", 1.0))
 
 
 class GraspDetector:
@@ -188,7 +188,7 @@ class GraspDetector:
     ) -> GraspDetector:
         """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only).
 
-        Input size, evaluation crop, scale (``input_size / data.crop``) and confidence
+        Input size, evaluation crop, scale (``data.augment.scale``) and confidence
         threshold come from the checkpoint's config unless given as keyword arguments.
         """
         from sgdn.train.checkpoint import load_model

@@ -1,0 +1,93 @@
+"""``sgdn eval``: a checkpoint's rectangle-metric accuracy on a held-out split, as a paper row.
+
+The held-out images are the ones training held out: the split is recomputed from the
+checkpoint's ``data`` settings (``split_seed``, ``test_fraction``) with the split named by
+``--split`` (``all`` scores every image). Images go through the label-free evaluation crop of
+the checkpoint (never augmented, never the label-centred crop unless ``--crop label``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from sgdn.commands.eval_predictions import add_metric_arguments, metric_settings_from_args
+
+NAME = "eval"
+HELP = "Evaluate a checkpoint on a dataset split with the rectangle metric (accuracy, k, fps)."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
+    parser.add_argument("--data", required=True, help="dataset spec FORMAT:PATH")
+    parser.add_argument(
+        "--split",
+        choices=["image-wise", "object-wise", "all"],
+        default="image-wise",
+        help="held-out part to score (recomputed from the checkpoint's split settings)",
+    )
+    add_metric_arguments(parser)
+    parser.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
+    parser.add_argument("--failures", help="folder for the images scored wrong, drawn")
+    parser.add_argument("--predictions-out", help="write the predictions as PRED.json")
+    parser.add_argument("--threshold", type=float, default=None, help="grasp probability")
+    parser.add_argument(
+        "--crop", choices=["center", "object", "label"], default=None,
+        help="evaluation crop (default: the checkpoint's data.eval_crop)",
+    )  # fmt: skip
+    parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
+
+
+def held_out_ids(dataset, cfg, split: str) -> list[str]:
+    """Image ids of the held-out part of ``split`` under the checkpoint's split settings."""
+    if split == "all":
+        return list(dataset.image_ids)
+    from sgdn.train.trainer import split_indices
+
+    cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, split=split))
+    _, held_out = split_indices(dataset, cfg)
+    return [dataset.image_ids[i] for i in held_out]
+
+
+def run(args: argparse.Namespace) -> int:
+    from sgdn.commands.eval_predictions import format_result
+    from sgdn.data import open_dataset
+    from sgdn.detect.detector import GraspDetector
+    from sgdn.detect.evaluate import evaluate_detector, format_table, write_failures
+    from sgdn.io import atomic_write_json
+    from sgdn.predictions import write_predictions
+
+    settings = metric_settings_from_args(args)
+    kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
+    if args.crop == "label":
+        raise ValueError(
+            "--crop label needs each image's labels at detection time, which leaks the label "
+            "position into the test; use center or object"
+        )
+    if args.crop is not None:
+        kwargs["crop"] = args.crop
+    detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
+    dataset = open_dataset(args.data)
+    ids = held_out_ids(dataset, detector.config, args.split)
+    result, predictions = evaluate_detector(detector, dataset, ids, settings, args.batch_size)
+    result.update(
+        data=args.data,
+        split=args.split,
+        checkpoint=str(args.checkpoint),
+        num_angle_bins=detector.num_angle_bins,
+        crop=detector.crop,
+        num_dropped_predictions=0,
+        num_dropped_ground_truth=getattr(dataset, "num_dropped_rectangles", 0),
+        device=str(detector.device),
+    )
+    print(format_table([result]))
+    print(format_result(result))
+    if args.failures:
+        written = write_failures(args.failures, dataset, result, predictions)
+        print(f"wrote {len(written)} failure image(s) to {args.failures}")
+    if args.predictions_out:
+        write_predictions(args.predictions_out, predictions)
+    if args.json_out:
+        atomic_write_json(args.json_out, result)
+    return 0
