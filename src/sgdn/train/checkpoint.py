@@ -1,0 +1,125 @@
+"""Checkpoints: a dict of state dicts plus the config and the package version.
+
+Layout (every value loads with ``torch.load(..., weights_only=True)``)::
+
+    {"model": state_dict, "optimizer": state_dict | None, "scheduler": state_dict | None,
+     "epoch": int (epochs completed), "config": plain dict (sgdn.config.config_to_dict),
+     "sgdn_version": str, "rng": {"torch", "cuda", "numpy", "python"}, "extra": dict}
+
+Files are written atomically (:func:`sgdn.io.atomic_torch_save`): a crash leaves the previous
+checkpoint, never a half-written one. Never a pickled module: the model is rebuilt from the
+config by :func:`sgdn.model.build_model`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import random
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from sgdn.config import ExperimentConfig, config_from_dict, config_to_dict
+from sgdn.io import atomic_torch_save
+
+
+def unwrap_model(model: nn.Module) -> nn.Module:
+    """The plain module inside DDP (``.module``) and ``torch.compile`` (``._orig_mod``)."""
+    while True:
+        if isinstance(model, nn.parallel.DistributedDataParallel):
+            model = model.module
+        elif hasattr(model, "_orig_mod"):
+            model = model._orig_mod
+        else:
+            return model
+
+
+def rng_state() -> dict[str, Any]:
+    """The torch, CUDA, numpy and Python RNG states as ``weights_only``-safe values."""
+    kind, keys, pos, has_gauss, cached = np.random.get_state()
+    return {
+        "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        "numpy": {
+            "keys": torch.from_numpy(np.asarray(keys, np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached": float(cached),
+        },
+        "python": random.getstate(),
+    }
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore what :func:`rng_state` returned."""
+    torch.set_rng_state(state["torch"])
+    if state.get("cuda") and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+    npy = state["numpy"]
+    keys = npy["keys"].numpy().astype(np.uint32)
+    np.random.set_state(("MT19937", keys, npy["pos"], npy["has_gauss"], npy["cached"]))
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: nn.Module,
+    optimizer: torch.optim.Optimizer | None,
+    scheduler: Any,
+    epoch: int,
+    cfg: ExperimentConfig,
+    extra: dict | None = None,
+) -> Path:
+    """Write a checkpoint atomically; ``epoch`` is the number of epochs completed."""
+    from sgdn import __version__
+
+    state = {
+        "model": unwrap_model(model).state_dict(),
+        "optimizer": optimizer.state_dict() if optimizer is not None else None,
+        "scheduler": scheduler.state_dict() if scheduler is not None else None,
+        "epoch": int(epoch),
+        "config": config_to_dict(cfg),
+        "sgdn_version": __version__,
+        "rng": rng_state(),
+        "extra": dict(extra or {}),
+    }
+    return atomic_torch_save(path, state)
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """Read a checkpoint with ``weights_only=True``; clear errors for missing/foreign files."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as error:  # unpickling errors come in many types; name the file
+        raise ValueError(f"{path}: not a readable sgdn checkpoint ({error})") from error
+    missing = [
+        k for k in ("model", "config", "epoch") if not isinstance(state, dict) or k not in state
+    ]
+    if missing:
+        raise ValueError(f"{path}: not an sgdn checkpoint (missing {missing})")
+    return state
+
+
+def load_model(
+    path: str | Path, device: str | torch.device = "cpu"
+) -> tuple[nn.Module, ExperimentConfig]:
+    """The trained :class:`~sgdn.model.SGDN` of a checkpoint (eval mode) and its config.
+
+    The model is rebuilt from the stored config (no weight download: the stored weights
+    replace any pretrained ones) and its state dict is loaded strictly.
+    """
+    from sgdn.model import build_model
+
+    state = load_checkpoint(path, map_location="cpu")
+    cfg = config_from_dict(state["config"])
+    model_cfg = dataclasses.replace(cfg.model, pretrained=None, backbone_weights=None)
+    model = build_model(model_cfg)
+    model.load_state_dict(state["model"])
+    return model.to(device).eval(), cfg

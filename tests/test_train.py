@@ -1,0 +1,159 @@
+"""Training: checkpoints, fit's run directory, resume, determinism, non-finite loss stops."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from sgdn.config import ExperimentConfig, config_to_dict, load_config
+from sgdn.data.sample import GraspLabel, GroundTruth, Sample
+from sgdn.train import fit, load_model, save_checkpoint
+from sgdn.train.checkpoint import load_checkpoint, rng_state, set_rng_state
+
+SIZE = 64
+
+
+class FakeScenes:
+    """A bright bar on a dark background, graspable across its middle (the dataset contract)."""
+
+    def __init__(self, num: int = 8, seed: int = 0):
+        rng = np.random.default_rng(seed)
+        self.params = [
+            (rng.uniform(24, 40), rng.uniform(24, 40), rng.uniform(0, math.pi)) for _ in range(num)
+        ]
+        self.image_ids = [f"fake{i:03d}" for i in range(num)]
+
+    def __len__(self) -> int:
+        return len(self.image_ids)
+
+    def __getitem__(self, index: int) -> Sample:
+        x, y, angle = self.params[index]
+        image = np.full((SIZE + 16, SIZE + 16, 3), 30, np.uint8)
+        label = GraspLabel.empty(SIZE + 16, SIZE + 16)
+        rows, cols = np.mgrid[0 : SIZE + 16, 0 : SIZE + 16]
+        along = (cols - x) * math.cos(angle) - (rows - y) * math.sin(angle)
+        across = (cols - x) * math.sin(angle) + (rows - y) * math.cos(angle)
+        image[(np.abs(along) < 14) & (np.abs(across) < 5)] = (200, 180, 60)
+        grasp = (np.abs(along) < 3) & (np.abs(across) < 2)
+        label.confidence[grasp] = 1
+        label.angles[0][grasp] = (angle + math.pi / 2) % (2 * math.pi)
+        label.angles[1][grasp] = (angle + 3 * math.pi / 2) % (2 * math.pi)
+        label.width[grasp] = 20.0
+        rect = np.array([[x, y, (angle + math.pi / 2) % (2 * math.pi), 20.0, 10.0]])
+        return Sample(self.image_ids[index], image, rect, directional=False, label=label)
+
+    def ground_truth(self, image_id: str) -> GroundTruth:
+        return self[self.image_ids.index(image_id)].ground_truth()
+
+
+def tiny_config(**train) -> ExperimentConfig:
+    overrides = [
+        "model.backbone=resnet18",
+        "model.num_angle_bins=12",
+        f"model.input_size={SIZE}",
+        "model.aspp_channels=16",
+        "model.low_level_channels=8",
+        "model.head_channels=8",
+        f"data.augment.crop_size={SIZE}",
+        "train.batch_size=2",
+        "train.epochs=2",
+        "train.max_steps_per_epoch=2",
+        "train.val_every=1",
+        "train.num_workers=0",
+        "train.device=cpu",
+        "train.lr=0.001",
+    ] + [f"train.{k}={v}" for k, v in train.items()]
+    return load_config(None, overrides)
+
+
+def _weights(model) -> torch.Tensor:
+    return torch.cat([p.detach().flatten() for p in model.parameters()])
+
+
+def test_checkpoint_round_trip_weights_only(tmp_path):
+    cfg = tiny_config()
+    from sgdn.model import build_model
+
+    model = build_model(cfg.model)
+    optimizer = torch.optim.Adam(model.parameters())
+    scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, [1])
+    path = save_checkpoint(tmp_path / "c.pt", model, optimizer, scheduler, 3, cfg, {"a": 1})
+    raw = torch.load(path, weights_only=True)
+    assert raw["epoch"] == 3 and raw["config"] == config_to_dict(cfg) and raw["extra"] == {"a": 1}
+    assert isinstance(raw["sgdn_version"], str)
+    loaded, loaded_cfg = load_model(path)
+    assert loaded_cfg == cfg
+    assert torch.equal(_weights(loaded), _weights(model))
+    assert not loaded.training
+    assert not list(tmp_path.glob(".*.tmp"))  # the atomic writer left no temporary file
+    with pytest.raises(ValueError, match="not an sgdn checkpoint"):
+        torch.save({"model": {}}, tmp_path / "x.pt")
+        load_checkpoint(tmp_path / "x.pt")
+
+
+def test_rng_state_round_trip():
+    state = rng_state()
+    first = (torch.rand(3), np.random.rand(3), __import__("random").random())
+    set_rng_state(state)
+    again = (torch.rand(3), np.random.rand(3), __import__("random").random())
+    assert torch.equal(first[0], again[0]) and np.array_equal(first[1], again[1])
+    assert first[2] == again[2]
+
+
+def test_fit_writes_the_run_directory_and_resumes_exactly(tmp_path):
+    data = dict(train_dataset=FakeScenes(6, seed=1), val_dataset=FakeScenes(3, seed=2))
+    lines: list[str] = []
+    straight = fit(tiny_config(), tmp_path / "a", progress=False, log=lines.append, **data)
+    run = tmp_path / "a"
+    for name in ("config.yaml", "metrics.csv", "curves.png", "splits/train.txt", "splits/val.txt"):
+        assert (run / name).is_file(), name
+    assert (run / "checkpoints" / "last.pt").is_file() and (
+        run / "checkpoints" / "best.pt"
+    ).is_file()
+    assert list((run / "tensorboard").iterdir())
+    assert load_config(run / "config.yaml") == tiny_config()
+    assert (run / "splits" / "val.txt").read_text().split() == FakeScenes(3).image_ids
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert all(0.0 <= float(r["val_accuracy"]) <= 1.0 for r in rows)
+    assert len(lines) == 2 and lines[0].startswith("epoch 1/2  loss ") and "val acc" in lines[0]
+
+    # an interrupted run (1 epoch), resumed to 2 epochs, ends with the same weights
+    fit(tiny_config(epochs=1), tmp_path / "b", progress=False, log=lines.append, **data)
+    resumed = fit(
+        tiny_config(), tmp_path / "b", resume=True, progress=False, log=lines.append, **data
+    )
+    assert torch.equal(_weights(resumed["model"]), _weights(straight["model"]))
+    assert [r["epoch"] for r in resumed["history"]] == [1, 2]
+    assert len(list(csv.DictReader((tmp_path / "b" / "metrics.csv").open()))) == 2
+
+
+def test_training_is_deterministic_given_the_seed(tmp_path):
+    data = dict(train_dataset=FakeScenes(4), val_dataset=FakeScenes(2, seed=3))
+    cfg = tiny_config(epochs=1, val_every=5)
+    one = fit(cfg, tmp_path / "one", progress=False, log=lambda s: None, **data)
+    two = fit(cfg, tmp_path / "two", progress=False, log=lambda s: None, **data)
+    assert torch.equal(_weights(one["model"]), _weights(two["model"]))
+    other = fit(
+        tiny_config(epochs=1, seed=7), tmp_path / "c", progress=False, log=lambda s: None, **data
+    )
+    assert not torch.equal(_weights(one["model"]), _weights(other["model"]))
+
+
+def test_non_finite_loss_stops_naming_the_term(tmp_path):
+    cfg = tiny_config(epochs=1)
+    cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, width_weight=float("inf")))
+    data = dict(train_dataset=FakeScenes(4), val_dataset=FakeScenes(2))
+    with pytest.raises(FloatingPointError, match="non-finite total loss"):
+        fit(cfg, tmp_path / "r", progress=False, log=lambda s: None, **data)
+
+
+def test_input_size_and_crop_must_agree(tmp_path):
+    cfg = load_config(None, ["model.backbone=resnet18", "model.input_size=64"])
+    with pytest.raises(ValueError, match="crop_size"):
+        fit(cfg, tmp_path, train_dataset=FakeScenes(4), val_dataset=FakeScenes(2))
