@@ -16,7 +16,38 @@ def _cornell(path: str, **kwargs):
     return CornellDataset(path, **kwargs)
 
 
-DATASET_FORMATS: dict[str, Callable] = {"cornell": _cornell}
+def _jacquard(path: str, **kwargs):
+    from sgdn.data.jacquard import JacquardDataset
+
+    return JacquardDataset(path, **kwargs)
+
+
+def _sgdn(path: str, **kwargs):
+    from sgdn.data.sgdn_format import SGDNLabelDataset
+
+    return SGDNLabelDataset(path, **kwargs)
+
+
+def _synth(path: str, **kwargs):
+    """``synth:N[:SEED[:SIZE]]`` (in-memory scenes) or ``synth:DIR`` (a folder ``sgdn synth``
+    wrote, in whichever format its ``synth.json`` names)."""
+    from pathlib import Path
+
+    if Path(path).is_dir():
+        from sgdn.data.writers import open_written_synth
+
+        return open_written_synth(path, **kwargs)
+    from sgdn.data.synth import open_synth_spec
+
+    return open_synth_spec(path, **kwargs)
+
+
+DATASET_FORMATS: dict[str, Callable] = {
+    "cornell": _cornell,
+    "jacquard": _jacquard,
+    "sgdn": _sgdn,
+    "synth": _synth,
+}
 
 
 def parse_spec(spec: str) -> tuple[str, str]:
