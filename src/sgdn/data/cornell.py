@@ -4,6 +4,14 @@ Layout: ``PATH/**/pcdXXXXr.png`` (RGB, 640 x 480) beside ``pcdXXXXcpos.txt`` and
 ``pcdXXXXcneg.txt``, 4 lines ``x y`` per rectangle (x = column, y = row; vertex 0 -> 1 is the
 opening). Rectangles with NaN coordinates are dropped and counted in ``num_dropped_rectangles``.
 The image id is the file prefix, e.g. ``pcd0100``.
+
+Depth (metres, float32) comes from ``pcdXXXXd.tiff`` when present, else from the point cloud
+``pcdXXXX.txt`` (PCD ASCII; each point's ``index`` field gives the pixel, row = index // 640,
+col = index % 640; depth = Euclidean range sqrt(x^2 + y^2 + z^2) / 1000, like the common tools'
+d.tiff; holes are inpainted). Object ids come from ``z.txt`` (``<4-digit image id> <object id>
+...`` lines, duplicates allowed) in the folder or its ``processedData`` sub-folder, or from
+``z_path``; without it ``object_id`` is None and object-wise splits need the contiguous
+approximation (:mod:`sgdn.data.splits`).
 """
 
 from __future__ import annotations
@@ -61,8 +69,11 @@ class CornellDataset:
 
     name = "cornell"
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(
+        self, root: str | Path, z_path: str | Path | None = None, depth: bool = True
+    ) -> None:
         self.root = Path(root)
+        self.load_depth = depth
         if not self.root.is_dir():
             raise FileNotFoundError(f"Cornell folder {self.root} does not exist")
         self._pos_files = {}
@@ -82,14 +93,35 @@ class CornellDataset:
             rects, dropped = read_cornell_rectangles(path)
             self.num_dropped_rectangles += dropped
             self._ground_truth[image_id] = GroundTruth(rects, directional=False)
+        self._objects = read_z_file(z_path) if z_path else self._find_z_file()
         if self.num_dropped_rectangles:
             warnings.warn(
                 f"{self.root}: dropped {self.num_dropped_rectangles} rectangles with NaN coordinates",
                 stacklevel=2,
             )
 
+    def _find_z_file(self) -> dict[str, str]:
+        for candidate in (self.root / "z.txt", self.root / "processedData" / "z.txt"):
+            if candidate.exists():
+                return read_z_file(candidate)
+        return {}
+
+    def object_id(self, image_id: str) -> str | None:
+        """Object identity from z.txt, or None when no z.txt was found."""
+        return self._objects.get(image_id)
+
     def __len__(self) -> int:
         return len(self.image_ids)
+
+    def _depth(self, image_id: str, shape) -> np.ndarray | None:
+        pos_path = self._pos_files[image_id]
+        tiff = pos_path.with_name(f"{image_id}d.tiff")
+        if tiff.exists():
+            from sgdn.data.jacquard import read_depth_tiff
+
+            return read_depth_tiff(tiff)
+        cloud = pos_path.with_name(f"{image_id}.txt")
+        return read_pcd_depth(cloud, shape) if cloud.exists() else None
 
     def ground_truth(self, image_id: str) -> GroundTruth:
         """Positive rectangles of ``image_id`` without reading the image."""
@@ -110,7 +142,68 @@ class CornellDataset:
             image_id=image_id,
             image=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
             rectangles=self._ground_truth[image_id].rectangles,
+            depth=self._depth(image_id, bgr.shape[:2]) if self.load_depth else None,
             negative_rectangles=negatives,
             directional=False,
+            object_id=self._objects.get(image_id),
             source=str(rgb_path),
         )
+
+
+def read_z_file(path: str | Path) -> dict[str, str]:
+    """``{"pcd0100": object_id}`` from a Cornell ``z.txt`` (duplicate lines must agree)."""
+    path = Path(path)
+    out: dict[str, str] = {}
+    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) < 2 or not fields[0].isdigit():
+            raise ValueError(
+                f"{path}:{line_no}: expected '<4-digit image id> <object id> ...', got {line.strip()!r}"
+            )
+        image_id = f"pcd{int(fields[0]):04d}"
+        if out.get(image_id, fields[1]) != fields[1]:
+            raise ValueError(f"{path}:{line_no}: {image_id} has two object ids")
+        out[image_id] = fields[1]
+    return out
+
+
+def read_pcd_depth(path: str | Path, shape=(480, 640)) -> np.ndarray:
+    """Depth in metres ``float32 [H, W]`` from a Cornell PCD ASCII point cloud (module doc)."""
+    import cv2
+
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    fields, start = None, None
+    for line_no, line in enumerate(lines, start=1):
+        if line.startswith("FIELDS"):
+            fields = line.split()[1:]
+        if line.startswith("DATA"):
+            if "ascii" not in line:
+                raise ValueError(f"{path}:{line_no}: only 'DATA ascii' point clouds are supported")
+            start = line_no
+            break
+    if fields is None or start is None or "index" not in fields:
+        raise ValueError(
+            f"{path}: expected a PCD header with 'FIELDS x y z rgb index' and 'DATA ascii'"
+        )
+    try:
+        points = np.loadtxt(lines[start:], dtype=np.float64, ndmin=2)
+    except ValueError as error:
+        raise ValueError(f"{path}: malformed point line after line {start}: {error}") from None
+    if points.shape[1] != len(fields):
+        raise ValueError(
+            f"{path}: points have {points.shape[1]} values, the header names {len(fields)}"
+        )
+    x, y, z = (points[:, fields.index(k)] for k in ("x", "y", "z"))
+    index = points[:, fields.index("index")].astype(np.int64)
+    height, width = shape
+    depth = np.zeros(height * width, np.float32)
+    keep = (index >= 0) & (index < height * width)
+    depth[index[keep]] = np.sqrt(x[keep] ** 2 + y[keep] ** 2 + z[keep] ** 2) / 1000.0
+    depth = depth.reshape(height, width)
+    holes = (depth == 0).astype(np.uint8)
+    if holes.any() and not holes.all():
+        depth = cv2.inpaint(depth, holes, 1, cv2.INPAINT_NS)
+    return depth

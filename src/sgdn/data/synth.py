@@ -423,6 +423,10 @@ class SynthDataset:
         self._truth.setdefault(sample.image_id, GroundTruth(sample.rectangles, True))
         return sample
 
+    def object_id(self, image_id: str) -> str:
+        """Every scene holds its own random objects: the object id is the image id."""
+        return image_id
+
     def ground_truth(self, image_id: str) -> GroundTruth:
         if image_id not in self._truth:
             self[self.image_ids.index(image_id)]

@@ -1,0 +1,150 @@
+"""Image-wise and object-wise train/test splits (paper: 75 % / 25 %), seeded, as text lists.
+
+* image-wise: image ids shuffled with ``seed``, the last ``test_fraction`` are the test set;
+* object-wise: object ids shuffled with ``seed``; whole objects go to the test set until it
+  holds at least ``test_fraction`` of the images. Needs every image's object id
+  (``dataset.object_id(image_id)``: Cornell's z.txt, Jacquard's folder hash, ...). Without
+  them it is refused, unless ``contiguous=True`` asks for the **approximation** the popular
+  public code calls "object-wise": the first 75 % of the images in id order train, the rest
+  test (neighbouring Cornell images tend to show the same object, but not always).
+
+A split is written as two plain-text files ``<name>-train.txt`` and ``<name>-test.txt``, one
+image id per line (the naming of the SGDN authors' lists), so a result can name its split.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sgdn.io import atomic_write_text
+
+SPLIT_KINDS = ("image-wise", "object-wise")
+
+
+@dataclass(frozen=True)
+class Split:
+    """Train and test image ids, and how they were made."""
+
+    train: list[str]
+    test: list[str]
+    kind: str = "image-wise"
+    seed: int = 0
+    approximate: bool = False  # True for the contiguous "object-wise" approximation
+
+    def indices(self, dataset) -> tuple[list[int], list[int]]:
+        """Positions of the train and test ids in ``dataset.image_ids``."""
+        where = {image_id: i for i, image_id in enumerate(dataset.image_ids)}
+        missing = [i for i in self.train + self.test if i not in where]
+        if missing:
+            raise ValueError(
+                f"split names {len(missing)} images not in the dataset, e.g. {missing[:3]}"
+            )
+        return [where[i] for i in self.train], [where[i] for i in self.test]
+
+
+def image_wise_split(image_ids, test_fraction: float = 0.25, seed: int = 0) -> Split:
+    ids = list(image_ids)
+    _check_fraction(test_fraction, len(ids))
+    order = np.random.default_rng(seed).permutation(len(ids))
+    num_test = max(1, int(round(test_fraction * len(ids))))
+    test = {ids[i] for i in order[-num_test:]}
+    return Split(
+        [i for i in ids if i not in test], [i for i in ids if i in test], "image-wise", seed
+    )
+
+
+def object_wise_split(
+    image_ids,
+    object_ids,
+    test_fraction: float = 0.25,
+    seed: int = 0,
+    contiguous: bool = False,
+) -> Split:
+    """Object-wise split (module docstring); ``object_ids[i]`` belongs to ``image_ids[i]``."""
+    ids, objects = list(image_ids), list(object_ids)
+    _check_fraction(test_fraction, len(ids))
+    if any(o is None for o in objects):
+        if not contiguous:
+            unknown = sum(o is None for o in objects)
+            raise ValueError(
+                f"{unknown} of {len(ids)} images have no object id, so a true object-wise split "
+                "is impossible (for Cornell, provide z.txt). Ask for the contiguous "
+                "approximation explicitly (--contiguous) if that is what you want."
+            )
+        ordered = sorted(ids)
+        cut = len(ordered) - max(1, int(round(test_fraction * len(ordered))))
+        return Split(ordered[:cut], ordered[cut:], "object-wise", seed, approximate=True)
+    unique = sorted(set(objects))
+    order = np.random.default_rng(seed).permutation(len(unique))
+    per_object: dict[str, int] = {}
+    for o in objects:
+        per_object[o] = per_object.get(o, 0) + 1
+    test_objects: set[str] = set()
+    num_test = 0
+    for k in order:
+        if num_test >= test_fraction * len(ids):
+            break
+        test_objects.add(unique[k])
+        num_test += per_object[unique[k]]
+    if len(test_objects) == len(unique):
+        raise ValueError(
+            f"only {len(unique)} objects: cannot hold out {test_fraction:.0%} by object"
+        )
+    train = [i for i, o in zip(ids, objects, strict=True) if o not in test_objects]
+    test = [i for i, o in zip(ids, objects, strict=True) if o in test_objects]
+    return Split(train, test, "object-wise", seed)
+
+
+def make_split(
+    dataset, kind: str = "image-wise", test_fraction: float = 0.25, seed: int = 0, contiguous=False
+) -> Split:
+    """Split a dataset (``image_ids``; ``object_id(image_id)`` for object-wise)."""
+    if kind == "image-wise":
+        return image_wise_split(dataset.image_ids, test_fraction, seed)
+    if kind == "object-wise":
+        lookup = getattr(dataset, "object_id", None)
+        objects = [lookup(i) if lookup else None for i in dataset.image_ids]
+        return object_wise_split(dataset.image_ids, objects, test_fraction, seed, contiguous)
+    raise ValueError(f"split kind must be one of {SPLIT_KINDS}, got {kind!r}")
+
+
+def write_split(folder: str | Path, split: Split, name: str | None = None) -> tuple[Path, Path]:
+    """Write ``<name>-train.txt`` / ``<name>-test.txt`` (name defaults to the split kind)."""
+    folder = Path(folder)
+    name = name or split.kind
+    train = atomic_write_text(folder / f"{name}-train.txt", "".join(f"{i}\n" for i in split.train))
+    test = atomic_write_text(folder / f"{name}-test.txt", "".join(f"{i}\n" for i in split.test))
+    return train, test
+
+
+def read_id_list(path: str | Path) -> list[str]:
+    """Image ids, one per line (blank lines and ``#`` comments ignored)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"split list {path} does not exist")
+    ids = [ln.split("#")[0].strip() for ln in path.read_text().splitlines()]
+    ids = [i for i in ids if i]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"{path}: an image id is listed twice")
+    return ids
+
+
+def read_split(folder: str | Path, name: str = "image-wise") -> Split:
+    """Read ``<name>-train.txt`` and ``<name>-test.txt`` from ``folder``."""
+    folder = Path(folder)
+    train = read_id_list(folder / f"{name}-train.txt")
+    test = read_id_list(folder / f"{name}-test.txt")
+    overlap = set(train) & set(test)
+    if overlap:
+        raise ValueError(f"{folder}/{name}: {len(overlap)} images are in both lists")
+    return Split(train, test, name)
+
+
+def _check_fraction(test_fraction: float, num: int) -> None:
+    if not 0.0 < test_fraction < 1.0:
+        raise ValueError(f"test fraction must be in (0, 1), got {test_fraction}")
+    if num < 2:
+        raise ValueError(f"cannot split {num} images")

@@ -1,0 +1,174 @@
+"""Write any sgdn dataset to disk as ``sgdn``, ``cornell`` or ``jacquard`` folders.
+
+* ``sgdn``: ``<id>r.png``, ``<id>Label.txt`` (the authors' format), ``<id>Rectangles.txt``,
+  ``<id>d.tiff``, ``<id>mask.png`` and ``objects.txt`` (see :mod:`sgdn.data.sgdn_format`).
+* ``cornell``: numbered folders ``01``, ``02``, ... with ``pcdXXXXr.png``, ``pcdXXXXd.tiff``
+  (float32 metres), ``pcdXXXXcpos.txt`` (4 ``x y`` lines per rectangle, vertex 0 -> 1 along
+  the opening; directional rectangles are written once per symmetric pair) and an empty
+  ``pcdXXXXcneg.txt``; ``z.txt`` gives the object ids. Scene ``k`` is ``pcd{100 + k:04d}`` in
+  folder ``{1 + k // 100:02d}``. No point cloud ``pcdXXXX.txt`` is written.
+* ``jacquard``: one folder per object, ``<k>_<hash>_RGB.png``, ``_perfect_depth.tiff``,
+  ``_stereo_depth.tiff`` (the same map), ``_mask.png`` (object = 255) and ``_grasps.txt``
+  (``x;y;theta;opening;jaws``, CRLF, theta in Jacquard's mirrored degrees).
+
+Every folder also gets ``synth.json`` naming its format (``open_dataset("synth:DIR")``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, is_dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sgdn.geometry import GraspRectangle
+from sgdn.io import atomic_write, atomic_write_json, atomic_write_text
+
+WRITE_FORMATS = ("sgdn", "cornell", "jacquard")
+
+
+def _write_png(path: Path, array: np.ndarray) -> None:
+    import cv2
+
+    ok, data = cv2.imencode(".png", array)
+    if not ok:
+        raise ValueError(f"cannot encode {path}")
+    atomic_write(path, lambda f: f.write(data.tobytes()))
+
+
+def _write_rgb(path: Path, rgb: np.ndarray) -> None:
+    _write_png(path, np.ascontiguousarray(rgb[..., ::-1]))
+
+
+def _write_tiff(path: Path, depth: np.ndarray) -> None:
+    import cv2
+
+    ok, data = cv2.imencode(".tiff", np.asarray(depth, np.float32))
+    if not ok:
+        raise ValueError(f"cannot encode {path}")
+    atomic_write(path, lambda f: f.write(data.tobytes()))
+
+
+def symmetric_unique(rects: np.ndarray) -> np.ndarray:
+    """One row per parallel-jaw rectangle: drop ``theta + pi`` twins of directional rows."""
+    out: list[np.ndarray] = []
+    for r in np.asarray(rects, np.float64).reshape(-1, 5):
+        twin = any(
+            np.allclose(r[[0, 1, 3, 4]], o[[0, 1, 3, 4]])
+            and abs(math.remainder(r[2] - o[2], math.pi)) < 1e-6
+            for o in out
+        )
+        if not twin:
+            out.append(r)
+    return np.array(out).reshape(-1, 5)
+
+
+def _object_id(dataset, sample) -> str:
+    return sample.object_id or sample.image_id
+
+
+def write_dataset(
+    dataset, out_dir: str | Path, fmt: str = "sgdn", meta: dict | None = None
+) -> Path:
+    """Write every sample of ``dataset`` to ``out_dir`` in ``fmt`` (module docstring)."""
+    if fmt not in WRITE_FORMATS:
+        raise ValueError(f"format must be one of {WRITE_FORMATS}, got {fmt!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    writer = {"sgdn": _write_sgdn, "cornell": _write_cornell, "jacquard": _write_jacquard}[fmt]
+    objects = []
+    for k in range(len(dataset)):
+        sample = dataset[k]
+        written_id = writer(out, k, sample)
+        objects.append((written_id, _object_id(dataset, sample)))
+    if fmt == "sgdn":
+        atomic_write_text(out / "objects.txt", "".join(f"{i} {o}\n" for i, o in objects))
+    if fmt == "cornell":
+        atomic_write_text(out / "z.txt", "".join(f"{i[3:]} {o} synthetic\n" for i, o in objects))
+    info = {"format": fmt, "num": len(dataset)}
+    cfg = getattr(dataset, "cfg", None)
+    if cfg is not None and is_dataclass(cfg):
+        info["config"] = asdict(cfg)
+    for key in ("seed",):
+        if hasattr(dataset, key):
+            info[key] = getattr(dataset, key)
+    info.update(meta or {})
+    atomic_write_json(out / "synth.json", json.loads(json.dumps(info, default=str)))
+    return out
+
+
+def _write_sgdn(out: Path, k: int, sample) -> str:
+    from sgdn.data.labels import label_from_rectangles, write_label_file
+    from sgdn.data.sgdn_format import write_rectangles_file
+
+    image_id = sample.image_id
+    _write_rgb(out / f"{image_id}r.png", sample.image)
+    label = sample.label
+    if label is None:
+        label = label_from_rectangles(sample.rectangles, sample.image.shape[:2], sample.directional)
+    write_label_file(out / f"{image_id}Label.txt", label)
+    if sample.directional:
+        write_rectangles_file(out / f"{image_id}Rectangles.txt", sample.rectangles)
+    if sample.depth is not None:
+        _write_tiff(out / f"{image_id}d.tiff", sample.depth)
+    if sample.mask is not None:
+        _write_png(out / f"{image_id}mask.png", np.asarray(sample.mask).astype(np.uint16))
+    return image_id
+
+
+def _write_cornell(out: Path, k: int, sample) -> str:
+    folder = out / f"{1 + k // 100:02d}"
+    image_id = f"pcd{(1 + k // 100) * 100 + k % 100:04d}"
+    _write_rgb(folder / f"{image_id}r.png", sample.image)
+    if sample.depth is not None:
+        _write_tiff(folder / f"{image_id}d.tiff", sample.depth)
+    lines = []
+    for r in symmetric_unique(sample.rectangles):
+        for x, y in GraspRectangle(*r).to_cornell_corners():
+            lines.append(f"{x:.3f} {y:.3f}")
+    atomic_write_text(folder / f"{image_id}cpos.txt", "\n".join(lines) + ("\n" if lines else ""))
+    atomic_write_text(folder / f"{image_id}cneg.txt", "")
+    return image_id
+
+
+def _write_jacquard(out: Path, k: int, sample) -> str:
+    digest = hashlib.md5(f"{sample.object_id or sample.image_id}".encode()).hexdigest()
+    folder = out / digest
+    scene = len(list(folder.glob("*_RGB.png"))) if folder.exists() else 0
+    stem = f"{scene}_{digest}"
+    _write_rgb(folder / f"{stem}_RGB.png", sample.image)
+    if sample.depth is not None:
+        _write_tiff(folder / f"{stem}_perfect_depth.tiff", sample.depth)
+        _write_tiff(folder / f"{stem}_stereo_depth.tiff", sample.depth)
+    if sample.mask is not None:
+        _write_png(
+            folder / f"{stem}_mask.png", (np.asarray(sample.mask) > 0).astype(np.uint8) * 255
+        )
+    lines = []
+    for r in symmetric_unique(sample.rectangles):
+        x, y, theta, opening, jaw = GraspRectangle(*r).to_jacquard()
+        lines.append(f"{x:.5f};{y:.5f};{theta:.4f};{opening:.4f};{jaw:.4f}")
+    atomic_write(
+        folder / f"{stem}_grasps.txt",
+        lambda f: f.write("".join(f"{ln}\r\n" for ln in lines).encode()),
+    )
+    return stem
+
+
+def open_written_synth(path: str | Path, **kwargs):
+    """Open a folder :func:`write_dataset` wrote, in the format its ``synth.json`` names."""
+    from sgdn.data.spec import DATASET_FORMATS
+
+    info_path = Path(path) / "synth.json"
+    if not info_path.exists():
+        raise FileNotFoundError(
+            f"{path} has no synth.json: open it as sgdn:, cornell: or jacquard: instead, or "
+            "use synth:N[:SEED[:SIZE]] for in-memory scenes"
+        )
+    fmt = json.loads(info_path.read_text()).get("format")
+    if fmt not in WRITE_FORMATS:
+        raise ValueError(f"{info_path}: unknown format {fmt!r}; expected one of {WRITE_FORMATS}")
+    return DATASET_FORMATS[fmt](str(path), **kwargs)
