@@ -119,8 +119,9 @@ def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
     if not path.is_file():
         raise FileNotFoundError(f"label file {path} does not exist")
     height, width = int(shape[0]), int(shape[1])
-    builder = _LabelBuilder((height, width))
     expected = "'row col width', 'row col theta width' or 'row col theta1 theta2 width'"
+    pixels, widths, free = [], [], []
+    angle_pixels, angle_values = [], []
     for line_no, line in enumerate(path.read_text().splitlines(), start=1):
         fields = line.replace(",", " ").split()
         if not fields:
@@ -143,9 +144,49 @@ def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
             )
         if values[-1] < 0:
             raise ValueError(f"{path}:{line_no}: width must be >= 0, got {values[-1]}")
-        angles = None if len(values) == 3 else values[2:-1]
-        builder.add(np.array([row]), np.array([col]), angles, values[-1])
-    return builder.finish()
+        pixel = row * width + col
+        pixels.append(pixel)
+        widths.append(values[-1])
+        free.append(len(values) == 3)
+        for angle in values[2:-1]:
+            angle_pixels.append(pixel)
+            angle_values.append(angle)
+    return _label_from_pixel_lists(
+        (height, width), pixels, widths, free, angle_pixels, angle_values
+    )
+
+
+def _label_from_pixel_lists(shape, pixels, widths, free, angle_pixels, angle_values):
+    """Vectorised union of per-line records into a label (same rules as :class:`_LabelBuilder`)."""
+    label = GraspLabel.empty(*shape)
+    slots = label.angles.shape[0]
+    pixels = np.asarray(pixels, np.int64)
+    flat_conf = label.confidence.reshape(-1)
+    flat_conf[pixels] = 1
+    width_sum = np.zeros(flat_conf.size)
+    count = np.zeros(flat_conf.size)
+    np.add.at(width_sum, pixels, np.asarray(widths, np.float64))
+    np.add.at(count, pixels, 1.0)
+    on = count > 0
+    label.width.reshape(-1)[on] = width_sum[on] / count[on]
+    label.any_angle.reshape(-1)[pixels[np.asarray(free, bool)]] = True
+    if angle_values:
+        apix = np.asarray(angle_pixels, np.int64)
+        angles = np.mod(np.asarray(angle_values, np.float64), TWO_PI)
+        key = np.round(angles / SAME_ANGLE_TOL).astype(np.int64) % int(
+            round(TWO_PI / SAME_ANGLE_TOL)
+        )
+        _, first = np.unique(apix * 10**7 + key, return_index=True)
+        first = np.sort(first)  # keep file order among distinct angles
+        apix, angles = apix[first], angles[first]
+        order = np.argsort(apix, kind="stable")
+        apix, angles = apix[order], angles[order]
+        starts = np.searchsorted(apix, apix, side="left")
+        rank = np.arange(len(apix)) - starts
+        keep = rank < slots
+        flat_angles = label.angles.reshape(slots, -1)
+        flat_angles[rank[keep], apix[keep]] = angles[keep]
+    return label
 
 
 def _pair_angles(angles: list[float]) -> list[list[float]]:
