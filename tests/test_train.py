@@ -44,7 +44,7 @@ class FakeScenes:
         label.angles[0][grasp] = (angle + math.pi / 2) % (2 * math.pi)
         label.angles[1][grasp] = (angle + 3 * math.pi / 2) % (2 * math.pi)
         label.width[grasp] = 20.0
-        rect = np.array([[x, y, (angle + math.pi / 2) % (2 * math.pi), 20.0, 10.0]])
+        rect = np.array([[x, y, (angle + math.pi / 2) % (2 * math.pi), 20.0, 40.0]])
         return Sample(self.image_ids[index], image, rect, directional=False, label=label)
 
     def ground_truth(self, image_id: str) -> GroundTruth:
@@ -157,3 +157,30 @@ def test_input_size_and_crop_must_agree(tmp_path):
     cfg = load_config(None, ["model.backbone=resnet18", "model.input_size=64"])
     with pytest.raises(ValueError, match="crop_size"):
         fit(cfg, tmp_path, train_dataset=FakeScenes(4), val_dataset=FakeScenes(2))
+
+
+def test_validation_maps_grasps_back_to_original_pixels():
+    """Outputs equal to the targets (an oracle) score 100 %; shifted ones fail the metric."""
+    from sgdn.data.pipeline import GraspTargetDataset
+    from sgdn.data.transforms import build_eval_transform
+    from sgdn.encoding import encode_width, expand_angle_targets
+    from sgdn.metric import evaluate_predictions
+    from sgdn.model import GraspOutputs
+    from sgdn.train.trainer import batch_predictions
+
+    scenes = FakeScenes(4, seed=4)
+    items = GraspTargetDataset(scenes, build_eval_transform(SIZE, "center"))
+    batch = torch.utils.data.default_collate([items[i] for i in range(4)])
+    assert not torch.allclose(batch["affine"][:, :, 2], torch.zeros(4, 2))  # a real crop
+    grasp = batch["confidence"].float()
+    outputs = GraspOutputs(
+        torch.stack([-10 * grasp, 10 * grasp], 1),
+        20 * expand_angle_targets(batch["angles"], batch["any_angle"], 12) - 10,
+        encode_width(batch["width"].float()).unsqueeze(1),
+    )
+    truth = {i: scenes.ground_truth(i) for i in scenes.image_ids}
+    predictions = batch_predictions(outputs, batch, scenes, 0.5)
+    assert evaluate_predictions(predictions, truth)["accuracy"] == 1.0
+    shifted = outputs._replace(confidence=outputs.confidence.roll(12, dims=-1))
+    predictions = batch_predictions(shifted, batch, scenes, 0.5)
+    assert evaluate_predictions(predictions, truth)["accuracy"] < 1.0

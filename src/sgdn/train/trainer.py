@@ -308,9 +308,6 @@ def evaluate(
     ``dataset`` is the original (untransformed) dataset: ``image_ids[index]`` names the image
     of each batch item and ``ground_truth(image_id)`` is in original pixels.
     """
-    from sgdn.data.transforms import invert_affine, map_grasp
-    from sgdn.detect.postprocess import best_grasps
-
     model.eval()
     sums = torch.zeros(len(TERMS), dtype=torch.float64)
     steps = 0
@@ -322,11 +319,7 @@ def evaluate(
         terms = loss_fn(outputs, targets)
         sums += torch.stack([terms[t].float() for t in TERMS]).double().cpu()
         steps += 1
-        grasps = best_grasps(outputs, confidence_threshold=confidence_threshold)
-        for grasp, affine, index in zip(grasps, batch["affine"], batch["index"], strict=True):
-            image_id = dataset.image_ids[int(index)]
-            back = invert_affine(affine.double().numpy())
-            predictions[image_id] = [] if grasp is None else [map_grasp(grasp, back)]
+        predictions.update(batch_predictions(outputs, batch, dataset, confidence_threshold))
     truth = {image_id: dataset.ground_truth(image_id) for image_id in predictions}
     metric = evaluate_predictions(predictions, truth, settings or MetricSettings())
     means = (sums / max(steps, 1)).tolist()
@@ -337,6 +330,27 @@ def evaluate(
         val_no_grasp=sum(1 for g in predictions.values() if not g),
     )
     return result
+
+
+def batch_predictions(
+    outputs, batch: Mapping[str, torch.Tensor], dataset, confidence_threshold: float = 0.5
+) -> dict[str, list]:
+    """``{image_id: [best grasp in original pixels]}`` (``[]``: no pixel above the threshold).
+
+    The best grasp per image comes in network-input pixels from
+    :func:`sgdn.detect.postprocess.best_grasps` and is mapped back through the inverse of the
+    batch's ``affine`` (original pixel -> input pixel) with :func:`map_grasp`.
+    """
+    from sgdn.data.transforms import invert_affine, map_grasp
+    from sgdn.detect.postprocess import best_grasps
+
+    predictions = {}
+    grasps = best_grasps(outputs, confidence_threshold=confidence_threshold)
+    for grasp, affine, index in zip(grasps, batch["affine"], batch["index"], strict=True):
+        image_id = dataset.image_ids[int(index)]
+        back = invert_affine(affine.double().cpu().numpy())
+        predictions[image_id] = [] if grasp is None else [map_grasp(grasp, back)]
+    return predictions
 
 
 def _progress(loader, epoch: int, enabled: bool):
