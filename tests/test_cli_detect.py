@@ -145,3 +145,22 @@ def test_eval_json_failures_and_predictions_rescore(checkpoint, tmp_path, capsys
     assert json.loads(rescore.read_text())["per_image"] == result["per_image"]
     code = main(["eval", "--checkpoint", str(checkpoint), "--data", data, "--json", str(out)])
     assert code == 0 and json.loads(out.read_text())["num_images"] == 1  # 25 % of 4 held out
+
+
+def test_bench_reports_latency_memory_and_environment(checkpoint, tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    code = main(
+        ["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "1,2", "--warmup", "1",
+         "--iterations", "2", "--image-size", "48x80", "--top-k", "5", "--json", str(out)]
+    )  # fmt: skip
+    assert code == 0
+    report = json.loads(out.read_text())
+    assert {"device", "dtype", "threads", "torch_version"} <= set(report)
+    assert [r["batch_size"] for r in report["results"]] == [1, 2]
+    for r in report["results"]:
+        for part in ("network", "end_to_end", "peaks"):
+            assert 0 < r[part]["p50_ms"] <= r[part]["p95_ms"] + 1e-9
+            assert r[part]["images_per_s"] > 0
+        assert r["peak_memory_mb"] > 0
+    assert "img/s" in capsys.readouterr().out
+    assert main(["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "0"]) == 2

@@ -33,6 +33,7 @@ from sgdn.geometry import DEFAULT_BASE_PX, TriangleGrasp
 from sgdn.pose import GripperPose, grasp_to_pose
 
 ImageInput = np.ndarray | str | Path
+PRECISIONS = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 # --- inputs ---------------------------------------------------------------------------------
@@ -157,7 +158,9 @@ class GraspDetector:
     is ``S``; ``crop`` is the label-free evaluation crop (``"center"`` or ``"object"``) and
     ``scale`` the resize applied before it (:func:`sgdn.data.transforms.eval_affine`: an
     ``S x S`` window of ``S / scale`` original pixels).
-    ``confidence_threshold`` and ``min_distance`` (pixels at the network input) drive decoding.
+    ``confidence_threshold`` and ``min_distance`` (pixels at the network input) drive decoding;
+    ``base`` is the triangle base in network-input pixels. ``precision`` (``fp32``, ``bf16``,
+    ``fp16``) runs the network under autocast; ``channels_last`` sets the memory format.
     """
 
     def __init__(
@@ -171,6 +174,8 @@ class GraspDetector:
         min_distance: int = 5,
         base: float = DEFAULT_BASE_PX,
         config: Any = None,
+        precision: str = "fp32",
+        channels_last: bool = False,
     ):
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
@@ -181,6 +186,12 @@ class GraspDetector:
         self.min_distance = int(min_distance)
         self.base = float(base)
         self.config = config
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+        self.precision = precision
+        self.channels_last = bool(channels_last)
+        if self.channels_last:
+            self.model = self.model.to(memory_format=torch.channels_last)
 
     @classmethod
     def from_checkpoint(
@@ -191,7 +202,7 @@ class GraspDetector:
         Input size, evaluation crop, scale (``data.augment.scale``) and confidence
         threshold come from the checkpoint's config unless given as keyword arguments.
         """
-        from sgdn.train.checkpoint import load_model
+        from sgdn.train.checkpoint import load_checkpoint, load_model
 
         path = Path(path)
         if not path.is_file():
@@ -199,6 +210,10 @@ class GraspDetector:
         if str(device) == "auto":
             device = "cuda" if torch.cuda.is_available() else "cpu"
         model, cfg = load_model(path, device=device)
+        stored = load_checkpoint(path, map_location="cpu").get("extra", {}).get("detector", {})
+        for key in ("base", "min_distance"):  # decoding settings a run stored (e.g. the demo)
+            if key in stored:
+                kwargs.setdefault(key, stored[key])
         kwargs.setdefault("input_size", cfg.model.input_size)
         kwargs.setdefault("crop", cfg.data.eval_crop)
         kwargs.setdefault("scale", eval_scale(cfg))
@@ -227,8 +242,14 @@ class GraspDetector:
 
     @torch.inference_mode()
     def network(self, batch: torch.Tensor) -> Any:
-        """The model's ``GraspOutputs`` for an input batch."""
-        return self.model(batch)
+        """The model's ``GraspOutputs`` for an input batch (autocast for bf16 / fp16)."""
+        if self.channels_last:
+            batch = batch.contiguous(memory_format=torch.channels_last)
+        dtype = PRECISIONS[self.precision]
+        if dtype is None:
+            return self.model(batch)
+        with torch.autocast(self.device.type, dtype=dtype):
+            return self.model(batch)
 
     def decode(self, outputs: Any, top_k: int = 1) -> list[list[GraspDecoding]]:
         """Decodings per image in network-input pixels (best grasp, or up to ``top_k`` peaks)."""

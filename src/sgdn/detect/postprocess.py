@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -106,40 +107,43 @@ def _decodings(
     image_width: int,
 ) -> list[list[GraspDecoding]]:
     """Build decodings for ``[B, N]`` candidate points; entries with score <= threshold drop."""
-    angle_probs, best_bin, width_px = _gather_points(outputs, flat_index)
+    angle_probs, _, width_px = _gather_points(outputs, flat_index)
     num_bins = angle_probs.shape[2]
-    # One transfer of the small per-point values.
-    packed = torch.cat(
-        [
-            scores[..., None].float(),
-            flat_index[..., None].float(),
-            best_bin[..., None].float(),
-            width_px[..., None],
-            angle_probs,
-        ],
-        dim=2,
-    ).cpu()
+    sorted_probs, sorted_bins = angle_probs.sort(dim=2, descending=True)  # on the device
+    # One transfer of the small per-point values (float64 keeps pixel indices exact).
+    packed = (
+        torch.cat(
+            [
+                scores[..., None].double(),
+                flat_index[..., None].double(),
+                width_px[..., None].double(),
+                sorted_bins.double(),
+                sorted_probs.double(),
+            ],
+            dim=2,
+        )
+        .cpu()
+        .numpy()
+    )
     results: list[list[GraspDecoding]] = []
     for per_image in packed:
         found = []
-        for row_values in per_image:
-            score = float(row_values[0])
+        for values in per_image:
+            score = float(values[0])
             if not score > threshold:
                 continue
-            index = int(row_values[1])
-            row, col = divmod(index, image_width)
-            probs = row_values[4:]
-            theta = float(bin_to_angle(int(row_values[2]), num_bins))
-            order = torch.argsort(probs, descending=True)
-            likely = [int(i) for i in order if float(probs[i]) > ANGLE_THRESHOLD]
-            grasp = TriangleGrasp(
-                float(col), float(row), theta, float(row_values[3]), base=base, score=score
-            )
+            row, col = divmod(int(values[1]), image_width)
+            bins = values[3 : 3 + num_bins].astype(np.int64)
+            probs = values[3 + num_bins :]
+            likely = int(np.count_nonzero(probs > ANGLE_THRESHOLD))
+            angles = bin_to_angle(bins[:likely], num_bins)
+            theta = float(bin_to_angle(int(bins[0]), num_bins))
+            grasp = TriangleGrasp(float(col), float(row), theta, float(values[2]), base, score)
             found.append(
                 GraspDecoding(
                     grasp=grasp,
-                    angles=tuple(float(bin_to_angle(i, num_bins)) for i in likely),
-                    angle_scores=tuple(float(probs[i]) for i in likely),
+                    angles=tuple(float(a) for a in np.atleast_1d(angles)),
+                    angle_scores=tuple(float(p) for p in probs[:likely]),
                     row=row,
                     col=col,
                 )
@@ -177,6 +181,24 @@ def best_grasps(
     ]
 
 
+def peak_points(
+    outputs: Any, top_k: int, min_distance: int = 5, threshold: float = 0.5
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Peak scores and flat pixel indices ``[B, min(top_k, H*W)]`` on the device, by
+    descending score; slots without a peak have score -1 (see :func:`peak_decodings`)."""
+    if top_k < 1:
+        raise ValueError(f"top_k must be >= 1, got {top_k}")
+    if min_distance < 0:
+        raise ValueError(f"min_distance must be >= 0 pixels, got {min_distance}")
+    confidence, _, _ = _check_outputs(outputs)
+    prob = grasp_probability(confidence)
+    window = 2 * int(min_distance) + 1
+    pooled = F.max_pool2d(prob[:, None], window, stride=1, padding=int(min_distance))[:, 0]
+    peaks = (prob == pooled) & (prob > threshold)
+    masked = torch.where(peaks, prob, torch.full_like(prob, -1.0)).flatten(1)
+    return masked.topk(min(int(top_k), masked.shape[1]), dim=1)
+
+
 def peak_decodings(
     outputs: Any,
     top_k: int,
@@ -191,19 +213,9 @@ def peak_decodings(
     returned by descending score. Plateaus of exactly equal values may give several adjacent
     peaks. Images without a peak give an empty list.
     """
-    if top_k < 1:
-        raise ValueError(f"top_k must be >= 1, got {top_k}")
-    if min_distance < 0:
-        raise ValueError(f"min_distance must be >= 0 pixels, got {min_distance}")
-    confidence, _, _ = _check_outputs(outputs)
-    prob = grasp_probability(confidence)
-    window = 2 * int(min_distance) + 1
-    pooled = F.max_pool2d(prob[:, None], window, stride=1, padding=int(min_distance))[:, 0]
-    peaks = (prob == pooled) & (prob > threshold)
-    masked = torch.where(peaks, prob, torch.full_like(prob, -1.0)).flatten(1)
-    k = min(int(top_k), masked.shape[1])
-    score, index = masked.topk(k, dim=1)
-    return _decodings(score, index, outputs, threshold, base, confidence.shape[3])
+    score, index = peak_points(outputs, top_k, min_distance, threshold)
+    width = outputs.confidence.shape[3]
+    return _decodings(score, index, outputs, threshold, base, width)
 
 
 def peak_grasps(

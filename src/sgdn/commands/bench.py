@@ -1,0 +1,99 @@
+"""``sgdn bench``: warm-up, then p50/p95 latency and images/s, network alone and end to end."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "bench"
+HELP = "Benchmark a checkpoint or a config: latency, images/s (network and end to end), memory."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo")
+    source.add_argument("--config", help="experiment YAML: random weights of its model")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 (default cpu)")
+    parser.add_argument("--batch-sizes", default="1,8,32", help="comma separated (default 1,8,32)")
+    parser.add_argument("--dtype", choices=["fp32", "bf16", "fp16"], default="fp32")
+    parser.add_argument("--channels-last", action="store_true", help="channels-last memory format")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--iterations", type=int, default=10)
+    parser.add_argument("--image-size", default="480x640", help="end-to-end image HxW")
+    parser.add_argument("--top-k", type=int, default=120, help="peaks for the multi-grasp timing")
+    parser.add_argument("--json", dest="json_out", help="write the results as JSON to this file")
+
+
+def _ints(text: str, sep: str, what: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(sep)]
+    except ValueError:
+        raise ValueError(f"{what} must be integers separated by {sep!r}, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise ValueError(f"{what} must be positive integers, got {text!r}")
+    return values
+
+
+def make_detector(args: argparse.Namespace):
+    import torch
+
+    from sgdn.detect.detector import GraspDetector
+
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {args.device}: no CUDA device is available here")
+    options = {"precision": args.dtype, "channels_last": args.channels_last}
+    if args.checkpoint:
+        return GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **options)
+    from sgdn.config import load_config
+    from sgdn.model import build_model
+
+    cfg = load_config(args.config)
+    from dataclasses import replace
+
+    model = build_model(replace(cfg.model, pretrained=None, backbone_weights=None))
+    return GraspDetector(
+        model, cfg.model.input_size, crop=cfg.data.eval_crop, device=args.device,
+        config=cfg, **options,
+    )  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from sgdn.detect.bench import benchmark, environment
+    from sgdn.io import atomic_write_json
+    from sgdn.model import count_parameters
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    batch_sizes = _ints(args.batch_sizes, ",", "--batch-sizes")
+    height, width = _ints(args.image_size.lower(), "x", "--image-size")
+    detector = make_detector(args)
+    env = environment(detector)
+    cfg = detector.config
+    env["model"] = {
+        "backbone": cfg.model.backbone if cfg else None,
+        "num_angle_bins": cfg.model.num_angle_bins if cfg else None,
+        "parameters": count_parameters(detector.model),
+    }
+    print(
+        f"device {env['device']} ({env['device_name']}), dtype {env['dtype']}, threads "
+        f"{env['threads']}, torch {env['torch_version']}, {env['model']['backbone']} "
+        f"k={env['model']['num_angle_bins']} at {env['input_size']}px"
+    )
+    results = benchmark(
+        detector, batch_sizes, (height, width), args.warmup, args.iterations, args.top_k
+    )
+    print(f"{'batch':>5} {'net p50':>9} {'net p95':>9} {'net img/s':>10} {'e2e p50':>9} "
+          f"{'e2e p95':>9} {'e2e img/s':>10} {'peaks %':>8} {'mem MiB':>8}")  # fmt: skip
+    for r in results:
+        n, e = r["network"], r["end_to_end"]
+        print(
+            f"{r['batch_size']:>5} {n['p50_ms']:>8.1f}m {n['p95_ms']:>8.1f}m "
+            f"{n['images_per_s']:>10.1f} {e['p50_ms']:>8.1f}m {e['p95_ms']:>8.1f}m "
+            f"{e['images_per_s']:>10.1f} {100 * r['peaks']['share_of_network']:>7.1f}% "
+            f"{r['peak_memory_mb']:>8.0f}"
+        )
+    if args.json_out:
+        atomic_write_json(args.json_out, {**env, "image_size": [height, width], "results": results})
+    return 0

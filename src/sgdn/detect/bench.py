@@ -1,0 +1,120 @@
+"""Latency and throughput of a detector: the network alone and end to end.
+
+* ``network``: a ready float batch ``[B, 3, S, S]`` on the device through the model
+  (synchronised on CUDA), in the chosen precision;
+* ``end_to_end``: ``B`` uint8 RGB images of ``image_size`` on the host through
+  :meth:`GraspDetector.detect` (crop/resize, host-to-device copy, network, best-grasp decode,
+  mapping back to original pixels);
+* ``peaks``: multi-grasp peak picking on the device (:func:`sgdn.detect.postprocess.peak_points`,
+  ``top_k`` peaks, synchronised) on the network's outputs, to compare with the network's time.
+
+Each is run ``warmup`` times untimed, then ``iterations`` times; p50/p95 are per-call latency
+in milliseconds and ``images_per_s`` is ``B / mean latency``.
+"""
+
+from __future__ import annotations
+
+import platform
+import resource
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+
+from sgdn.detect.detector import GraspDetector
+from sgdn.detect.postprocess import peak_points
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def time_calls(fn: Callable[[], object], device, warmup: int, iterations: int, batch: int) -> dict:
+    """p50/p95 latency (ms) and images/s of ``fn`` after ``warmup`` untimed calls."""
+    for _ in range(warmup):
+        fn()
+    _sync(device)
+    times = []
+    for _ in range(iterations):
+        start = time.perf_counter()
+        fn()
+        _sync(device)
+        times.append(time.perf_counter() - start)
+    ms = np.array(times) * 1000.0
+    return {
+        "p50_ms": float(np.percentile(ms, 50)),
+        "p95_ms": float(np.percentile(ms, 95)),
+        "mean_ms": float(ms.mean()),
+        "images_per_s": float(batch / (ms.mean() / 1000.0)),
+    }
+
+
+def peak_memory_mb(device: torch.device) -> float:
+    """Peak CUDA memory allocated (device) or the process's peak resident set (CPU), MiB."""
+    if device.type == "cuda":
+        return torch.cuda.max_memory_allocated(device) / 2**20
+    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return rss_kb / 1024.0 if platform.system() != "Darwin" else rss_kb / 2**20
+
+
+def benchmark(
+    detector: GraspDetector,
+    batch_sizes: Sequence[int] = (1, 8, 32),
+    image_size: tuple[int, int] = (480, 640),
+    warmup: int = 3,
+    iterations: int = 10,
+    top_k: int = 120,
+    seed: int = 0,
+) -> list[dict]:
+    """One result dict per batch size (see the module docstring)."""
+    device = detector.device
+    size = detector.input_size
+    rng = np.random.default_rng(seed)
+    results = []
+    for batch in batch_sizes:
+        if device.type == "cuda":
+            torch.cuda.reset_peak_memory_stats(device)
+        inputs = torch.rand(batch, 3, size, size, device=device)
+        images = list(rng.integers(0, 256, (batch, *image_size, 3), dtype=np.uint8))
+        network = time_calls(
+            lambda x=inputs: detector.network(x), device, warmup, iterations, batch
+        )
+        end_to_end = time_calls(
+            lambda x=images: detector.detect(x), device, warmup, iterations, batch
+        )
+        outputs = detector.network(inputs)
+        peaks = time_calls(
+            lambda o=outputs: peak_points(o, top_k, detector.min_distance, threshold=0.0),
+            device, warmup, iterations, batch,
+        )  # fmt: skip
+        results.append(
+            {
+                "batch_size": int(batch),
+                "network": network,
+                "end_to_end": end_to_end,
+                "peaks": {**peaks, "top_k": top_k,
+                          "share_of_network": peaks["mean_ms"] / network["mean_ms"]},
+                "peak_memory_mb": peak_memory_mb(device),
+            }
+        )  # fmt: skip
+    return results
+
+
+def environment(detector: GraspDetector) -> dict:
+    """Device, dtype, threads and versions, reported beside every figure."""
+    from sgdn import __version__
+
+    device = detector.device
+    name = torch.cuda.get_device_name(device) if device.type == "cuda" else platform.processor()
+    return {
+        "device": str(device),
+        "device_name": name or platform.machine(),
+        "dtype": detector.precision,
+        "channels_last": detector.channels_last,
+        "threads": torch.get_num_threads(),
+        "torch_version": torch.__version__,
+        "sgdn_version": __version__,
+        "input_size": detector.input_size,
+    }
