@@ -17,7 +17,7 @@ loss:
   confidence_weight: 1.0
   angle_weight: 1.0
   width_weight: 1.0
-  positive_weight: 1.0
+  positive_weight: 4.0  # grasp pixels are ~1-5 % of a scene: weight them so confidence passes 0.5 early
 train:
   epochs: 20
   batch_size: 8

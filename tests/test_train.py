@@ -179,8 +179,18 @@ def test_validation_maps_grasps_back_to_original_pixels():
         encode_width(batch["width"].float()).unsqueeze(1),
     )
     truth = {i: scenes.ground_truth(i) for i in scenes.image_ids}
-    predictions = batch_predictions(outputs, batch, scenes, 0.5)
+    predictions = batch_predictions(outputs, batch, scenes, 0.5, 40.0)
     assert evaluate_predictions(predictions, truth)["accuracy"] == 1.0
     shifted = outputs._replace(confidence=outputs.confidence.roll(12, dims=-1))
-    predictions = batch_predictions(shifted, batch, scenes, 0.5)
+    predictions = batch_predictions(shifted, batch, scenes, 0.5, 40.0)
     assert evaluate_predictions(predictions, truth)["accuracy"] < 1.0
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_bf16_channels_last_training_on_gpu(tmp_path):
+    cfg = tiny_config(epochs=1, device="cuda", amp="bf16", channels_last=True)
+    data = dict(train_dataset=FakeScenes(4), val_dataset=FakeScenes(2))
+    result = fit(cfg, tmp_path, progress=False, log=lambda s: None, **data)
+    assert math.isfinite(result["history"][-1]["train_total"])
+    assert next(result["model"].parameters()).is_cuda

@@ -119,6 +119,9 @@ class DataConfig:
     # network input side and must equal model.input_size.
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     eval_crop: str = "center"  # label-free crop of validation images: "center" or "object"
+    # Triangle base d in original-image pixels for validation (the rectangle's jaw). None: the
+    # dataset's own (synthetic scenes: 40 * image_size / 320) or the paper's 40 px.
+    gripper_base_px: float | None = None
 
     def __post_init__(self) -> None:
         if self.split not in ("image-wise", "object-wise"):

@@ -41,6 +41,7 @@ from torch.utils.data import DataLoader, Dataset
 from torch.utils.data.distributed import DistributedSampler
 
 from sgdn.config import ExperimentConfig, dump_config
+from sgdn.geometry import DEFAULT_BASE_PX
 from sgdn.io import atomic_write, atomic_write_text
 from sgdn.metric import MetricSettings, evaluate_predictions
 from sgdn.model import build_model
@@ -302,6 +303,7 @@ def evaluate(
     runtime: Runtime,
     confidence_threshold: float = 0.5,
     settings: MetricSettings | None = None,
+    base_px: float = DEFAULT_BASE_PX,
 ) -> dict[str, Any]:
     """Validation loss terms and rectangle-metric accuracy of the best grasp per image.
 
@@ -319,7 +321,9 @@ def evaluate(
         terms = loss_fn(outputs, targets)
         sums += torch.stack([terms[t].float() for t in TERMS]).double().cpu()
         steps += 1
-        predictions.update(batch_predictions(outputs, batch, dataset, confidence_threshold))
+        predictions.update(
+            batch_predictions(outputs, batch, dataset, confidence_threshold, base_px)
+        )
     truth = {image_id: dataset.ground_truth(image_id) for image_id in predictions}
     metric = evaluate_predictions(predictions, truth, settings or MetricSettings())
     means = (sums / max(steps, 1)).tolist()
@@ -332,14 +336,30 @@ def evaluate(
     return result
 
 
+def gripper_base_px(cfg: ExperimentConfig, dataset) -> float:
+    """Triangle base ``d`` in original pixels: ``data.gripper_base_px``, else the dataset's
+    (synthetic scenes scale it with their size), else the paper's 40 px."""
+    if cfg.data.gripper_base_px is not None:
+        return float(cfg.data.gripper_base_px)
+    scene_cfg = getattr(dataset, "cfg", None)
+    if hasattr(scene_cfg, "gripper_px"):
+        return float(scene_cfg.gripper_px().base_px)
+    return float(DEFAULT_BASE_PX)
+
+
 def batch_predictions(
-    outputs, batch: Mapping[str, torch.Tensor], dataset, confidence_threshold: float = 0.5
+    outputs,
+    batch: Mapping[str, torch.Tensor],
+    dataset,
+    confidence_threshold: float = 0.5,
+    base_px: float = DEFAULT_BASE_PX,
 ) -> dict[str, list]:
     """``{image_id: [best grasp in original pixels]}`` (``[]``: no pixel above the threshold).
 
     The best grasp per image comes in network-input pixels from
     :func:`sgdn.detect.postprocess.best_grasps` and is mapped back through the inverse of the
-    batch's ``affine`` (original pixel -> input pixel) with :func:`map_grasp`.
+    batch's ``affine`` (original pixel -> input pixel) with :func:`map_grasp`; its base is
+    ``base_px`` (original pixels: the gripper's, not the network's).
     """
     from sgdn.data.transforms import invert_affine, map_grasp
     from sgdn.detect.postprocess import best_grasps
@@ -349,7 +369,10 @@ def batch_predictions(
     for grasp, affine, index in zip(grasps, batch["affine"], batch["index"], strict=True):
         image_id = dataset.image_ids[int(index)]
         back = invert_affine(affine.double().cpu().numpy())
-        predictions[image_id] = [] if grasp is None else [map_grasp(grasp, back)]
+        if grasp is None:
+            predictions[image_id] = []
+        else:
+            predictions[image_id] = [dataclasses.replace(map_grasp(grasp, back), base=base_px)]
     return predictions
 
 
@@ -435,6 +458,8 @@ def _summary_line(row: dict, epochs: int) -> str:
     )
     if row.get("val_total") is not None:
         text += f"  val loss {row['val_total']:.4f}  val acc {100 * row['val_accuracy']:.1f}%"
+        if row.get("val_no_grasp"):
+            text += f" ({row['val_no_grasp']}/{row['val_images']} without a grasp above threshold)"
     return text + (
         f"  lr {row['lr']:.3g}  {row['samples_per_s']:.1f} samples/s  {row['seconds']:.1f}s"
     )
@@ -492,6 +517,8 @@ def fit(
     started = time.time()
     run_dir = Path(out_dir)
     runtime = make_runtime(cfg)
+    if runtime.device.type == "cpu":
+        torch.set_flush_denormal(True)  # denormal floats slow CPU convolutions many times over
     torch.manual_seed(cfg.train.seed)
     train_src, val_src, train_idx, val_idx = _sources(cfg, dataset, train_dataset, val_dataset)
     train_set, val_set = target_datasets(cfg, train_src, val_src, train_idx, val_idx)
@@ -512,6 +539,9 @@ def fit(
         _prepare_run_dir(run_dir, cfg, train_set, val_set)
     writer = _tensorboard(run_dir, start_epoch + 1) if runtime.is_main else None
     deadline = started + 60 * cfg.train.max_minutes if cfg.train.max_minutes else None
+    base_px = gripper_base_px(cfg, val_src)
+    # what GraspDetector.from_checkpoint reads: the base in network-input pixels
+    detector = {"base": base_px * cfg.data.augment.scale}
     stopped, seen = "epochs", []
     for epoch in range(start_epoch, cfg.train.epochs):
         torch.manual_seed(epoch_seed(cfg.train.seed, epoch))
@@ -528,16 +558,15 @@ def fit(
         out_of_time = deadline is not None and time.time() > deadline
         last = epoch + 1 == cfg.train.epochs or out_of_time
         if runtime.is_main and ((epoch + 1) % cfg.train.val_every == 0 or last):
+            threshold = cfg.train.confidence_threshold
             val_loader = _loader(val_set, runtime, cfg)
             row.update(
-                evaluate(
-                    model, loss_fn, val_loader, val_src, runtime, cfg.train.confidence_threshold
-                )
+                evaluate(model, loss_fn, val_loader, val_src, runtime, threshold, None, base_px)
             )
         if runtime.is_main:
             history.append(row)
             best = _write_epoch(
-                run_dir, row, history, best, model, optimizer, scheduler, cfg, writer
+                run_dir, row, history, best, model, optimizer, scheduler, cfg, writer, detector
             )
             log(_summary_line(row, cfg.train.epochs))
         if runtime.distributed:
@@ -568,7 +597,9 @@ def _prepare_run_dir(run_dir: Path, cfg: ExperimentConfig, train_set, val_set) -
     write_split_lists(run_dir, train_ids, val_ids)
 
 
-def _write_epoch(run_dir, row, history, best, model, optimizer, scheduler, cfg, writer) -> dict:
+def _write_epoch(
+    run_dir, row, history, best, model, optimizer, scheduler, cfg, writer, detector
+) -> dict:
     """Metrics, curves, TensorBoard and checkpoints after one epoch (rank 0 only)."""
     for key, value in row.items():
         if key != "epoch" and isinstance(value, (int, float)) and math.isfinite(value):
@@ -576,11 +607,11 @@ def _write_epoch(run_dir, row, history, best, model, optimizer, scheduler, cfg, 
     writer.flush()
     if row.get("val_accuracy") is not None and row["val_accuracy"] > best["accuracy"]:
         best = {"accuracy": row["val_accuracy"], "epoch": row["epoch"]}
-        extra = {"history": history, "best": best}
+        extra = {"history": history, "best": best, "detector": detector}
         save_checkpoint(
             run_dir / "checkpoints" / "best.pt", model, None, None, row["epoch"], cfg, extra
         )
-    extra = {"history": history, "best": best}
+    extra = {"history": history, "best": best, "detector": detector}
     if row["epoch"] % cfg.train.checkpoint_every == 0 or row["epoch"] == cfg.train.epochs:
         save_checkpoint(
             run_dir / "checkpoints" / "last.pt",
