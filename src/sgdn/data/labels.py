@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -61,13 +62,40 @@ class RegionRule:
 
 
 class _LabelBuilder:
-    """Accumulates pixels, angles and widths into a dense :class:`GraspLabel`."""
+    """Accumulates pixels, angles and widths into a dense :class:`GraspLabel`.
+
+    Works on a compact table of the touched pixels only (a label has a few thousand grasp
+    pixels in an image of hundreds of thousands), and scatters it into the dense label once in
+    :meth:`finish`; the per-pixel rules are those of the module docstring.
+    """
 
     def __init__(self, shape: tuple[int, int], slots: int = MAX_ANGLES_PER_PIXEL) -> None:
-        self.label = GraspLabel.empty(int(shape[0]), int(shape[1]), slots)
-        self.width_sum = np.zeros(shape, np.float64)
-        self.width_count = np.zeros(shape, np.int32)
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.slots = int(slots)
         self.num_dropped = 0
+        self._index = np.full(self.shape[0] * self.shape[1], -1, np.int64)  # pixel -> entry
+        self._pixels = np.zeros(0, np.int64)  # flat pixel of each entry
+        self._angles = np.full((self.slots, 0), np.nan, np.float32)
+        self._width_sum = np.zeros(0, np.float64)
+        self._width_count = np.zeros(0, np.int32)
+        self._any_angle = np.zeros(0, bool)
+
+    def _entries(self, flat: np.ndarray) -> np.ndarray:
+        """Entry of every (distinct) flat pixel, appending new entries for unseen pixels."""
+        entry = self._index[flat]
+        new = entry < 0
+        if new.any():
+            fresh = flat[new]
+            start = self._pixels.size
+            entry[new] = np.arange(start, start + fresh.size)
+            self._index[fresh] = entry[new]
+            self._pixels = np.concatenate([self._pixels, fresh])
+            pad = np.full((self.slots, fresh.size), np.nan, np.float32)
+            self._angles = np.concatenate([self._angles, pad], axis=1)
+            self._width_sum = np.concatenate([self._width_sum, np.zeros(fresh.size)])
+            self._width_count = np.concatenate([self._width_count, np.zeros(fresh.size, np.int32)])
+            self._any_angle = np.concatenate([self._any_angle, np.zeros(fresh.size, bool)])
+        return entry
 
     def add(self, rows: np.ndarray, cols: np.ndarray, angles, width) -> None:
         """Add ``angles`` (a sequence, or None for unconstrained) at the pixels ``rows, cols``."""
@@ -76,20 +104,17 @@ class _LabelBuilder:
         if rows.size == 0:
             return
         # one entry per distinct pixel, so the slot search below sees each pixel once
-        flat = np.unique(rows * self.label.shape[1] + cols)
-        rows, cols = np.divmod(flat, self.label.shape[1])
-        lab = self.label
-        lab.confidence[rows, cols] = 1
-        self.width_sum[rows, cols] += np.broadcast_to(np.asarray(width, np.float64), rows.shape)
-        self.width_count[rows, cols] += 1
+        entry = self._entries(np.unique(rows * self.shape[1] + cols))
+        self._width_sum[entry] += np.broadcast_to(np.asarray(width, np.float64), entry.shape)
+        self._width_count[entry] += 1
         if angles is None:
-            lab.any_angle[rows, cols] = True
+            self._any_angle[entry] = True
             return
         for angle in angles:
-            self._add_angle(rows, cols, float(np.mod(angle, TWO_PI)))
+            self._add_angle(entry, float(np.mod(angle, TWO_PI)))
 
-    def _add_angle(self, rows: np.ndarray, cols: np.ndarray, angle: float) -> None:
-        slots = self.label.angles[:, rows, cols]  # [S, P]
+    def _add_angle(self, entry: np.ndarray, angle: float) -> None:
+        slots = self._angles[:, entry]  # [S, P]
         diff = np.abs(np.mod(slots - angle + math.pi, TWO_PI) - math.pi)
         present = np.any(diff < SAME_ANGLE_TOL, axis=0)  # NaN compares False
         empty = np.isnan(slots)
@@ -97,12 +122,16 @@ class _LabelBuilder:
         first_empty = np.argmax(empty, axis=0)
         write = ~present & has_room
         self.num_dropped += int(np.count_nonzero(~present & ~has_room))
-        self.label.angles[first_empty[write], rows[write], cols[write]] = angle
+        self._angles[first_empty[write], entry[write]] = angle
 
     def finish(self) -> GraspLabel:
-        counted = self.width_count > 0
-        self.label.width[counted] = self.width_sum[counted] / self.width_count[counted]
-        return self.label
+        label = GraspLabel.empty(self.shape[0], self.shape[1], self.slots)
+        pixels = self._pixels
+        label.confidence.reshape(-1)[pixels] = 1
+        label.any_angle.reshape(-1)[pixels] = self._any_angle
+        label.width.reshape(-1)[pixels] = self._width_sum / self._width_count
+        label.angles.reshape(self.slots, -1)[:, pixels] = self._angles
+        return label
 
 
 # --------------------------------------------------------------------------------------------
@@ -119,10 +148,57 @@ def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
     if not path.is_file():
         raise FileNotFoundError(f"label file {path} does not exist")
     height, width = int(shape[0]), int(shape[1])
+    text = path.read_text()
+    records = _parse_label_text(text, height, width)
+    if records is None:  # something is wrong: the line-by-line reader names the line
+        records = _parse_label_lines(path, text, height, width)
+    return _label_from_pixel_lists((height, width), *records)
+
+
+def _parse_label_text(text: str, height: int, width: int):
+    """Vectorised parse of a well-formed label file; None when any line needs a message."""
+    fields = [line.split() for line in text.replace(",", " ").splitlines()]
+    counts = np.fromiter(map(len, fields), np.int64, len(fields))
+    fields = [f for f, n in zip(fields, counts.tolist(), strict=True) if n]
+    counts = counts[counts > 0]
+    if not fields:
+        return [], [], [], [], []
+    if not np.isin(counts, (3, 4, 5)).all():
+        return None
+    try:
+        values = np.array(list(map(float, chain.from_iterable(fields))), np.float64)
+    except ValueError:
+        return None
+    if not np.isfinite(values).all():
+        return None
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+    rows = np.rint(values[starts]).astype(np.int64)
+    cols = np.rint(values[starts + 1]).astype(np.int64)
+    widths = values[starts + counts - 1]
+    if ((rows < 0) | (rows >= height) | (cols < 0) | (cols >= width) | (widths < 0)).any():
+        return None
+    pixels = rows * width + cols
+    free = counts == 3
+    # angle fields: 3rd field of 4- and 5-field lines, 4th of 5-field lines, in file order
+    n_angles = counts - 3
+    line_of = np.repeat(np.arange(counts.size), n_angles)
+    within = np.arange(line_of.size) - np.repeat(np.cumsum(n_angles) - n_angles, n_angles)
+    angle_values = values[starts[line_of] + 2 + within]
+    return (
+        pixels.tolist(),
+        widths.tolist(),
+        free.tolist(),
+        pixels[line_of].tolist(),
+        (angle_values.tolist()),
+    )
+
+
+def _parse_label_lines(path: Path, text: str, height: int, width: int):
+    """Line-by-line parse with an error naming ``path`` and the line (module docstring)."""
     expected = "'row col width', 'row col theta width' or 'row col theta1 theta2 width'"
     pixels, widths, free = [], [], []
     angle_pixels, angle_values = [], []
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+    for line_no, line in enumerate(text.splitlines(), start=1):
         fields = line.replace(",", " ").split()
         if not fields:
             continue
@@ -151,9 +227,7 @@ def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
         for angle in values[2:-1]:
             angle_pixels.append(pixel)
             angle_values.append(angle)
-    return _label_from_pixel_lists(
-        (height, width), pixels, widths, free, angle_pixels, angle_values
-    )
+    return pixels, widths, free, angle_pixels, angle_values
 
 
 def _label_from_pixel_lists(shape, pixels, widths, free, angle_pixels, angle_values):
@@ -301,11 +375,17 @@ def label_to_targets(label: GraspLabel, slots: int = MAX_ANGLES_PER_PIXEL) -> di
         pad = np.full((slots - angles.shape[0], *label.shape), np.nan, angles.dtype)
         angles = np.concatenate([angles, pad])
     on = label.confidence > 0
+    # only the grasp pixels carry values: gather them instead of converting whole maps
+    rows, cols = np.nonzero(on)
+    out_angles = np.full((slots, *label.shape), np.nan, np.float16)
+    out_angles[:, rows, cols] = angles[:, rows, cols]
+    width = np.zeros(label.shape, np.float16)
+    width[rows, cols] = label.width[rows, cols]
     return {
-        "confidence": on.astype(np.uint8),
-        "angles": np.where(on[None], angles, np.nan).astype(np.float16),
+        "confidence": on.view(np.uint8),
+        "angles": out_angles,
         "any_angle": label.any_angle & on,
-        "width": np.where(on, label.width, 0.0).astype(np.float16),
+        "width": width,
     }
 
 
