@@ -194,3 +194,39 @@ def test_bf16_channels_last_training_on_gpu(tmp_path):
     result = fit(cfg, tmp_path, progress=False, log=lambda s: None, **data)
     assert math.isfinite(result["history"][-1]["train_total"])
     assert next(result["model"].parameters()).is_cuda
+
+
+def test_fit_on_synthetic_scenes_through_the_real_pipeline(tmp_path, capsys):
+    from sgdn.cli import main
+    from sgdn.data.synth import SynthConfig, SynthDataset
+    from sgdn.train.trainer import gripper_base_px
+
+    scenes = SynthDataset(8, seed=0, cfg=SynthConfig(image_size=SIZE, max_objects=2))
+    cfg = tiny_config(epochs=1)
+    assert gripper_base_px(cfg, scenes) == pytest.approx(40 * SIZE / 320)
+    result = fit(cfg, tmp_path / "run", dataset=scenes, progress=False, log=lambda s: None)
+    row = result["history"][-1]
+    assert row["val_images"] == 2 and 0.0 <= row["val_accuracy"] <= 1.0
+    state = load_checkpoint(tmp_path / "run" / "checkpoints" / "last.pt")
+    assert state["extra"]["detector"]["base"] == pytest.approx(40 * SIZE / 320)
+    train_ids = (tmp_path / "run" / "splits" / "train.txt").read_text().split()
+    val_ids = (tmp_path / "run" / "splits" / "val.txt").read_text().split()
+    assert len(train_ids) == 6 and not set(train_ids) & set(val_ids)
+
+    # the same through the command line, then resumed for one more epoch
+    args = ["train", "--data", f"synth:8:0:{SIZE}", "--out", str(tmp_path / "cli"), "--no-progress"]
+    overrides = [f"model.{k}" for k in ("backbone=resnet18", "num_angle_bins=12")] + [
+        f"model.input_size={SIZE}", f"data.augment.crop_size={SIZE}", "model.aspp_channels=16",
+        "model.low_level_channels=8", "model.head_channels=8", "train.batch_size=2",
+        "train.max_steps_per_epoch=1", "train.num_workers=0", "train.device=cpu",
+    ]  # fmt: skip
+    config = tmp_path / "exp.yaml"
+    config.write_text("train:\n  epochs: 1\n")
+    assert main([*args, "--config", str(config), *overrides]) == 0
+    assert "done: 1 epochs" in capsys.readouterr().out
+    assert (
+        main(["train", "--resume", str(tmp_path / "cli"), "--no-progress", "train.epochs=2"]) == 0
+    )
+    output = capsys.readouterr().out
+    assert "resuming" in output and "epoch 2/2" in output
+    assert len((tmp_path / "cli" / "metrics.csv").read_text().splitlines()) == 3

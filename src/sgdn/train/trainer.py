@@ -33,7 +33,6 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
@@ -129,42 +128,16 @@ def epoch_seed(seed: int, epoch: int) -> int:
 # Data
 
 
-def _dataset_size(dataset) -> int:
-    return len(dataset)
-
-
 def split_indices(dataset, cfg: ExperimentConfig) -> tuple[list[int], list[int]]:
-    """Train and validation positions of ``dataset`` for ``cfg.data`` (split, fraction, seed)."""
-    try:
-        from sgdn.data import splits
-    except ImportError:
-        splits = None
-    if splits is not None and hasattr(splits, "split_dataset"):
-        train, val = splits.split_dataset(
-            dataset, cfg.data.split, cfg.data.test_fraction, cfg.data.split_seed
-        )
-        return [int(i) for i in train], [int(i) for i in val]
-    return _local_split(dataset, cfg)
+    """Train and held-out positions of ``dataset`` for ``cfg.data`` (split, fraction, seed).
 
+    Uses :func:`sgdn.data.splits.make_split`: image-wise shuffles image ids; object-wise holds
+    out whole objects and refuses datasets without object ids.
+    """
+    from sgdn.data.splits import make_split
 
-def _local_split(dataset, cfg: ExperimentConfig) -> tuple[list[int], list[int]]:
-    """Random image-wise split, or object-wise grouped by ``dataset.object_ids``."""
-    rng = np.random.default_rng(cfg.data.split_seed)
-    size = _dataset_size(dataset)
-    if cfg.data.split == "image-wise":
-        order = rng.permutation(size)
-        num_val = max(1, int(round(size * cfg.data.test_fraction)))
-        return sorted(order[num_val:].tolist()), sorted(order[:num_val].tolist())
-    object_ids = getattr(dataset, "object_ids", None)
-    if object_ids is None:
-        raise ValueError("object-wise split needs the dataset's object ids (dataset.object_ids)")
-    groups = sorted(set(object_ids))
-    order = rng.permutation(len(groups))
-    num_val = max(1, int(round(len(groups) * cfg.data.test_fraction)))
-    val_groups = {groups[i] for i in order[:num_val]}
-    val = [i for i, obj in enumerate(object_ids) if obj in val_groups]
-    train = [i for i, obj in enumerate(object_ids) if obj not in val_groups]
-    return train, val
+    split = make_split(dataset, cfg.data.split, cfg.data.test_fraction, cfg.data.split_seed)
+    return split.indices(dataset)
 
 
 def target_datasets(
@@ -341,6 +314,8 @@ def gripper_base_px(cfg: ExperimentConfig, dataset) -> float:
     (synthetic scenes scale it with their size), else the paper's 40 px."""
     if cfg.data.gripper_base_px is not None:
         return float(cfg.data.gripper_base_px)
+    if getattr(dataset, "gripper_base_px", None) is not None:
+        return float(dataset.gripper_base_px)
     scene_cfg = getattr(dataset, "cfg", None)
     if hasattr(scene_cfg, "gripper_px"):
         return float(scene_cfg.gripper_px().base_px)
