@@ -161,26 +161,70 @@ def warp_image(image: np.ndarray, affine: np.ndarray, size, nearest: bool = Fals
     )
 
 
-def _source_pixels(affine: np.ndarray, src_shape, size):
-    """Nearest source pixel of every output pixel, and whether it is inside the source."""
+def _source_pixels(affine: np.ndarray, src_shape, size, window=None):
+    """Nearest source pixel of every output pixel, and whether it is inside the source.
+
+    ``window = (r0, r1, c0, c1)`` restricts this to output rows ``r0:r1`` and columns
+    ``c0:c1`` (same values as the full computation there).
+    """
     height, width = _out_shape(size)
+    r0, r1, c0, c1 = (0, height, 0, width) if window is None else window
     inverse = invert_affine(affine)
-    cols, rows = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height))
+    cols, rows = np.meshgrid(np.arange(c0, c1, dtype=np.float64), np.arange(r0, r1))
     src_x = np.rint(inverse[0, 0] * cols + inverse[0, 1] * rows + inverse[0, 2]).astype(np.int64)
     src_y = np.rint(inverse[1, 0] * cols + inverse[1, 1] * rows + inverse[1, 2]).astype(np.int64)
     inside = (src_x >= 0) & (src_x < src_shape[1]) & (src_y >= 0) & (src_y < src_shape[0])
     return src_y, src_x, inside
 
 
+def _nonzero_bounds(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """``(r0, r1, c0, c1)``, the bounding box (end exclusive) of the non-zero pixels, or None."""
+    any_row = np.flatnonzero(mask.any(axis=1))
+    if any_row.size == 0:
+        return None
+    any_col = np.flatnonzero(mask[any_row[0] : any_row[-1] + 1].any(axis=0))
+    return int(any_row[0]), int(any_row[-1]) + 1, int(any_col[0]), int(any_col[-1]) + 1
+
+
+def _label_window(label: GraspLabel, affine: np.ndarray, size) -> tuple[int, int, int, int] | None:
+    """Output rows/columns ``(r0, r1, c0, c1)`` whose nearest source pixel can be labelled.
+
+    An output pixel takes the source pixel nearest to its inverse image, so only outputs whose
+    inverse image lies within half a pixel of the labelled bounding box can be on; the box is
+    widened by a further pixel against rounding. None when nothing is labelled or in view.
+    """
+    bounds = _nonzero_bounds(label.confidence)
+    if bounds is None:
+        return None
+    r0, r1, c0, c1 = bounds
+    corners = np.array(
+        [[c0 - 1.5, r0 - 1.5], [c1 + 0.5, r0 - 1.5], [c0 - 1.5, r1 + 0.5], [c1 + 0.5, r1 + 0.5]]
+    )
+    mapped = map_points(corners, affine)
+    height, width = _out_shape(size)
+    lo = np.floor(mapped.min(axis=0)).astype(np.int64)
+    hi = np.ceil(mapped.max(axis=0)).astype(np.int64) + 1
+    out_c0, out_r0 = max(0, int(lo[0])), max(0, int(lo[1]))
+    out_c1, out_r1 = min(width, int(hi[0])), min(height, int(hi[1]))
+    if out_r0 >= out_r1 or out_c0 >= out_c1:
+        return None
+    return out_r0, out_r1, out_c0, out_c1
+
+
 def warp_label(label: GraspLabel, affine: np.ndarray, size) -> GraspLabel:
     """Nearest-neighbour warp of a label; angles rotate/mirror and widths scale with ``affine``."""
     height, width = _out_shape(size)
     out = GraspLabel.empty(height, width, label.angles.shape[0])
-    src_y, src_x, inside = _source_pixels(affine, label.shape, (height, width))
-    on = np.zeros((height, width), bool)
+    window = _label_window(label, affine, (height, width))
+    if window is None:
+        return out
+    src_y, src_x, inside = _source_pixels(affine, label.shape, (height, width), window)
+    on = np.zeros(src_y.shape, bool)
     on[inside] = label.confidence[src_y[inside], src_x[inside]] > 0
     rows, cols = np.nonzero(on)
     sy, sx = src_y[on], src_x[on]
+    rows += window[0]
+    cols += window[2]
     out.confidence[rows, cols] = 1
     out.any_angle[rows, cols] = label.any_angle[sy, sx]
     angles = label.angles[:, sy, sx].astype(np.float64)  # [S, P]
@@ -195,8 +239,18 @@ def warp_label(label: GraspLabel, affine: np.ndarray, size) -> GraspLabel:
 def _label_center(sample: Sample) -> tuple[float, float] | None:
     """Mean ``(x, y)`` of the labelled grasp pixels, else of the rectangle centres."""
     if sample.label is not None and sample.label.num_pixels:
-        rows, cols = np.nonzero(sample.label.confidence)
-        return float(cols.mean()), float(rows.mean())
+        # the means of the non-zero pixels' columns and rows, from per-row/column counts
+        # (exact integer sums, so the same floats as averaging the coordinates)
+        confidence = sample.label.confidence
+        bounds = _nonzero_bounds(confidence)
+        r0, r1, c0, c1 = bounds
+        on = confidence[r0:r1, c0:c1] != 0
+        per_row = np.count_nonzero(on, axis=1).astype(np.int64)
+        per_col = np.count_nonzero(on, axis=0).astype(np.int64)
+        count = int(per_row.sum())
+        sum_rows = int(per_row @ np.arange(r0, r1, dtype=np.int64))
+        sum_cols = int(per_col @ np.arange(c0, c1, dtype=np.int64))
+        return float(np.float64(sum_cols) / count), float(np.float64(sum_rows) / count)
     if len(sample.rectangles):
         centres = np.asarray(sample.rectangles)[:, :2]
         return float(centres[:, 0].mean()), float(centres[:, 1].mean())
