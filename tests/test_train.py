@@ -230,3 +230,22 @@ def test_fit_on_synthetic_scenes_through_the_real_pipeline(tmp_path, capsys):
     output = capsys.readouterr().out
     assert "resuming" in output and "epoch 2/2" in output
     assert len((tmp_path / "cli" / "metrics.csv").read_text().splitlines()) == 3
+
+
+def test_augmentation_depends_on_seed_epoch_and_image_not_on_workers():
+    from sgdn.train.trainer import make_runtime, target_datasets, train_loader
+
+    scenes = FakeScenes(4)
+
+    def batches(workers: int, epoch: int) -> list[torch.Tensor]:
+        cfg = tiny_config(num_workers=workers)
+        train, _ = target_datasets(cfg, scenes, scenes, [0, 1, 2, 3], [0])
+        loader = train_loader(train, make_runtime(cfg), cfg)
+        loader.sampler.set_epoch(epoch)
+        return [(b["index"], b["image"]) for b in loader]
+
+    main_process, workers = batches(0, 1), batches(2, 1)
+    for (i0, im0), (i1, im1) in zip(main_process, workers, strict=True):
+        assert torch.equal(i0, i1) and torch.equal(im0, im1)
+    other_epoch = batches(0, 2)
+    assert not all(torch.equal(a[1], b[1]) for a, b in zip(main_process, other_epoch, strict=True))

@@ -81,12 +81,10 @@ def benchmark_pipeline(cfg: ExperimentConfig, runtime: Runtime, steps: int) -> d
         model = model.to(memory_format=torch.channels_last)
     loss_fn = SGDNLoss(cfg.loss, cfg.model.num_angle_bins).to(runtime.device)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.train.lr)
-    train_one_epoch(
-        model, loss_fn, train_loader(train_set, runtime, cfg, 0), optimizer, runtime, 0, 2
-    )
-    result = train_one_epoch(
-        model, loss_fn, train_loader(train_set, runtime, cfg, 1), optimizer, runtime, 1, steps
-    )
+    loader = train_loader(train_set, runtime, cfg)
+    train_one_epoch(model, loss_fn, loader, optimizer, runtime, 0, 2)  # warm-up, workers start
+    loader.sampler.set_epoch(1)
+    result = train_one_epoch(model, loss_fn, loader, optimizer, runtime, 1, steps)
     return {k: result[k] for k in ("samples_per_s", "data_wait_fraction", "steps")}
 
 

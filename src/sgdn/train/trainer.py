@@ -159,9 +159,50 @@ def target_datasets(
     return train, val
 
 
-def _loader(
-    dataset, runtime: Runtime, cfg: ExperimentConfig, sampler=None, drop_last=False, generator=None
-):
+class EpochIndexSampler(torch.utils.data.Sampler):
+    """Yields ``(epoch, index)`` pairs of a :class:`DistributedSampler` (this rank's share).
+
+    Carrying the epoch with every index lets :class:`SeededItems` seed each item from
+    ``(seed, epoch, index)`` inside persistent worker processes.
+    """
+
+    def __init__(self, sampler: DistributedSampler) -> None:
+        self.sampler = sampler
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+        self.sampler.set_epoch(epoch)
+
+    def __iter__(self):
+        return ((self.epoch, int(i)) for i in self.sampler)
+
+    def __len__(self) -> int:
+        return len(self.sampler)
+
+
+class SeededItems(Dataset):
+    """``items[(epoch, i)] = dataset[i]`` drawn with torch's RNG seeded by (seed, epoch, i).
+
+    Augmentation is then a function of the seed, the epoch and the image alone: identical with
+    any number of workers or ranks, and after a resume. The caller's RNG is left untouched.
+    """
+
+    def __init__(self, dataset: Dataset, seed: int) -> None:
+        self.dataset = dataset
+        self.seed = int(seed)
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, key):
+        epoch, index = key
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed((epoch_seed(self.seed, epoch) * 1_000_003 + int(index)) % 2**63)
+            return self.dataset[index]
+
+
+def _loader(dataset, runtime: Runtime, cfg: ExperimentConfig, sampler=None, drop_last=False):
     workers = int(cfg.train.num_workers)
     return DataLoader(
         dataset,
@@ -171,27 +212,38 @@ def _loader(
         num_workers=workers,
         pin_memory=runtime.device.type == "cuda",
         drop_last=drop_last,
-        persistent_workers=False,
+        persistent_workers=workers > 0,  # no worker start-up wait at each epoch
         prefetch_factor=4 if workers > 0 else None,
-        generator=generator,
     )
 
 
-def train_loader(dataset, runtime: Runtime, cfg: ExperimentConfig, epoch: int) -> DataLoader:
-    """This rank's shuffled share of ``dataset`` for ``epoch`` (seeded by seed and epoch)."""
+def train_loader(dataset, runtime: Runtime, cfg: ExperimentConfig) -> DataLoader:
+    """This rank's shuffled share of ``dataset``; call ``loader.sampler.set_epoch(e)`` first.
+
+    Order and augmentation are seeded by ``(train.seed, epoch)``; workers persist across
+    epochs and prefetch 4 batches each.
+    """
     sampler = DistributedSampler(
         dataset, runtime.world_size, runtime.rank, shuffle=True, seed=cfg.train.seed
     )
-    sampler.set_epoch(epoch)
-    # BatchNorm needs >= 2 samples: drop a last short batch when there are full ones.
-    drop_last = len(sampler) >= cfg.train.batch_size
     if len(sampler) < 2:
         raise ValueError(
             f"each process needs >= 2 training images per epoch (BatchNorm); this one has "
             f"{len(sampler)} of {len(dataset)}"
         )
-    generator = torch.Generator().manual_seed(epoch_seed(cfg.train.seed, epoch))
-    return _loader(dataset, runtime, cfg, sampler, drop_last, generator)
+    # BatchNorm needs >= 2 samples: drop a last short batch when there are full ones.
+    drop_last = len(sampler) >= cfg.train.batch_size
+    items = SeededItems(dataset, cfg.train.seed)
+    return _loader(items, runtime, cfg, EpochIndexSampler(sampler), drop_last)
+
+
+def _any_rank(flag: bool, runtime: Runtime) -> bool:
+    """True when ``flag`` is true on any rank (so every rank takes the same branch)."""
+    if not runtime.distributed:
+        return bool(flag)
+    value = torch.tensor([float(flag)], device=runtime.device)
+    dist.all_reduce(value, op=dist.ReduceOp.MAX)
+    return bool(value.item() > 0)
 
 
 def _to_device(batch: Mapping[str, torch.Tensor], runtime: Runtime):
@@ -250,7 +302,8 @@ def train_one_epoch(
         elapsed = time.perf_counter() - start
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(loss=f"{sums[3] / steps:.4f}", samples_s=f"{samples / elapsed:.1f}")
-        if (max_steps and steps >= max_steps) or (deadline and time.time() > deadline):
+        late = deadline is not None and time.time() > deadline
+        if (max_steps and steps >= max_steps) or _any_rank(late, runtime):
             break
         fetched = time.perf_counter()
     seconds = time.perf_counter() - start
@@ -518,9 +571,11 @@ def fit(
     # what GraspDetector.from_checkpoint reads: the base in network-input pixels
     detector = {"base": base_px * cfg.data.augment.scale}
     stopped, seen = "epochs", []
+    loader = train_loader(train_set, runtime, cfg)
+    val_loader = _loader(val_set, runtime, cfg) if runtime.is_main else None
     for epoch in range(start_epoch, cfg.train.epochs):
-        torch.manual_seed(epoch_seed(cfg.train.seed, epoch))
-        loader = train_loader(train_set, runtime, cfg, epoch)
+        torch.manual_seed(epoch_seed(cfg.train.seed, epoch))  # dropout
+        loader.sampler.set_epoch(epoch)
         row = {"epoch": epoch + 1, "lr": optimizer.param_groups[0]["lr"]}
         row.update(
             train_one_epoch(
@@ -530,11 +585,10 @@ def fit(
         )  # fmt: skip
         seen.append(row.pop("seen_indices"))
         scheduler.step()
-        out_of_time = deadline is not None and time.time() > deadline
+        out_of_time = _any_rank(deadline is not None and time.time() > deadline, runtime)
         last = epoch + 1 == cfg.train.epochs or out_of_time
         if runtime.is_main and ((epoch + 1) % cfg.train.val_every == 0 or last):
             threshold = cfg.train.confidence_threshold
-            val_loader = _loader(val_set, runtime, cfg)
             row.update(
                 evaluate(model, loss_fn, val_loader, val_src, runtime, threshold, None, base_px)
             )
