@@ -184,13 +184,7 @@ def _parse_label_text(text: str, height: int, width: int):
     line_of = np.repeat(np.arange(counts.size), n_angles)
     within = np.arange(line_of.size) - np.repeat(np.cumsum(n_angles) - n_angles, n_angles)
     angle_values = values[starts[line_of] + 2 + within]
-    return (
-        pixels.tolist(),
-        widths.tolist(),
-        free.tolist(),
-        pixels[line_of].tolist(),
-        (angle_values.tolist()),
-    )
+    return pixels, widths, free, pixels[line_of], angle_values
 
 
 def _parse_label_lines(path: Path, text: str, height: int, width: int):
@@ -244,7 +238,7 @@ def _label_from_pixel_lists(shape, pixels, widths, free, angle_pixels, angle_val
     on = count > 0
     label.width.reshape(-1)[on] = width_sum[on] / count[on]
     label.any_angle.reshape(-1)[pixels[np.asarray(free, bool)]] = True
-    if angle_values:
+    if len(angle_values):
         apix = np.asarray(angle_pixels, np.int64)
         angles = np.mod(np.asarray(angle_values, np.float64), TWO_PI)
         key = np.round(angles / SAME_ANGLE_TOL).astype(np.int64) % int(

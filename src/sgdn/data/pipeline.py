@@ -17,22 +17,37 @@ make augmentation reproducible and different per epoch and worker.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 import torch
 
 from sgdn.data.labels import label_from_rectangles, label_to_targets
 from sgdn.data.sample import Sample
+from sgdn.data.transforms import EvalTransform, TrainTransform
 
 Transform = Callable[[Sample, np.random.Generator], Sample]
+_CV2_THREADS_SET_IN: int | None = None  # the process id whose cv2 thread count was set
+
+
+def _single_threaded_cv2_in_worker() -> None:
+    """In a DataLoader worker, run cv2 on one thread (many workers share the cores; torch
+    already limits its own threads there). Once per process; the main process is left alone."""
+    global _CV2_THREADS_SET_IN
+    import os
+
+    if _CV2_THREADS_SET_IN == os.getpid() or torch.utils.data.get_worker_info() is None:
+        return
+    import cv2
+
+    cv2.setNumThreads(1)
+    _CV2_THREADS_SET_IN = os.getpid()
 
 
 def sample_with_label(sample: Sample) -> Sample:
     """``sample`` with a triangle label; one from its rectangles when it has none."""
     if sample.label is not None:
         return sample
-    from dataclasses import replace
-
     label = label_from_rectangles(
         sample.rectangles, sample.image.shape[:2], directional=sample.directional
     )
@@ -71,8 +86,12 @@ class GraspTargetDataset(torch.utils.data.Dataset):
         return len(self.indices)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        _single_threaded_cv2_in_worker()
         index = self.indices[i]
         sample = sample_with_label(self.dataset[index])
+        if isinstance(self.transform, TrainTransform | EvalTransform):
+            # the item carries no depth or mask, and these transforms do not look at them
+            sample = replace(sample, depth=None, mask=None)
         seed = int(torch.randint(0, 2**62, (1,)).item())
         out = self.transform(sample, np.random.default_rng(seed))
         return sample_to_tensors(out, index)
