@@ -66,6 +66,7 @@ def test_legacy_onnx_exporter(checkpoint, tmp_path):
     np.testing.assert_allclose(confidence, reference(checkpoint, images)[0], atol=1e-4)
 
 
+@pytest.mark.filterwarnings("ignore::FutureWarning")  # torch.jit is deprecated, still supported
 def test_torchscript_matches_pytorch_at_another_batch(checkpoint, tmp_path):
     out = tmp_path / "model.ts.pt"
     assert (

@@ -30,6 +30,7 @@ HELP = (
 # The demo's settings on top of configs/cpu_small.yaml (which may change independently).
 SCENE_SIZE = 128  # synthetic scene side in pixels
 INPUT_SIZE = 64  # network input side: scenes are resized by INPUT_SIZE / SCENE_SIZE
+LABEL_RADIUS_PX = 3.0  # label width (at 320 px, scaled): thin lines are slow to learn
 TRAIN_SCENES = 768
 VAL_SCENES = 48
 TEST_SCENES = 200
@@ -41,7 +42,8 @@ DEMO_OVERRIDES = [
     "data.augment.zoom_range=[1.0,1.0]",
     "data.eval_crop=center",
     "train.epochs=1000",
-    "train.val_every=4",
+    "train.val_every=2",
+    "loss.positive_weight=4.0",
     "train.num_workers=0",
     "train.device=auto",
 ]
@@ -105,7 +107,7 @@ def make_scenes(num_train: int, num_val: int, num_test: int, seed: int):
     """(train, val, test) in-memory synthetic datasets with disjoint seeds, and the config."""
     from sgdn.data.synth import SynthConfig, SynthDataset
 
-    cfg = SynthConfig(image_size=SCENE_SIZE)
+    cfg = SynthConfig(image_size=SCENE_SIZE, label_radius_px=LABEL_RADIUS_PX)
     parts = [
         MaterializedDataset(SynthDataset(num, seed=seed * 1000 + offset, cfg=cfg))
         for num, offset in ((num_train, 1), (num_val, 2), (num_test, 3))
@@ -117,9 +119,9 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.commands.eval_predictions import format_result
     from sgdn.detect.detector import GraspDetector
     from sgdn.detect.drawing import overlay_panel, save_png
-    from sgdn.detect.evaluate import evaluate_detector
+    from sgdn.detect.evaluate import detect_dataset
     from sgdn.io import atomic_write_json
-    from sgdn.metric import MetricSettings
+    from sgdn.metric import MetricSettings, evaluate_predictions
     from sgdn.train.checkpoint import save_checkpoint
     from sgdn.train.trainer import fit
 
@@ -151,12 +153,11 @@ def run(args: argparse.Namespace) -> int:
         device=next(model.parameters()).device,
         confidence_threshold=cfg.train.confidence_threshold, base=base_px, config=cfg,
     )  # fmt: skip
-    result, predictions = evaluate_detector(
-        detector, test, settings=MetricSettings(angle_mode="directional")
-    )
-    symmetric, _ = evaluate_detector(
-        detector, test, settings=MetricSettings(angle_mode="symmetric")
-    )
+    predictions, timing = detect_dataset(detector, test)
+    truth = {image_id: test.ground_truth(image_id) for image_id in test.image_ids}
+    result = evaluate_predictions(predictions, truth, MetricSettings(angle_mode="directional"))
+    symmetric = evaluate_predictions(predictions, truth, MetricSettings(angle_mode="symmetric"))
+    result["images_per_s"] = timing["images_per_s"]
     result.update(
         data=f"synth:{len(test)}:{args.seed * 1000 + 3}:{SCENE_SIZE}",
         num_dropped_predictions=0,

@@ -51,16 +51,34 @@ def draw_rectangles(canvas: np.ndarray, rectangles: np.ndarray, color=TRUTH_RGB)
         cv2.polylines(canvas, [np.round(corners).astype(np.int32)], True, color, 1, cv2.LINE_AA)
 
 
+def _zoomed(grasp: TriangleGrasp, zoom: float) -> TriangleGrasp:
+    return TriangleGrasp(
+        grasp.x * zoom, grasp.y * zoom, grasp.theta, grasp.width * zoom, grasp.base * zoom
+    )
+
+
 def draw_grasps(
     image: np.ndarray,
     grasps: Sequence[TriangleGrasp],
     ground_truth: np.ndarray | None = None,
+    zoom: float = 1.0,
 ) -> np.ndarray:
-    """A copy of the RGB image with ground truth (green) and grasps; ``grasps[0]`` highlighted."""
+    """A copy of the RGB image with ground truth (green) and grasps; ``grasps[0]`` highlighted.
+
+    ``zoom`` enlarges the picture (nearest neighbour) before drawing, for small images.
+    """
+    import cv2
+
     canvas = np.ascontiguousarray(image.copy())
+    if zoom != 1.0:
+        size = (int(round(image.shape[1] * zoom)), int(round(image.shape[0] * zoom)))
+        canvas = cv2.resize(canvas, size, interpolation=cv2.INTER_NEAREST)
     if ground_truth is not None and len(ground_truth):
-        draw_rectangles(canvas, ground_truth)
-    for grasp in list(grasps)[1:][::-1]:
+        rects = np.asarray(ground_truth, np.float64).reshape(-1, 5).copy()
+        rects[:, [0, 1, 3, 4]] *= zoom
+        draw_rectangles(canvas, rects)
+    grasps = [_zoomed(g, zoom) for g in grasps]
+    for grasp in grasps[1:][::-1]:
         draw_triangle(canvas, grasp)
     if grasps:
         draw_triangle(canvas, grasps[0], best=True)
@@ -78,18 +96,20 @@ def colorize(values: np.ndarray, low: float, high: float, cmap: str = "viridis")
 
 
 def render_maps(maps: dict[str, np.ndarray], height: int) -> np.ndarray:
-    """Confidence (0-1), angle (0-2pi, cyclic colours, only where confident) and width (px)
-    maps side by side, each resized to ``height`` rows and captioned."""
+    """Confidence (0-1), angle (0-2pi, cyclic colours) and width (px) maps side by side (angle
+    and width dimmed where the grasp probability is <= 0.5), each resized to ``height`` rows and captioned."""
     import cv2
 
     confidence = maps["confidence"]
     angle = colorize(maps["angle"], 0.0, 2 * np.pi, "hsv")
     angle[confidence <= 0.5] //= 4
     width_max = max(float(maps["width"].max()), 1.0)
+    width = colorize(maps["width"], 0.0, width_max, "magma")
+    width[confidence <= 0.5] //= 4
     panels = [
         ("confidence", colorize(confidence, 0.0, 1.0)),
         ("angle", angle),
-        (f"width 0-{width_max:.0f}px", colorize(maps["width"], 0.0, width_max, "magma")),
+        (f"width 0-{width_max:.0f}px", width),
     ]
     out = []
     for caption, panel in panels:
@@ -105,9 +125,11 @@ def overlay_panel(
     grasps: Sequence[TriangleGrasp],
     maps: dict[str, np.ndarray] | None = None,
     ground_truth: np.ndarray | None = None,
+    zoom: float = 1.0,
 ) -> np.ndarray:
-    """The drawn image, with the network's maps beside it when given."""
-    drawn = draw_grasps(image, grasps, ground_truth)
+    """The drawn image, with the network's maps beside it when given (see :func:`draw_grasps`
+    for ``zoom``)."""
+    drawn = draw_grasps(image, grasps, ground_truth, zoom)
     if maps is None:
         return drawn
     return np.concatenate([drawn, render_maps(maps, drawn.shape[0])], axis=1)

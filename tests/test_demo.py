@@ -1,0 +1,31 @@
+"""A heavily shortened `sgdn demo`: the output layout and keys, not the accuracy."""
+
+from __future__ import annotations
+
+import json
+
+from sgdn.cli import main
+from sgdn.train.checkpoint import load_model
+
+
+def test_short_demo_writes_checkpoint_metrics_overlays_and_curves(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code = main(
+        ["demo", "--out", str(out), "--minutes", "0.1", "--train-scenes", "8",
+         "--val-scenes", "2", "--test-scenes", "4", "--overlays", "2", "train.batch_size=4"]
+    )  # fmt: skip
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    expected = {"accuracy", "num_images", "num_correct", "per_image", "settings",
+                "num_missing_predictions", "num_unknown_predictions", "data",
+                "num_dropped_predictions", "num_dropped_ground_truth",
+                "accuracy_symmetric", "train_seconds", "images_per_s"}  # fmt: skip
+    assert expected <= set(metrics)
+    assert metrics["num_images"] == 4 and metrics["settings"]["angle_mode"] == "directional"
+    assert 0.0 <= metrics["accuracy"] <= metrics["accuracy_symmetric"] <= 1.0
+    assert len(list((out / "overlays").glob("*.png"))) == 2
+    assert (out / "curves.png").stat().st_size > 0
+    model, cfg = load_model(out / "checkpoint.pt")
+    assert cfg.model.input_size == 64
+    printed = capsys.readouterr().out
+    assert "direction-aware" in printed and "images/s" in printed
