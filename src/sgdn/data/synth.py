@@ -352,7 +352,7 @@ def _render(cfg: SynthConfig, rng, objects, walls, occupancy):
         _draw_parts(shade, parts, tuple(shadow_shift), 1)
     for x0, y0, x1, y1 in walls:
         shade[y0:y1, x0:x1] = 1
-    img[shade > 0] *= 0.75
+    np.multiply(img, 0.75, out=img, where=(shade > 0)[..., None])  # in place, no gather
     for x0, y0, x1, y1 in walls:
         img[y0:y1, x0:x1] = rng.uniform(150, 230, 3).astype(np.float32)
         depth[y0:y1, x0:x1] = cfg.camera_height_m - 0.12
@@ -360,7 +360,7 @@ def _render(cfg: SynthConfig, rng, objects, walls, occupancy):
         inside = occupancy == obj_id
         colour = _object_colour(table_mean, rng)
         height = rng.uniform(0.02, 0.08)
-        img[inside] = colour
+        np.copyto(img, colour, where=inside[..., None])
         depth[inside] = cfg.camera_height_m - height
     # soft edges and a little blur: the camera is not a perfect rasteriser
     img = cv2.GaussianBlur(img, (3, 3), 0.7)
