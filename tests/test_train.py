@@ -121,7 +121,8 @@ def test_fit_writes_the_run_directory_and_resumes_exactly(tmp_path):
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [r["epoch"] for r in rows] == ["1", "2"]
     assert all(0.0 <= float(r["val_accuracy"]) <= 1.0 for r in rows)
-    assert len(lines) == 2 and lines[0].startswith("epoch 1/2  loss ") and "val acc" in lines[0]
+    assert lines[0].startswith("training sgdn: resnet18, k = 12, 64 px, on cpu (float32)")
+    assert len(lines) == 3 and lines[1].startswith("epoch 1/2  loss ") and "val acc" in lines[1]
 
     # an interrupted run (1 epoch), resumed to 2 epochs, ends with the same weights
     fit(tiny_config(epochs=1), tmp_path / "b", progress=False, log=lines.append, **data)

@@ -570,6 +570,14 @@ def fit(
     base_px = gripper_base_px(cfg, val_src)
     # what GraspDetector.from_checkpoint reads: the base in network-input pixels
     detector = {"base": base_px * cfg.data.augment.scale}
+    if runtime.is_main:
+        precision = "bf16" if runtime.amp_dtype is torch.bfloat16 else "float32"
+        log(
+            f"training {cfg.name}: {cfg.model.backbone}, k = {cfg.model.num_angle_bins}, "
+            f"{cfg.model.input_size} px, on {runtime.device} ({precision}) x "
+            f"{runtime.world_size} process(es); {len(train_set)} train / {len(val_set)} "
+            f"validation images; run directory {run_dir}"
+        )
     stopped, seen = "epochs", []
     loader = train_loader(train_set, runtime, cfg)
     val_loader = _loader(val_set, runtime, cfg) if runtime.is_main else None
