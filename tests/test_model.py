@@ -42,9 +42,14 @@ def test_paper_model_has_about_60_million_parameters():
     backbone = count_parameters(model.features.backbone)
     assert 42.0e6 < backbone < 43.0e6
     model.eval()
-    with torch.no_grad():  # a small input keeps the check cheap; 320 gives 80x80 maps
-        features = model.features(torch.rand(1, 3, 32, 32))
-    assert tuple(features.shape) == (1, 304, 8, 8)
+    with torch.inference_mode():  # the paper's input: 304 maps at 80 x 80, outputs at 320
+        images = torch.rand(1, 3, 320, 320)
+        features = model.features(images)
+        outputs = model.predictor(features)
+    assert tuple(features.shape) == (1, 304, 80, 80)
+    assert tuple(outputs.confidence.shape) == (1, 2, 320, 320)
+    assert tuple(outputs.angle.shape) == (1, 120, 320, 320)
+    assert tuple(outputs.width.shape) == (1, 1, 320, 320)
 
 
 @pytest.mark.parametrize("stride,expected", [(16, 4), (8, 8)])
