@@ -1,7 +1,7 @@
 """Latency and throughput of a detector: the network alone and end to end.
 
-* ``network``: a ready float batch ``[B, 3, S, S]`` on the device through the model
-  (synchronised on CUDA), in the chosen precision;
+* ``network``: a ready float batch ``[B, 3, S, S]`` on the device (the one pre-processing
+  makes) through the model (synchronised on CUDA), in the chosen precision;
 * ``end_to_end``: ``B`` uint8 RGB images of ``image_size`` on the host through
   :meth:`GraspDetector.detect` (crop/resize, host-to-device copy, network, best-grasp decode,
   mapping back to original pixels);
@@ -70,14 +70,13 @@ def benchmark(
 ) -> list[dict]:
     """One result dict per batch size (see the module docstring)."""
     device = detector.device
-    size = detector.input_size
     rng = np.random.default_rng(seed)
     results = []
     for batch in batch_sizes:
         if device.type == "cuda":
             torch.cuda.reset_peak_memory_stats(device)
-        inputs = torch.rand(batch, 3, size, size, device=device)
         images = list(rng.integers(0, 256, (batch, *image_size, 3), dtype=np.uint8))
+        inputs, _ = detector.preprocess(images)  # the exact tensor end to end feeds the network
         network = time_calls(
             lambda x=inputs: detector.network(x), device, warmup, iterations, batch
         )
