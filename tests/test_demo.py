@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from sgdn.cli import main
+from sgdn.detect.detector import GraspDetector
 from sgdn.train.checkpoint import load_model
 
 
@@ -27,5 +30,8 @@ def test_short_demo_writes_checkpoint_metrics_overlays_and_curves(tmp_path, caps
     assert (out / "curves.png").stat().st_size > 0
     model, cfg = load_model(out / "checkpoint.pt")
     assert cfg.model.input_size == 64
+    assert cfg.data.gripper_base_px == pytest.approx(40 * 128 / 320)  # the scenes' gripper
+    detector = GraspDetector.from_checkpoint(out / "checkpoint.pt")
+    assert detector.scale == 0.5 and detector.base == pytest.approx(8.0)  # input pixels
     printed = capsys.readouterr().out
     assert "direction-aware" in printed and "images/s" in printed

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 NAME = "demo"
@@ -134,8 +135,10 @@ def run(args: argparse.Namespace) -> int:
     train, val, test, synth_cfg = make_scenes(
         args.train_scenes, args.val_scenes, args.test_scenes, args.seed
     )
-    # the gripper's base d in network-input pixels (map_grasp scales it back with the image)
-    base_px = synth_cfg.gripper_px().base_px * cfg.data.augment.scale
+    # the gripper's base d: original (scene) pixels in the config, network-input pixels for
+    # decoding (map_grasp scales it back with the image)
+    cfg = replace(cfg, data=replace(cfg.data, gripper_base_px=synth_cfg.gripper_px().base_px))
+    base_px = cfg.data.gripper_base_px * cfg.data.augment.scale
     print(
         f"generated {len(train)} train / {len(val)} validation / {len(test)} test scenes "
         f"({SCENE_SIZE}x{SCENE_SIZE}) in {time.time() - started:.1f}s"
@@ -144,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     summary = fit(cfg, out / "run", train_dataset=train, val_dataset=val, progress=False)
     train_seconds = time.time() - train_start
     model = summary["model"]
-    extra = {"detector": {"base": base_px}, "demo": {"scene_size": SCENE_SIZE}}
+    extra = {"demo": {"scene_size": SCENE_SIZE, "label_radius_px": LABEL_RADIUS_PX}}
     save_checkpoint(
         out / "checkpoint.pt", model, None, None, summary["epochs_completed"], cfg, extra
     )
@@ -189,7 +192,7 @@ def _write_overlays(folder, detector, test, predictions, count, overlay_panel, s
         sample = test[test.image_ids.index(image_id)]
         detection = detector.detect(sample.image, return_maps=True)
         panel = overlay_panel(
-            sample.image, predictions[image_id], detection.maps, sample.rectangles
+            sample.image, predictions[image_id], detection.maps, sample.rectangles, zoom=3.0
         )
         save_png(Path(folder) / f"{image_id}.png", panel)
 

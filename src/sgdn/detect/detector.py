@@ -199,10 +199,11 @@ class GraspDetector:
     ) -> GraspDetector:
         """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only).
 
-        Input size, evaluation crop, scale (``data.augment.scale``) and confidence
-        threshold come from the checkpoint's config unless given as keyword arguments.
+        Input size, evaluation crop, scale (``data.augment.scale``), confidence threshold and
+        triangle base (``data.gripper_base_px``, original pixels, else 40 px at the network
+        input) come from the checkpoint's config unless given as keyword arguments.
         """
-        from sgdn.train.checkpoint import load_checkpoint, load_model
+        from sgdn.train.checkpoint import load_model
 
         path = Path(path)
         if not path.is_file():
@@ -210,10 +211,10 @@ class GraspDetector:
         if str(device) == "auto":
             device = "cuda" if torch.cuda.is_available() else "cpu"
         model, cfg = load_model(path, device=device)
-        stored = load_checkpoint(path, map_location="cpu").get("extra", {}).get("detector", {})
-        for key in ("base", "min_distance"):  # decoding settings a run stored (e.g. the demo)
-            if key in stored:
-                kwargs.setdefault(key, stored[key])
+        gripper_base = getattr(cfg.data, "gripper_base_px", None)  # original pixels
+        if gripper_base is not None:
+            scale = kwargs.get("scale", eval_scale(cfg))
+            kwargs.setdefault("base", float(gripper_base) * scale)
         kwargs.setdefault("input_size", cfg.model.input_size)
         kwargs.setdefault("crop", cfg.data.eval_crop)
         kwargs.setdefault("scale", eval_scale(cfg))
