@@ -76,7 +76,7 @@ def test_predict_writes_json_overlay_and_poses(checkpoint, tmp_path):
         assert record["poses"][0]["position"][2] == pytest.approx(0.7)
         assert {"x", "y", "theta", "width", "score"} <= set(record["grasps"][0])
         overlay = cv2.imread(str(out / f"{name}_overlay.png"))
-        assert overlay.shape[0] == 80 and overlay.shape[1] > 96
+        assert overlay.shape[0] == 3 * 80 and overlay.shape[1] > 3 * 96  # small: zoomed x3
     pred = json.loads((out / "predictions.json").read_text())
     assert sorted(e["id"] for e in pred["images"]) == ["a", "b"]
 

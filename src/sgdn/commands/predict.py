@@ -163,7 +163,8 @@ def run(args: argparse.Namespace) -> int:
         record = {"image": str(image_path), "id": image_path.stem, **result.as_dict()}
         atomic_write_json(out / f"{image_path.stem}.json", record)
         if not args.no_overlay:
-            panel = overlay_panel(rgb, result.grasps, result.maps)
+            zoom = float(max(1, round(256 / rgb.shape[0])))  # enlarge small images
+            panel = overlay_panel(rgb, result.grasps, result.maps, zoom=zoom)
             save_png(out / f"{image_path.stem}_overlay.png", panel)
         predictions[image_path.stem] = result.grasps
         best = result.best
