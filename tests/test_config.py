@@ -81,3 +81,21 @@ def test_cpu_small_config_is_consistent():
     assert cfg.train.device == "cpu"
     assert cfg.data.augment.crop_size == cfg.model.input_size
     assert cfg.model.input_size % 16 == 0
+
+
+def test_word_booleans_in_overrides_stay_strings():
+    from sgdn.config import load_config
+
+    cfg = load_config(None, ["train.amp=off", "train.channels_last=false"])
+    assert cfg.train.amp == "off" and cfg.train.channels_last is False
+
+
+def test_unquoted_word_boolean_in_yaml_says_to_quote(tmp_path):
+    import pytest
+
+    from sgdn.config import load_config
+
+    path = tmp_path / "c.yaml"
+    path.write_text("train:\n  amp: off\n")
+    with pytest.raises(ValueError, match="quote"):
+        load_config(path)

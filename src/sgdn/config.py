@@ -176,6 +176,11 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
         return _coerce(value, args[0], where) if len(args) == 1 else value
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if hint is str and isinstance(value, bool):
+        raise ValueError(
+            f"{where} must be str, got {value!r} (YAML reads off/on/no/yes as booleans: "
+            f'quote the value, e.g. "off")'
+        )
     if hint in (int, float, str, bool) and not isinstance(value, hint):
         raise ValueError(f"{where} must be {hint.__name__}, got {value!r}")
     return value
@@ -211,8 +216,21 @@ def apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
                 raise ValueError(f"override {override!r}: {part!r} is not a section")
-        node[parts[-1]] = yaml.safe_load(text) if text.strip() else None
+        node[parts[-1]] = _parse_override_value(text)
     return data
+
+
+def _parse_override_value(text: str) -> Any:
+    """An override's value as YAML, except that YAML 1.1's word booleans stay strings.
+
+    ``train.amp=off`` means the string ``"off"``; only ``true`` / ``false`` are booleans.
+    """
+    if not text.strip():
+        return None
+    value = yaml.safe_load(text)
+    if isinstance(value, bool) and text.strip().lower() not in ("true", "false"):
+        return text.strip()
+    return value
 
 
 def load_config(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> ExperimentConfig:
