@@ -84,13 +84,14 @@ def run(args: argparse.Namespace) -> int:
     results = benchmark(
         detector, batch_sizes, (height, width), args.warmup, args.iterations, args.top_k
     )
-    print(f"{'batch':>5} {'net p50':>9} {'net p95':>9} {'net img/s':>10} {'e2e p50':>9} "
-          f"{'e2e p95':>9} {'e2e img/s':>10} {'peaks %':>8} {'mem MiB':>8}")  # fmt: skip
+    print(f"{'batch':>5} {'net p50 ms':>10} {'net p95 ms':>10} {'net img/s':>10} "
+          f"{'e2e p50 ms':>10} {'e2e p95 ms':>10} {'e2e img/s':>10} {'peaks %':>8} "
+          f"{'mem MiB':>8}")  # fmt: skip
     for r in results:
         n, e = r["network"], r["end_to_end"]
         print(
-            f"{r['batch_size']:>5} {n['p50_ms']:>8.1f}m {n['p95_ms']:>8.1f}m "
-            f"{n['images_per_s']:>10.1f} {e['p50_ms']:>8.1f}m {e['p95_ms']:>8.1f}m "
+            f"{r['batch_size']:>5} {n['p50_ms']:>10.1f} {n['p95_ms']:>10.1f} "
+            f"{n['images_per_s']:>10.1f} {e['p50_ms']:>10.1f} {e['p95_ms']:>10.1f} "
             f"{e['images_per_s']:>10.1f} {100 * r['peaks']['share_of_network']:>7.1f}% "
             f"{r['peak_memory_mb']:>8.0f}"
         )

@@ -73,9 +73,19 @@ def run(args: argparse.Namespace) -> int:
     except FloatingPointError as error:
         raise UserError(str(error)) from error
     if summary["rank"] == 0:
-        best = summary["best_accuracy"]
-        print(
-            f"done: {summary['epochs_completed']} epochs in {out}; best validation accuracy "
-            f"{100 * best:.1f}% at epoch {summary['best_epoch']} ({summary['stopped']})"
-        )
+        print(done_message(summary, cfg, out))
     return 0
+
+
+def done_message(summary: dict, cfg, out) -> str:
+    """The final line: epochs run, why training stopped, and the best validation accuracy."""
+    done = summary["epochs_completed"]
+    if summary["stopped"] == "max_minutes":
+        budget = f"train.max_minutes={cfg.train.max_minutes:g}"
+        text = f"done: {done} epochs in {out}, stopped by the time budget {budget}; "
+    else:
+        text = f"done: {done}/{cfg.train.epochs} epochs in {out}; "
+    if summary["best_epoch"] is None:
+        return text + "no validation ran"
+    best = summary["best_accuracy"]
+    return text + f"best validation accuracy {100 * best:.1f}% at epoch {summary['best_epoch']}"

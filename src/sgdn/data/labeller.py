@@ -198,8 +198,10 @@ def refine_rectangles(
 def occupancy_from(mask: np.ndarray | None, depth: np.ndarray | None, min_height_m: float = 0.005):
     """Occupancy map from an object mask (ids, or 255 for one object) and/or depth.
 
-    Depth pixels nearer to the camera than the table (the median depth) by ``min_height_m``
-    and outside the mask become OBSTACLE; with no mask, depth blobs become object 1.
+    Depth pixels nearer to the camera than the table by ``min_height_m`` and outside the mask
+    become OBSTACLE; with no mask, depth blobs become object 1. The table is the plane fitted
+    to the depth off the mask (a tilted camera, as in Jacquard, sees a depth ramp; a flat
+    table gives the median depth); raised pixels within 2 px of the mask are its edge.
     """
     if mask is None and depth is None:
         raise ValueError("the geometric labeller needs a mask or a depth map")
@@ -212,10 +214,33 @@ def occupancy_from(mask: np.ndarray | None, depth: np.ndarray | None, min_height
     if depth is not None:
         finite = np.isfinite(depth) & (depth > 0)
         if finite.any():
-            table = float(np.median(depth[finite]))
+            background = finite if mask is None else finite & (occupancy == 0)
+            table = _table_plane(depth, background if background.any() else finite)
             raised = finite & (depth < table - min_height_m)
+            if mask is not None:  # the mask's 2 px rim is the object's edge, not an obstacle
+                import cv2
+
+                rim = cv2.dilate((occupancy > 0).astype(np.uint8), np.ones((5, 5), np.uint8))
+                raised &= rim == 0
             occupancy[raised & (occupancy == 0)] = 1 if mask is None else OBSTACLE
     return occupancy
+
+
+def _table_plane(depth: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Depth of the plane ``a * col + b * row + c`` fitted to ``depth[table]`` (twice: the
+    second fit drops pixels more than 3 median deviations off the first), at every pixel."""
+    rows, cols = np.nonzero(table)
+    step = max(1, rows.size // 20000)
+    rows, cols = rows[::step], cols[::step]
+    values = depth[rows, cols].astype(np.float64)
+    design = np.stack([cols, rows, np.ones_like(rows)], axis=1).astype(np.float64)
+    keep = np.ones(values.size, bool)
+    for _ in range(2):
+        coef = np.linalg.lstsq(design[keep], values[keep], rcond=None)[0]
+        residual = np.abs(design @ coef - values)
+        keep = residual <= 3 * np.median(residual) + 1e-6
+    grid_r, grid_c = np.indices(depth.shape)
+    return coef[0] * grid_c + coef[1] * grid_r + coef[2]
 
 
 def label_from_mask(

@@ -9,7 +9,11 @@
   folder ``{1 + k // 100:02d}``. No point cloud ``pcdXXXX.txt`` is written.
 * ``jacquard``: one folder per object, ``<k>_<hash>_RGB.png``, ``_perfect_depth.tiff``,
   ``_stereo_depth.tiff`` (the same map), ``_mask.png`` (object = 255) and ``_grasps.txt``
-  (``x;y;theta;opening;jaws``, CRLF, theta in Jacquard's mirrored degrees).
+  (``x;y;theta;opening;jaws``, CRLF, theta in Jacquard's mirrored degrees in ``(-90, 90]``,
+  the range of the real files).
+
+The output folder must be new or empty: stale scenes from an earlier write would be read back
+with the new ones (and Jacquard scene numbers would continue after them).
 
 Every folder also gets ``synth.json`` naming its format (``open_dataset("synth:DIR")``).
 """
@@ -77,6 +81,11 @@ def write_dataset(
     if fmt not in WRITE_FORMATS:
         raise ValueError(f"format must be one of {WRITE_FORMATS}, got {fmt!r}")
     out = Path(out_dir)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ValueError(
+            f"output folder {out} is not empty: write {fmt} scenes into a new or empty folder "
+            "(files already there would be read back with the new ones)"
+        )
     out.mkdir(parents=True, exist_ok=True)
     writer = {"sgdn": _write_sgdn, "cornell": _write_cornell, "jacquard": _write_jacquard}[fmt]
     objects = []
@@ -149,7 +158,10 @@ def _write_jacquard(out: Path, k: int, sample) -> str:
         )
     lines = []
     for r in symmetric_unique(sample.rectangles):
+        # parallel-jaw: theta mod 180, written in the real files' range (-90, 90]
         x, y, theta, opening, jaw = GraspRectangle(*r).to_jacquard()
+        theta = -math.degrees(math.remainder(r[2], math.pi))
+        theta = 90.0 if theta == -90.0 else theta
         lines.append(f"{x:.5f};{y:.5f};{theta:.4f};{opening:.4f};{jaw:.4f}")
     atomic_write(
         folder / f"{stem}_grasps.txt",

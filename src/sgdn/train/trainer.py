@@ -478,9 +478,11 @@ def _tensorboard(run_dir: Path, purge_step: int | None):
     return SummaryWriter(str(run_dir / "tensorboard"), purge_step=purge_step)
 
 
-def _summary_line(row: dict, epochs: int) -> str:
+def _summary_line(row: dict, epochs: int, budget: str = "") -> str:
+    """One log line per epoch; ``budget`` (e.g. ``"2.1/6.5 min"``) replaces ``/epochs``."""
+    count = f"{row['epoch']} (time budget {budget})" if budget else f"{row['epoch']}/{epochs}"
     text = (
-        f"epoch {row['epoch']}/{epochs}  loss {row['train_total']:.4f} "
+        f"epoch {count}  loss {row['train_total']:.4f} "
         f"(confidence {row['train_confidence']:.4f} angle {row['train_angle']:.4f} "
         f"width {row['train_width']:.4f})"
     )
@@ -605,7 +607,10 @@ def fit(
             best = _write_epoch(
                 run_dir, row, history, best, model, optimizer, scheduler, cfg, writer, detector
             )
-            log(_summary_line(row, cfg.train.epochs))
+            budget = ""
+            if deadline is not None:
+                budget = f"{(time.time() - started) / 60:.1f}/{cfg.train.max_minutes:g} min"
+            log(_summary_line(row, cfg.train.epochs, budget))
         if runtime.distributed:
             dist.barrier()
         if out_of_time:
