@@ -289,7 +289,11 @@ def _label_bar(acc, occupancy, obj_id, part: _Part, gripper: GripperConfig, spac
     step = max(1, int(round(spacing)))
     for theta, feasible in zip(thetas, ok, strict=True):
         idx = np.nonzero(feasible)[0]
-        idx = idx[(idx - (idx.min() if idx.size else 0)) % step == 0]
+        # every `step`-th centre of each run of feasible centres, so no labelled run (e.g. an
+        # isolated feasible end of the bar) is left without a ground-truth rectangle
+        new_run = np.diff(idx, prepend=-2) > 1
+        run_start = np.maximum.accumulate(np.where(new_run, idx, 0))
+        idx = idx[(idx - run_start) % step == 0]
         acc.add_rectangles(centers[idx], np.full(idx.size, theta), opening)
 
 
