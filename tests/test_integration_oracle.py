@@ -325,6 +325,26 @@ def test_oracle_on_real_jacquard_scenes(jacquard, size, crop, scale):
     assert evaluate_predictions(predictions, mirrored, settings)["accuracy"] < 0.9
 
 
+def _fingers_off_object(x, y, theta, opening, mask) -> bool:
+    """Whether both finger positions (centre +- opening / 2 along ``theta``) are off the mask
+    while the centre is on it: a grasp that closes across the object."""
+    points = np.array([x, y]) + np.outer([0.0, 0.5, -0.5], direction(theta) * opening)
+    cols = np.clip(np.rint(points[:, 0]).astype(int), 0, mask.shape[1] - 1)
+    rows = np.clip(np.rint(points[:, 1]).astype(int), 0, mask.shape[0] - 1)
+    on = mask[rows, cols] > 0
+    return bool(on[0] and not on[1] and not on[2])
+
+
+def test_jacquard_rectangles_close_across_the_object(jacquard):
+    """The loader's angle convention against the real masks: along the (negated) Jacquard
+    angle the jaws lie off the object for most rectangles, along the mirrored one they do not."""
+    _, samples = jacquard
+    rows = [(r, s.mask) for s in samples for r in s.rectangles]
+    across = np.mean([_fingers_off_object(*r[:4], m) for r, m in rows])
+    mirror = np.mean([_fingers_off_object(r[0], r[1], -r[2], r[3], m) for r, m in rows])
+    assert across >= 0.6 and across - mirror >= 0.2, (across, mirror)  # measured 0.70, 0.43
+
+
 # --------------------------------------------------------------------------------------------
 # 2. GraspDetector maps back on a non-square image with an off-centre object
 
