@@ -320,7 +320,7 @@ def test_train_messages_name_the_stop_reason():
     cfg = load_config(root / "configs" / "cpu_small.yaml", ["train.epochs=3"])
     summary = {"epochs_completed": 3, "stopped": "epochs", "best_accuracy": 0.5, "best_epoch": 2}
     assert done_message(summary, cfg, "runs/x") == (
-        "done: 3/3 epochs in runs/x; best validation accuracy 50.0% at epoch 2"
+        "done: 3 epochs in runs/x (train.epochs=3); best validation accuracy 50.0% at epoch 2"
     )
     cfg = load_config(root / "configs" / "cpu_small.yaml", ["train.max_minutes=6.5"])
     summary.update(stopped="max_minutes", epochs_completed=2, best_epoch=None)

@@ -84,7 +84,7 @@ def done_message(summary: dict, cfg, out) -> str:
         budget = f"train.max_minutes={cfg.train.max_minutes:g}"
         text = f"done: {done} epochs in {out}, stopped by the time budget {budget}; "
     else:
-        text = f"done: {done}/{cfg.train.epochs} epochs in {out}; "
+        text = f"done: {done} epochs in {out} (train.epochs={cfg.train.epochs}); "
     if summary["best_epoch"] is None:
         return text + "no validation ran"
     best = summary["best_accuracy"]

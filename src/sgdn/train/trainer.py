@@ -204,6 +204,12 @@ class SeededItems(Dataset):
 
 def _loader(dataset, runtime: Runtime, cfg: ExperimentConfig, sampler=None, drop_last=False):
     workers = int(cfg.train.num_workers)
+    if workers > 0:
+        # forked workers set cv2 to one thread (sgdn.data.pipeline); doing that in a child of
+        # a process whose cv2 thread pool has run hangs, so shrink the pool before the fork
+        import cv2
+
+        cv2.setNumThreads(1)
     return DataLoader(
         dataset,
         batch_size=cfg.train.batch_size,
