@@ -35,3 +35,15 @@ def test_short_demo_writes_checkpoint_metrics_overlays_and_curves(tmp_path, caps
     assert detector.scale == 0.5 and detector.base == pytest.approx(8.0)  # input pixels
     printed = capsys.readouterr().out
     assert "direction-aware" in printed and "images/s" in printed
+
+
+def test_demo_config_ships_inside_the_package():
+    """The demo's configuration is package data, so ``sgdn demo`` works outside a checkout."""
+    from pathlib import Path
+
+    import sgdn
+    from sgdn.commands.demo import default_config_path
+
+    path = default_config_path()
+    assert path is not None and path.is_file()
+    assert Path(sgdn.__file__).resolve().parent in path.parents

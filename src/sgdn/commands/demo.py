@@ -87,10 +87,10 @@ class MaterializedDataset:
 
 
 def default_config_path() -> Path | None:
-    """``configs/cpu_small.yaml`` of the source tree, when sgdn runs from one."""
+    """``cpu_small.yaml`` shipped inside the package (``configs/`` of the source tree links there)."""
     import sgdn
 
-    candidate = Path(sgdn.__file__).resolve().parents[2] / "configs" / "cpu_small.yaml"
+    candidate = Path(sgdn.__file__).resolve().parent / "configs" / "cpu_small.yaml"
     return candidate if candidate.is_file() else None
 
 
