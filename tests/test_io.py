@@ -25,3 +25,16 @@ def test_cli_without_command_prints_help(capsys):
 
     assert main([]) == 2
     assert "eval-predictions" in capsys.readouterr().out
+
+
+def test_read_number_lines_handles_crlf_separators_and_names_the_line(tmp_path):
+    from sgdn.io import read_number_lines
+
+    path = tmp_path / "g.txt"
+    path.write_bytes(b"1;2;3\r\n\r\n4;NaN;6\r\n")
+    records = read_number_lines(path, 3, "'a;b;c'", sep=";")
+    assert [n for n, _ in records] == [1, 3]
+    assert records[0][1] == [1.0, 2.0, 3.0] and records[1][1][1] != records[1][1][1]  # NaN kept
+    path.write_text("1 2\n3 4 5\n")
+    with pytest.raises(ValueError, match=r"g\.txt:2: expected 'a b', got '3 4 5'"):
+        read_number_lines(path, 2, "'a b'")

@@ -46,3 +46,29 @@ def atomic_torch_save(path: str | Path, obj: Any) -> Path:
     import torch
 
     return atomic_write(path, lambda f: torch.save(obj, f))
+
+
+def read_number_lines(
+    path: str | Path, num_fields: int, expected: str, sep: str | None = None
+) -> list[tuple[int, list[float]]]:
+    """``(line number, values)`` of every non-blank line of a text file of numbers.
+
+    Each line must hold exactly ``num_fields`` numbers separated by ``sep`` (whitespace when
+    None; surrounding whitespace and CRLF endings are ignored). Anything else raises
+    ``ValueError("PATH:LINE: expected EXPECTED, got 'the line'")``. ``NaN`` parses as a number:
+    callers decide what a non-finite value means.
+    """
+    path = Path(path)
+    records = []
+    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+        text = line.strip()
+        if not text:
+            continue
+        fields = text.split(sep)
+        try:
+            if len(fields) != num_fields:
+                raise ValueError
+            records.append((line_no, [float(v) for v in fields]))
+        except ValueError:
+            raise ValueError(f"{path}:{line_no}: expected {expected}, got {text!r}") from None
+    return records

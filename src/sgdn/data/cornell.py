@@ -24,6 +24,7 @@ import numpy as np
 
 from sgdn.data.sample import GroundTruth, Sample
 from sgdn.geometry import GraspRectangle
+from sgdn.io import read_number_lines
 
 _ID_PATTERN = re.compile(r"^(pcd\d{4})cpos\.txt$")
 
@@ -35,21 +36,7 @@ def read_cornell_rectangles(path: str | Path) -> tuple[np.ndarray, int]:
     and counted. Malformed lines raise ``ValueError`` naming the file and the line.
     """
     path = Path(path)
-    points: list[tuple[float, float]] = []
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
-        fields = line.split()
-        if not fields:
-            continue
-        if len(fields) != 2:
-            raise ValueError(
-                f"{path}:{line_no}: expected 'x y' (two numbers), got {line.strip()!r}"
-            )
-        try:
-            points.append((float(fields[0]), float(fields[1])))
-        except ValueError:
-            raise ValueError(
-                f"{path}:{line_no}: expected 'x y' (two numbers), got {line.strip()!r}"
-            ) from None
+    points = [values for _, values in read_number_lines(path, 2, "'x y' (two numbers)")]
     if len(points) % 4:
         raise ValueError(
             f"{path}: {len(points)} vertices is not a multiple of 4 (4 lines per rectangle)"

@@ -18,6 +18,7 @@ import numpy as np
 
 from sgdn.data.sample import GroundTruth, Sample
 from sgdn.geometry import GraspRectangle
+from sgdn.io import read_number_lines
 
 _GRASPS = re.compile(r"^(\d+)_(.+)_grasps\.txt$")
 
@@ -25,21 +26,13 @@ _GRASPS = re.compile(r"^(\d+)_(.+)_grasps\.txt$")
 def read_jacquard_grasps(path: str | Path) -> np.ndarray:
     """``(N, 5)`` rectangles ``[x, y, angle, opening, jaw]`` from a ``grasps.txt``."""
     path = Path(path)
+    expected = "'x;y;theta;opening;jaws' (five numbers)"
     rects = []
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
-        text = line.strip()
-        if not text:
-            continue
-        fields = text.split(";")
+    for line_no, (x, y, theta, opening, jaw) in read_number_lines(path, 5, expected, sep=";"):
         try:
-            if len(fields) != 5:
-                raise ValueError
-            x, y, theta, opening, jaw = (float(v) for v in fields)
             rects.append(GraspRectangle.from_jacquard(x, y, theta, opening, jaw).as_array())
-        except ValueError:
-            raise ValueError(
-                f"{path}:{line_no}: expected 'x;y;theta;opening;jaws' (five numbers), got {text!r}"
-            ) from None
+        except ValueError as error:
+            raise ValueError(f"{path}:{line_no}: expected {expected}: {error}") from None
     return np.stack(rects) if rects else np.zeros((0, 5))
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from sgdn.data.labels import read_label_file
 from sgdn.data.sample import GroundTruth, Sample
+from sgdn.io import read_number_lines
 
 _LABEL = re.compile(r"^(.+)Label\.txt$")
 IMAGE_SUFFIXES = ("r.png", ".png", ".jpg", ".jpeg")
@@ -35,20 +36,8 @@ IMAGE_SUFFIXES = ("r.png", ".png", ".jpg", ".jpeg")
 
 def read_rectangles_file(path: str | Path) -> np.ndarray:
     """``(N, 5)`` rectangles from ``x y theta opening jaw`` lines."""
-    path = Path(path)
-    rows = []
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
-        fields = line.split()
-        if not fields:
-            continue
-        try:
-            if len(fields) != 5:
-                raise ValueError
-            rows.append([float(v) for v in fields])
-        except ValueError:
-            raise ValueError(
-                f"{path}:{line_no}: expected 'x y theta opening jaw', got {line.strip()!r}"
-            ) from None
+    records = read_number_lines(path, 5, "'x y theta opening jaw'")
+    rows = [values for _, values in records]
     return np.array(rows, np.float64).reshape(-1, 5)
 
 
