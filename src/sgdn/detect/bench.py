@@ -26,7 +26,8 @@ from sgdn.detect.detector import GraspDetector
 from sgdn.detect.postprocess import peak_points
 
 
-def _sync(device: torch.device) -> None:
+def synchronize(device: torch.device) -> None:
+    """Wait for the device's queued work (CUDA); nothing to wait for on the CPU."""
     if device.type == "cuda":
         torch.cuda.synchronize(device)
 
@@ -35,12 +36,12 @@ def time_calls(fn: Callable[[], object], device, warmup: int, iterations: int, b
     """p50/p95 latency (ms) and images/s of ``fn`` after ``warmup`` untimed calls."""
     for _ in range(warmup):
         fn()
-    _sync(device)
+    synchronize(device)
     times = []
     for _ in range(iterations):
         start = time.perf_counter()
         fn()
-        _sync(device)
+        synchronize(device)
         times.append(time.perf_counter() - start)
     ms = np.array(times) * 1000.0
     return {

@@ -204,13 +204,12 @@ class GraspDetector:
         input) come from the checkpoint's config unless given as keyword arguments.
         """
         from sgdn.train.checkpoint import load_model
+        from sgdn.train.trainer import resolve_device
 
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"checkpoint {path} does not exist")
-        if str(device) == "auto":
-            device = "cuda" if torch.cuda.is_available() else "cpu"
-        model, cfg = load_model(path, device=device)
+        model, cfg = load_model(path, device=resolve_device(str(device)))
         gripper_base = getattr(cfg.data, "gripper_base_px", None)  # original pixels
         if gripper_base is not None:
             scale = kwargs.get("scale", eval_scale(cfg))

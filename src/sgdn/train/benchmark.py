@@ -20,6 +20,7 @@ import time
 import torch
 
 from sgdn.config import ExperimentConfig, config_to_dict, load_config
+from sgdn.detect.bench import synchronize
 from sgdn.model import build_model, count_parameters
 from sgdn.model.losses import SGDNLoss
 from sgdn.train.trainer import Runtime, _autocast, make_runtime, train_loader, train_one_epoch
@@ -38,11 +39,6 @@ def _random_batch(cfg: ExperimentConfig, device: torch.device) -> dict[str, torc
     }
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
 def benchmark_model(cfg: ExperimentConfig, runtime: Runtime, steps: int, warmup: int = 2) -> float:
     """Training samples/s on in-memory batches (forward, loss, backward, optimizer step)."""
     model = build_model(cfg.model).to(runtime.device).train()
@@ -56,7 +52,7 @@ def benchmark_model(cfg: ExperimentConfig, runtime: Runtime, steps: int, warmup:
         images = images.contiguous(memory_format=torch.channels_last)
     for step in range(warmup + steps):
         if step == warmup:
-            _sync(runtime.device)
+            synchronize(runtime.device)
             start = time.perf_counter()
         with _autocast(runtime):
             outputs = model(images)
@@ -64,7 +60,7 @@ def benchmark_model(cfg: ExperimentConfig, runtime: Runtime, steps: int, warmup:
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
-    _sync(runtime.device)
+    synchronize(runtime.device)
     return steps * cfg.train.batch_size / (time.perf_counter() - start)
 
 
