@@ -209,7 +209,8 @@ class GraspDetector:
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"checkpoint {path} does not exist")
-        model, cfg = load_model(path, device=resolve_device(str(device)))
+        device = resolve_device(str(device))
+        model, cfg = load_model(path, device=device)
         gripper_base = getattr(cfg.data, "gripper_base_px", None)  # original pixels
         if gripper_base is not None:
             scale = kwargs.get("scale", eval_scale(cfg))
