@@ -2,34 +2,22 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import cv2
 import numpy as np
 import pytest
-import torch
 
+from conftest import write_tiny_checkpoint
 from sgdn.cli import main
-from sgdn.config import ExperimentConfig, ModelConfig
-from sgdn.model import build_model
-from sgdn.train.checkpoint import save_checkpoint
 
 SIZE = 64
 
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    """A resnet18 k=36 model at 64 px with random weights, biased so some pixels pass 0.5."""
-    torch.manual_seed(0)
-    cfg = ExperimentConfig(
-        model=ModelConfig(backbone="resnet18", num_angle_bins=36, input_size=SIZE)
-    )
-    cfg.data.augment = dataclasses.replace(cfg.data.augment, crop_size=SIZE)
-    model = build_model(cfg.model)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    save_checkpoint(path, model, None, None, 0, cfg)
-    return path
+    """A resnet18 k=36 model at 64 px with random weights."""
+    return write_tiny_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny.pt", 36, seed=0, size=SIZE)
 
 
 def write_image(path, height=80, width=96, seed=0):

@@ -2,31 +2,21 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 import torch
 
+from conftest import write_tiny_checkpoint
 from sgdn.cli import main
-from sgdn.config import ExperimentConfig, ModelConfig
 from sgdn.detect.export import export_onnx
-from sgdn.model import build_model
-from sgdn.train.checkpoint import load_model, save_checkpoint
+from sgdn.train.checkpoint import load_model
 
 SIZE = 64
 
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    torch.manual_seed(1)
-    cfg = ExperimentConfig(
-        model=ModelConfig(backbone="resnet18", num_angle_bins=12, input_size=SIZE)
-    )
-    cfg.data.augment = dataclasses.replace(cfg.data.augment, crop_size=SIZE)
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    save_checkpoint(path, build_model(cfg.model), None, None, 0, cfg)
-    return path
+    return write_tiny_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny.pt", 12, seed=1, size=SIZE)
 
 
 def reference(checkpoint, images):
