@@ -71,58 +71,25 @@ def test_eval_predictions_cli(cornell, tmp_path):
     }
     pred_path = write_predictions(tmp_path / "pred.json", predictions)
     out = tmp_path / "out.json"
-    code = main(
-        [
-            "eval-predictions",
-            "--predictions",
-            str(pred_path),
-            "--data",
-            f"cornell:{cornell}",
-            "--json",
-            str(out),
-        ]
-    )
-    assert code == 0
-    result = json.loads(out.read_text())
+
+    def score(*flags: str) -> dict:
+        args = ["--predictions", str(pred_path), "--data", f"cornell:{cornell}", "--json", str(out)]
+        assert main(["eval-predictions", *args, *flags]) == 0
+        return json.loads(out.read_text())
+
+    result = score()
     assert result["per_image"] == {"pcd0100": True, "pcd0101": False, "pcd0102": False}
     assert result["accuracy"] == pytest.approx(1 / 3)
     assert result["num_images"] == 3 and result["num_correct"] == 1
     assert result["settings"]["angle_mode"] == "symmetric"
     assert result["num_dropped_ground_truth"] == 3
 
-    main(
-        [
-            "eval-predictions",
-            "--predictions",
-            str(pred_path),
-            "--data",
-            f"cornell:{cornell}",
-            "--top-k",
-            "2",
-            "--iou",
-            "raster",
-            "--json",
-            str(out),
-        ]
-    )
-    result = json.loads(out.read_text())
+    result = score("--top-k", "2", "--iou", "raster")
     assert result["num_correct"] == 2 and result["settings"]["iou"] == "raster"
 
     # directional comparison: the pcd0100 prediction points the other way
-    main(
-        [
-            "eval-predictions",
-            "--predictions",
-            str(pred_path),
-            "--data",
-            f"cornell:{cornell}",
-            "--angle-mode",
-            "directional",
-            "--json",
-            str(out),
-        ]
-    )
-    assert json.loads(out.read_text())["per_image"]["pcd0100"] is False
+    result = score("--angle-mode", "directional")
+    assert result["per_image"]["pcd0100"] is False
 
 
 def test_eval_predictions_bad_inputs(cornell, tmp_path, capsys):
