@@ -4,7 +4,12 @@ Conventions (every function below follows them):
 
 * Pixel coordinates: ``x`` = column (right), ``y`` = row (down). A point is ``(x, y)``.
 * Angles are radians, counter-clockwise **on screen** from the +x axis. Because ``y`` points
-  down, the unit vector of angle ``a`` in pixel coordinates is ``(cos a, -sin a)``.
+  down, the unit vector of angle ``a`` in pixel coordinates is ``(cos a, -sin a)``
+  (:func:`direction`), and its +90 degree turn on screen is ``(-sin a, -cos a)``
+  (:func:`normal`). Directions wrap into ``[0, 2*pi)`` (:func:`wrap_angle`), parallel-jaw angles
+  into ``[-pi/2, pi/2)`` (:func:`normalize_symmetric_angle`); :func:`circular_difference`
+  compares angles on the circle. This module is the one home of these conventions: the rest of
+  the package calls these functions instead of writing them out.
 * A :class:`TriangleGrasp` (three-finger gripper) is directional: ``theta`` in ``[0, 2*pi)``
   points from the centre of the triangle's height towards the apex (the single-finger side);
   the base, of length ``base`` (``d`` in the paper, 40 px), is the two-finger side. ``theta`` and
@@ -31,14 +36,17 @@ DEFAULT_BASE_PX = 40.0
 AngleMode = Literal["symmetric", "directional"]
 
 
+def wrap_angle(theta):
+    """Angles in radians wrapped into ``[0, 2*pi)`` (float or array; NaN stays NaN)."""
+    wrapped = np.mod(np.asarray(theta, dtype=np.float64), TWO_PI)
+    # the mod of a tiny negative number can round up to exactly 2*pi
+    wrapped = np.where(wrapped >= TWO_PI, 0.0, wrapped)
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+
+
 def normalize_angle(theta: float) -> float:
-    """Wrap an angle in radians into ``[0, 2*pi)``."""
-    wrapped = math.fmod(theta, TWO_PI)
-    if wrapped < 0.0:
-        wrapped += TWO_PI
-    if wrapped >= TWO_PI:  # fmod of a tiny negative number can round up to 2*pi
-        wrapped = 0.0
-    return wrapped
+    """Wrap one angle in radians into ``[0, 2*pi)`` (:func:`wrap_angle` of a float)."""
+    return float(wrap_angle(float(theta)))
 
 
 def normalize_symmetric_angle(angle: float) -> float:
@@ -51,6 +59,17 @@ def normalize_symmetric_angle(angle: float) -> float:
     return wrapped - math.pi / 2.0
 
 
+def circular_difference(a, b, period: float = TWO_PI):
+    """``|a - b|`` on a circle of ``period`` (radians, broadcasting): in ``[0, period / 2]``.
+
+    ``period=2*pi`` compares directions (three-finger grasps), ``period=pi`` parallel-jaw angles.
+    """
+    half = period / 2.0
+    a = np.asarray(a, dtype=np.float64)
+    diff = np.abs(np.mod(a - np.asarray(b, dtype=np.float64) + half, period) - half)
+    return float(diff) if np.ndim(diff) == 0 else diff
+
+
 def angle_difference(a: float | np.ndarray, b: float | np.ndarray, mode: AngleMode = "symmetric"):
     """Smallest absolute difference between angles ``a`` and ``b`` (radians, broadcasting).
 
@@ -59,19 +78,29 @@ def angle_difference(a: float | np.ndarray, b: float | np.ndarray, mode: AngleMo
     three-finger labels), giving a value in ``[0, pi]``.
     """
     if mode == "symmetric":
-        period = math.pi
-    elif mode == "directional":
-        period = TWO_PI
-    else:
-        raise ValueError(f"angle mode must be 'symmetric' or 'directional', got {mode!r}")
-    diff = np.mod(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), period)
-    diff = np.minimum(diff, period - diff)
-    return float(diff) if np.ndim(diff) == 0 else diff
+        return circular_difference(a, b, math.pi)
+    if mode == "directional":
+        return circular_difference(a, b, TWO_PI)
+    raise ValueError(f"angle mode must be 'symmetric' or 'directional', got {mode!r}")
 
 
-def direction(angle: float) -> np.ndarray:
-    """Unit vector ``(dx, dy)`` in pixel coordinates of an on-screen counter-clockwise angle."""
-    return np.array([math.cos(angle), -math.sin(angle)])
+def direction(angle) -> np.ndarray:
+    """Unit vector ``(dx, dy)`` in pixel coordinates of an on-screen counter-clockwise angle:
+    ``(cos a, -sin a)`` (``y`` points down). An array of angles gives ``[..., 2]``."""
+    if np.ndim(angle) == 0:
+        a = float(angle)
+        return np.array([math.cos(a), -math.sin(a)])
+    a = np.asarray(angle, dtype=np.float64)
+    return np.stack([np.cos(a), -np.sin(a)], axis=-1)
+
+
+def normal(angle) -> np.ndarray:
+    """:func:`direction` turned by +90 degrees on screen: ``(-sin a, -cos a)``, ``[..., 2]``.
+
+    For a triangle it points along the base from its midpoint; for a rectangle along the jaw.
+    """
+    u = direction(angle)
+    return np.stack([u[..., 1], -u[..., 0]], axis=-1)
 
 
 def _check_finite(name: str, value: float) -> float:
@@ -169,8 +198,13 @@ class GraspRectangle:
         return cls(float(x), float(y), angle, float(opening), float(jaw))
 
     def to_jacquard(self) -> tuple[float, float, float, float, float]:
-        """``(x, y, theta_deg, opening, jaw)`` in Jacquard's mirrored-degree convention."""
-        return (self.x, self.y, -math.degrees(self.angle), self.opening, self.jaw)
+        """``(x, y, theta_deg, opening, jaw)`` in Jacquard's mirrored-degree convention.
+
+        Jacquard grasps are parallel-jaw, so ``theta`` is given modulo 180 degrees, in the real
+        files' range ``(-90, 90]`` (the inverse of :meth:`from_jacquard`).
+        """
+        theta = -math.degrees(normalize_symmetric_angle(self.angle))
+        return (self.x, self.y, theta, self.opening, self.jaw)
 
 
 @dataclass(frozen=True)
@@ -221,7 +255,7 @@ class TriangleGrasp:
     @property
     def base_corners(self) -> np.ndarray:
         """The two finger points of the two-finger side, ``(2, 2)`` of ``(x, y)``."""
-        perp = direction(self.theta + math.pi / 2.0) * (self.base / 2.0)
+        perp = normal(self.theta) * (self.base / 2.0)
         mid = self.base_midpoint
         return np.stack([mid + perp, mid - perp])
 
@@ -291,9 +325,8 @@ def rectangle_corners_array(rects: np.ndarray) -> np.ndarray:
     """
     rects = np.asarray(rects, dtype=np.float64).reshape(-1, 5)
     x, y, a, o, j = rects.T
-    u = np.stack([np.cos(a), -np.sin(a)], axis=1)
-    n = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    u = u * (o / 2.0)[:, None]
-    n = n * (j / 2.0)[:, None]
+    u = direction(a).reshape(-1, 2) * (o / 2.0)[:, None]
+    n = normal(a).reshape(-1, 2) * (j / 2.0)[:, None]
     c = np.stack([x, y], axis=1)
-    return np.stack([c - u - n, c + u - n, c + u + n, c - u + n], axis=1)
+    # vertex 0 -> 1 along the opening, 1 -> 2 against the normal (Cornell's vertex order)
+    return np.stack([c - u + n, c + u + n, c + u - n, c - u - n], axis=1)

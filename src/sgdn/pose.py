@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sgdn.geometry import TriangleGrasp
+from sgdn.geometry import TriangleGrasp, direction
 
 NORMAL_RADIUS_PX = 4
 """Half-size of the window of depth pixels a plane is fitted to for the surface normal."""
@@ -190,7 +190,7 @@ def _closing_axis(
 ) -> np.ndarray:
     """The image direction ``theta`` carried onto the plane through ``point`` with ``normal``:
     the 3D direction from the point to where the ray one pixel along ``theta`` meets the plane."""
-    step = np.array([math.cos(grasp.theta), -math.sin(grasp.theta)])
+    step = direction(grasp.theta)
     ray = pixel_rays(grasp.x + step[0], grasp.y + step[1], intrinsics)
     denominator = float(normal @ ray)
     if abs(denominator) > 1e-9:

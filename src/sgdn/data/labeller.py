@@ -28,8 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sgdn.data.labels import _LabelBuilder
+from sgdn.data.labels import LabelBuilder
 from sgdn.data.sample import GraspLabel
+from sgdn.geometry import TWO_PI, circular_difference, direction, normal, wrap_angle
 
 OBSTACLE = -1
 
@@ -86,8 +87,8 @@ def feasible_grasps(
     openings = np.broadcast_to(np.asarray(openings, np.float64), (len(centers),))
     if len(centers) == 0:
         return np.zeros(0, bool)
-    u = np.stack([np.cos(thetas), -np.sin(thetas)], axis=1)
-    n = np.stack([-u[:, 1], u[:, 0]], axis=1) * -1.0  # u turned +90 deg on screen
+    u = direction(thetas)
+    n = normal(thetas)  # u turned +90 deg on screen
     half = (openings / 2.0)[:, None]
     apex = centers + u * half
     base_mid = centers - u * half
@@ -111,13 +112,11 @@ def spread_directions(thetas: np.ndarray, k: int = 4) -> list[float]:
     if thetas.size <= k:
         return [float(t) for t in thetas]
     chosen = [0]
-    dist = np.abs(np.mod(thetas - thetas[0] + math.pi, 2 * math.pi) - math.pi)
+    dist = circular_difference(thetas, thetas[0])
     while len(chosen) < k:
         nxt = int(np.argmax(dist))
         chosen.append(nxt)
-        dist = np.minimum(
-            dist, np.abs(np.mod(thetas - thetas[nxt] + math.pi, 2 * math.pi) - math.pi)
-        )
+        dist = np.minimum(dist, circular_difference(thetas, thetas[nxt]))
     return [float(thetas[i]) for i in sorted(chosen)]
 
 
@@ -143,7 +142,7 @@ class GraspLabelAccumulator:
 
     def __init__(self, shape, label_radius_px: float, base_px: float) -> None:
         self.shape = tuple(int(v) for v in shape)
-        self.builder = _LabelBuilder(self.shape)
+        self.builder = LabelBuilder(self.shape)
         self.label_radius_px = label_radius_px
         self.base_px = base_px
         self.rectangles: list[np.ndarray] = []
@@ -166,7 +165,7 @@ class GraspLabelAccumulator:
         """Directional ground-truth rectangles ``[x, y, theta, opening, base]``."""
         for (x, y), theta in zip(np.asarray(centers).reshape(-1, 2), thetas, strict=True):
             self.rectangles.append(
-                np.array([x, y, float(np.mod(theta, 2 * math.pi)), opening, self.base_px])
+                np.array([x, y, wrap_angle(float(theta)), opening, self.base_px])
             )
 
     def finish(self) -> tuple[GraspLabel, np.ndarray]:
@@ -191,7 +190,7 @@ def refine_rectangles(
             continue
         for theta in (angle, angle + math.pi):
             if feasible_grasps(occupancy, target, [[x, y]], [theta], [opening], gripper)[0]:
-                out.append([x, y, float(np.mod(theta, 2 * math.pi)), opening, gripper.base_px])
+                out.append([x, y, wrap_angle(float(theta)), opening, gripper.base_px])
     return np.array(out, np.float64).reshape(-1, 5)
 
 
@@ -264,7 +263,7 @@ def label_from_mask(
 
     occupancy = occupancy_from(mask, depth)
     acc = GraspLabelAccumulator(occupancy.shape, label_radius_px, gripper.base_px)
-    thetas = np.arange(num_directions) * (2 * math.pi / num_directions)
+    thetas = np.arange(num_directions) * (TWO_PI / num_directions)
     for target in [int(i) for i in np.unique(occupancy) if i > 0]:
         skeleton = skeletonize(occupancy == target)
         rows, cols = np.nonzero(skeleton)
@@ -295,7 +294,7 @@ def label_from_mask(
 def _chords(inside: np.ndarray, centers: np.ndarray, thetas: np.ndarray, reach: float):
     """Extent ``(N, K)`` in pixels of the object ``inside`` along each line through a centre."""
     steps = np.arange(-reach / 2, reach / 2 + 1.0, 1.0)
-    u = np.stack([np.cos(thetas), -np.sin(thetas)], axis=1)  # (K, 2)
+    u = direction(thetas)  # (K, 2)
     pts = centers[:, None, None, :] + u[None, :, None, :] * steps[None, None, :, None]
     occ = _lookup(inside.astype(np.int32), pts) > 0  # (N, K, T)
     # contiguous run through the centre: walk outwards until the first free sample

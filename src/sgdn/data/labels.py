@@ -13,7 +13,9 @@ floats and are rounded to the nearest pixel):
 
 Several lines for the same pixel union their angles (up to ``S`` = 4 slots, see
 :data:`sgdn.encoding.MAX_ANGLES_PER_PIXEL`); the pixel's width is the mean of their widths, and
-an unconstrained line makes the pixel unconstrained.
+an unconstrained line makes the pixel unconstrained. Every label (read from text, made from
+rectangles or by the geometric labeller) is built by :class:`LabelBuilder` with these rules;
+angles within :data:`SAME_ANGLE_TOL` of each other on the circle are one angle.
 
 **Region rule** for parallel-jaw rectangles (:func:`label_from_rectangles`): the paper labels
 the thin region where the fingers close, not the whole rectangle. For a rectangle with centre
@@ -22,7 +24,7 @@ centred strip ``|<p - c, u>| <= t / 2`` and ``|<p - c, n>| <= jaw_fraction * j /
 thickness ``t = max(min_thickness_px, opening_fraction * o)`` (defaults: 0.15 of the opening,
 at least 3 px; the whole jaw). A pixel belongs to it when its centre does. Symmetric rectangles
 give both directions ``theta`` and ``theta + pi``; directional ones only ``theta``. The width is
-the opening. Angles closer than :data:`SAME_ANGLE_TOL` are one angle.
+the opening.
 
 **Overflow**: a pixel keeps the first ``S`` distinct angles in rectangle order; further angles
 are dropped and counted (``return_dropped=True`` returns the count).
@@ -39,8 +41,8 @@ import numpy as np
 
 from sgdn.data.sample import GraspLabel
 from sgdn.encoding import MAX_ANGLES_PER_PIXEL
+from sgdn.geometry import circular_difference, direction, normal, wrap_angle
 
-TWO_PI = 2.0 * math.pi
 SAME_ANGLE_TOL = 1e-3
 """Radians: two label angles closer than this (on the circle) are the same angle."""
 
@@ -61,12 +63,18 @@ class RegionRule:
 # Accumulating angles per pixel
 
 
-class _LabelBuilder:
-    """Accumulates pixels, angles and widths into a dense :class:`GraspLabel`.
+class LabelBuilder:
+    """Accumulates grasp pixels, angles and widths into a dense :class:`GraspLabel`.
+
+    The one builder of every label (text files, rectangles, the geometric labeller), so one set
+    of per-pixel rules (module docstring): a pixel's width is the mean of the widths added to
+    it; angles are wrapped into ``[0, 2*pi)`` and an angle within :data:`SAME_ANGLE_TOL` (on the
+    circle) of one the pixel holds is the same angle; a pixel keeps its first ``slots`` distinct
+    angles and counts the rest in :attr:`num_dropped`.
 
     Works on a compact table of the touched pixels only (a label has a few thousand grasp
-    pixels in an image of hundreds of thousands), and scatters it into the dense label once in
-    :meth:`finish`; the per-pixel rules are those of the module docstring.
+    pixels in an image of hundreds of thousands), scattered into the dense label once in
+    :meth:`finish`.
     """
 
     def __init__(self, shape: tuple[int, int], slots: int = MAX_ANGLES_PER_PIXEL) -> None:
@@ -81,7 +89,7 @@ class _LabelBuilder:
         self._any_angle = np.zeros(0, bool)
 
     def _entries(self, flat: np.ndarray) -> np.ndarray:
-        """Entry of every (distinct) flat pixel, appending new entries for unseen pixels."""
+        """Entry of every flat pixel (distinct values), appending entries for unseen pixels."""
         entry = self._index[flat]
         new = entry < 0
         if new.any():
@@ -111,20 +119,44 @@ class _LabelBuilder:
             self._any_angle[entry] = True
             return
         for angle in angles:
-            self._add_angle(entry, float(np.mod(angle, TWO_PI)))
+            self._add_angles(entry, np.full(entry.shape, wrap_angle(float(angle))))
 
-    def _add_angle(self, entry: np.ndarray, angle: float) -> None:
+    def add_records(self, pixels, widths, free, angle_pixels, angle_values) -> None:
+        """Add per-line records, in order: line ``i`` labels flat pixel ``pixels[i]`` with width
+        ``widths[i]`` (unconstrained where ``free[i]``); angle ``angle_values[j]`` belongs to
+        flat pixel ``angle_pixels[j]``. Same rules as :meth:`add`, one call for a whole file."""
+        pixels = np.asarray(pixels, np.int64)
+        if pixels.size == 0:
+            return
+        self._entries(np.unique(pixels))
+        entry = self._index[pixels]
+        np.add.at(self._width_sum, entry, np.asarray(widths, np.float64))
+        np.add.at(self._width_count, entry, 1)
+        self._any_angle[entry[np.asarray(free, bool)]] = True
+        angle_entry = self._index[np.asarray(angle_pixels, np.int64)]
+        angles = wrap_angle(np.asarray(angle_values, np.float64).reshape(-1))
+        # the k-th angle of every pixel in one step: each step sees each pixel once, in order
+        order = np.argsort(angle_entry, kind="stable")
+        sorted_entry = angle_entry[order]
+        rank = np.arange(order.size) - np.searchsorted(sorted_entry, sorted_entry, side="left")
+        for k in range(int(rank.max()) + 1 if rank.size else 0):
+            pick = order[rank == k]
+            self._add_angles(angle_entry[pick], angles[pick])
+
+    def _add_angles(self, entry: np.ndarray, angles: np.ndarray) -> None:
+        """Put ``angles[i]`` (wrapped) into a free slot of the distinct ``entry[i]`` unless the
+        entry already holds it."""
         slots = self._angles[:, entry]  # [S, P]
-        diff = np.abs(np.mod(slots - angle + math.pi, TWO_PI) - math.pi)
-        present = np.any(diff < SAME_ANGLE_TOL, axis=0)  # NaN compares False
-        empty = np.isnan(slots)
+        present = np.any(circular_difference(slots, angles[None]) < SAME_ANGLE_TOL, axis=0)
+        empty = np.isnan(slots)  # NaN slots compare False above
         has_room = empty.any(axis=0)
         first_empty = np.argmax(empty, axis=0)
         write = ~present & has_room
         self.num_dropped += int(np.count_nonzero(~present & ~has_room))
-        self._angles[first_empty[write], entry[write]] = angle
+        self._angles[first_empty[write], entry[write]] = angles[write]
 
     def finish(self) -> GraspLabel:
+        """The dense label of everything added."""
         label = GraspLabel.empty(self.shape[0], self.shape[1], self.slots)
         pixels = self._pixels
         label.confidence.reshape(-1)[pixels] = 1
@@ -152,7 +184,9 @@ def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
     records = _parse_label_text(text, height, width)
     if records is None:  # something is wrong: the line-by-line reader names the line
         records = _parse_label_lines(path, text, height, width)
-    return _label_from_pixel_lists((height, width), *records)
+    builder = LabelBuilder((height, width))
+    builder.add_records(*records)
+    return builder.finish()
 
 
 def _parse_label_text(text: str, height: int, width: int):
@@ -224,39 +258,6 @@ def _parse_label_lines(path: Path, text: str, height: int, width: int):
     return pixels, widths, free, angle_pixels, angle_values
 
 
-def _label_from_pixel_lists(shape, pixels, widths, free, angle_pixels, angle_values):
-    """Vectorised union of per-line records into a label (same rules as :class:`_LabelBuilder`)."""
-    label = GraspLabel.empty(*shape)
-    slots = label.angles.shape[0]
-    pixels = np.asarray(pixels, np.int64)
-    flat_conf = label.confidence.reshape(-1)
-    flat_conf[pixels] = 1
-    width_sum = np.zeros(flat_conf.size)
-    count = np.zeros(flat_conf.size)
-    np.add.at(width_sum, pixels, np.asarray(widths, np.float64))
-    np.add.at(count, pixels, 1.0)
-    on = count > 0
-    label.width.reshape(-1)[on] = width_sum[on] / count[on]
-    label.any_angle.reshape(-1)[pixels[np.asarray(free, bool)]] = True
-    if len(angle_values):
-        apix = np.asarray(angle_pixels, np.int64)
-        angles = np.mod(np.asarray(angle_values, np.float64), TWO_PI)
-        key = np.round(angles / SAME_ANGLE_TOL).astype(np.int64) % int(
-            round(TWO_PI / SAME_ANGLE_TOL)
-        )
-        _, first = np.unique(apix * 10**7 + key, return_index=True)
-        first = np.sort(first)  # keep file order among distinct angles
-        apix, angles = apix[first], angles[first]
-        order = np.argsort(apix, kind="stable")
-        apix, angles = apix[order], angles[order]
-        starts = np.searchsorted(apix, apix, side="left")
-        rank = np.arange(len(apix)) - starts
-        keep = rank < slots
-        flat_angles = label.angles.reshape(slots, -1)
-        flat_angles[rank[keep], apix[keep]] = angles[keep]
-    return label
-
-
 def _pair_angles(angles: list[float]) -> list[list[float]]:
     """Group angles into ``[theta, theta + pi]`` pairs where possible, singles otherwise."""
     remaining = sorted(angles)
@@ -264,7 +265,7 @@ def _pair_angles(angles: list[float]) -> list[list[float]]:
     while remaining:
         first = remaining.pop(0)
         partner = next(
-            (a for a in remaining if abs(np.mod(a - first, TWO_PI) - math.pi) < SAME_ANGLE_TOL),
+            (a for a in remaining if circular_difference(a, first + math.pi) < SAME_ANGLE_TOL),
             None,
         )
         if partner is None:
@@ -316,8 +317,9 @@ def rectangle_region_pixels(
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     rows, cols = np.mgrid[r0:r1, c0:c1]
     dx, dy = cols - x, rows - y
-    along = dx * math.cos(angle) - dy * math.sin(angle)  # u = (cos a, -sin a)
-    across = dx * math.sin(angle) + dy * math.cos(angle)  # n = (sin a, cos a)
+    (ux, uy), (nx, ny) = direction(angle), normal(angle)
+    along = dx * ux + dy * uy  # along the closing direction u
+    across = dx * nx + dy * ny  # along the jaw
     inside = (np.abs(along) <= half_t + 1e-9) & (np.abs(across) <= half_j + 1e-9)
     return rows[inside], cols[inside]
 
@@ -336,7 +338,7 @@ def label_from_rectangles(
     ``(label, num_dropped_angles)`` (angles beyond the ``S`` slots of a pixel).
     """
     rects = np.asarray(rectangles, dtype=np.float64).reshape(-1, 5)
-    builder = _LabelBuilder(shape)
+    builder = LabelBuilder(shape)
     for rect in rects:
         rows, cols = rectangle_region_pixels(rect, shape, region)
         theta = rect[2]
@@ -390,15 +392,10 @@ def targets_to_label(targets: dict) -> GraspLabel:
         return value.cpu().numpy() if hasattr(value, "cpu") else np.asarray(value)
 
     angles = as_numpy(targets["angles"]).astype(np.float32)
-    angles = np.where(np.isnan(angles), np.nan, np.mod(angles, TWO_PI)).astype(np.float32)
+    angles = wrap_angle(angles).astype(np.float32)  # NaN stays NaN
     return GraspLabel(
         confidence=as_numpy(targets["confidence"]).astype(np.uint8),
         angles=angles,
         any_angle=as_numpy(targets["any_angle"]).astype(bool),
         width=as_numpy(targets["width"]).astype(np.float32),
     )
-
-
-def label_from_targets(targets: dict) -> GraspLabel:
-    """Alias of :func:`targets_to_label`."""
-    return targets_to_label(targets)

@@ -33,6 +33,7 @@ from sgdn.data.labeller import (
     spread_directions,
 )
 from sgdn.data.sample import GroundTruth, Sample
+from sgdn.geometry import TWO_PI, direction, wrap_angle
 
 OBJECT_TYPES = ("bar", "box", "disc", "L", "T", "mug")
 BASIC_TYPES = ("bar", "box", "disc")
@@ -103,13 +104,9 @@ class _Part:
     graspable: bool = True
 
 
-def _unit(angle: float) -> np.ndarray:
-    return np.array([math.cos(angle), -math.sin(angle)])
-
-
 def _make_object(kind: str, rng: np.random.Generator, s: float) -> list[_Part]:
     """Parts of an object centred at (0, 0)."""
-    a = float(rng.uniform(0, 2 * math.pi))
+    a = float(rng.uniform(0, TWO_PI))
     if kind == "bar":
         return [_Part("bar", 0, 0, a, rng.uniform(60, 140) * s, rng.uniform(10, 22) * s)]
     if kind == "box":
@@ -119,7 +116,7 @@ def _make_object(kind: str, rng: np.random.Generator, s: float) -> list[_Part]:
     if kind in ("L", "T"):
         la, lb = rng.uniform(55, 100) * s, rng.uniform(40, 80) * s
         ta, tb = rng.uniform(12, 20) * s, rng.uniform(12, 20) * s
-        u, n = _unit(a), _unit(a + math.pi / 2)
+        u, n = direction(a), direction(a + math.pi / 2)
         if kind == "L":
             corner = -u * (la / 2 - ta / 2)  # arm b starts at one end of arm a
         else:
@@ -132,7 +129,7 @@ def _make_object(kind: str, rng: np.random.Generator, s: float) -> list[_Part]:
     if kind == "mug":
         radius = rng.uniform(18, 28) * s
         length, thick = rng.uniform(12, 18) * s, rng.uniform(7, 10) * s
-        c = _unit(a) * (radius + length / 2 - 1)
+        c = direction(a) * (radius + length / 2 - 1)
         return [
             _Part("disc", 0, 0, radius=radius),
             _Part("bar", float(c[0]), float(c[1]), a, length, thick, graspable=False),
@@ -141,7 +138,7 @@ def _make_object(kind: str, rng: np.random.Generator, s: float) -> list[_Part]:
 
 
 def _bar_corners(p: _Part) -> np.ndarray:
-    u, n = _unit(p.angle) * p.length / 2, _unit(p.angle + math.pi / 2) * p.thickness / 2
+    u, n = direction(p.angle) * p.length / 2, direction(p.angle + math.pi / 2) * p.thickness / 2
     c = np.array([p.x, p.y])
     return np.stack([c - u - n, c + u - n, c + u + n, c - u + n])
 
@@ -229,15 +226,15 @@ def _pushed(occupancy, parts, x, y, lo, hi, gap, rng):
     if occupied.size == 0:
         return x, y
     pick = occupied[np.argmin(((occupied - [y, x]) ** 2).sum(axis=1))]
-    direction = np.array([pick[1] - x, pick[0] - y], np.float64)
-    dist = float(np.hypot(*direction))
+    heading = np.array([pick[1] - x, pick[0] - y], np.float64)
+    dist = float(np.hypot(*heading))
     if dist < 1:
         return x, y
-    direction /= dist
+    heading /= dist
     canvas = np.zeros_like(occupancy, dtype=np.uint8)
     best = (x, y)
     for step in np.arange(0, dist, 2.0):
-        cx, cy = x + direction[0] * step, y + direction[1] * step
+        cx, cy = x + heading[0] * step, y + heading[1] * step
         if not (lo <= cx <= hi and lo <= cy <= hi):
             break
         canvas[:] = 0
@@ -249,7 +246,7 @@ def _pushed(occupancy, parts, x, y, lo, hi, gap, rng):
         best = (cx, cy)
     # back off by the gap plus a random few pixels, so near but not always touching
     back = gap + float(rng.uniform(0, 6))
-    return best[0] - direction[0] * back, best[1] - direction[1] * back
+    return best[0] - heading[0] * back, best[1] - heading[1] * back
 
 
 # --------------------------------------------------------------------------------------------
@@ -277,12 +274,12 @@ def _label_bar(acc, occupancy, obj_id, part: _Part, gripper: GripperConfig, spac
     s = np.arange(-part.length / 2 + margin, part.length / 2 - margin + 1e-9, 1.0)
     if s.size == 0:
         return
-    centers = np.array([part.x, part.y]) + s[:, None] * _unit(part.angle)
+    centers = np.array([part.x, part.y]) + s[:, None] * direction(part.angle)
     opening = part.thickness + 2 * gripper.clearance_px
     thetas = [part.angle + math.pi / 2, part.angle - math.pi / 2]
     ok = [feasible_grasps(occupancy, obj_id, centers, t, opening, gripper) for t in thetas]
     per_center = [
-        [float(np.mod(t, 2 * math.pi)) for t, f in zip(thetas, fs, strict=True) if f]
+        [wrap_angle(t) for t, f in zip(thetas, fs, strict=True) if f]
         for fs in zip(*ok, strict=True)
     ]
     acc.add_directions(centers, per_center, opening)
@@ -299,7 +296,7 @@ def _label_bar(acc, occupancy, obj_id, part: _Part, gripper: GripperConfig, spac
 
 def _label_disc(acc, occupancy, obj_id, part: _Part, gripper: GripperConfig, num: int = 16):
     """A round part closes from any side: unconstrained where all directions are feasible."""
-    thetas = np.arange(num) * (2 * math.pi / num)
+    thetas = np.arange(num) * (TWO_PI / num)
     center = np.array([[part.x, part.y]])
     opening = 2 * part.radius + 2 * gripper.clearance_px
     ok = feasible_grasps(occupancy, obj_id, np.repeat(center, num, 0), thetas, opening, gripper)

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sgdn.geometry import GraspRectangle
+from sgdn.geometry import GraspRectangle, circular_difference
 from sgdn.io import atomic_write, atomic_write_json, atomic_write_text
 
 WRITE_FORMATS = ("sgdn", "cornell", "jacquard")
@@ -62,7 +62,7 @@ def symmetric_unique(rects: np.ndarray) -> np.ndarray:
     for r in np.asarray(rects, np.float64).reshape(-1, 5):
         twin = any(
             np.allclose(r[[0, 1, 3, 4]], o[[0, 1, 3, 4]])
-            and abs(math.remainder(r[2] - o[2], math.pi)) < 1e-6
+            and circular_difference(r[2], o[2], math.pi) < 1e-6
             for o in out
         )
         if not twin:
@@ -158,10 +158,8 @@ def _write_jacquard(out: Path, k: int, sample) -> str:
         )
     lines = []
     for r in symmetric_unique(sample.rectangles):
-        # parallel-jaw: theta mod 180, written in the real files' range (-90, 90]
+        # parallel-jaw: theta mod 180, in the real files' range (-90, 90]
         x, y, theta, opening, jaw = GraspRectangle(*r).to_jacquard()
-        theta = -math.degrees(math.remainder(r[2], math.pi))
-        theta = 90.0 if theta == -90.0 else theta
         lines.append(f"{x:.5f};{y:.5f};{theta:.4f};{opening:.4f};{jaw:.4f}")
     atomic_write(
         folder / f"{stem}_grasps.txt",
