@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 import torch
 
+from sgdn.config import AugmentConfig
 from sgdn.data import open_dataset
 from sgdn.data.pipeline import GraspTargetDataset
-from sgdn.data.transforms import AugmentConfig, build_eval_transform, build_train_transform
+from sgdn.data.transforms import build_eval_transform, build_train_transform
 
 
 def write_cornell_fixture(root, num=3, size=(120, 160), with_nan=False):

@@ -7,20 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from sgdn.data.sample import GraspLabel, Sample
-from sgdn.data.transforms import (
-    AugmentConfig,
-    build_eval_transform,
-    build_train_transform,
+from sgdn.config import AugmentConfig
+from sgdn.data.affine import (
     compose_affine,
-    eval_affine,
     invert_affine,
     map_grasp,
     map_rectangles,
-    object_center,
     similarity_affine,
-    warp_image,
 )
+from sgdn.data.crops import eval_affine, object_center
+from sgdn.data.sample import GraspLabel, Sample
+from sgdn.data.transforms import build_eval_transform, build_train_transform
+from sgdn.data.warp import warp_image
 from sgdn.geometry import TriangleGrasp
 
 THETA = math.radians(30)

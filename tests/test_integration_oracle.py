@@ -23,6 +23,8 @@ import numpy as np
 import pytest
 import torch
 
+from sgdn.config import AugmentConfig
+from sgdn.data.affine import invert_affine, map_grasp, similarity_affine
 from sgdn.data.labeller import (
     OBSTACLE,
     GraspLabelAccumulator,
@@ -33,16 +35,8 @@ from sgdn.data.labeller import (
 from sgdn.data.pipeline import sample_to_tensors, sample_with_label
 from sgdn.data.sample import GraspLabel, GroundTruth, Sample
 from sgdn.data.synth import SynthConfig, SynthDataset
-from sgdn.data.transforms import (
-    AugmentConfig,
-    apply_affine,
-    build_eval_transform,
-    build_train_transform,
-    invert_affine,
-    map_grasp,
-    similarity_affine,
-    warp_image,
-)
+from sgdn.data.transforms import build_eval_transform, build_train_transform
+from sgdn.data.warp import apply_affine, warp_image
 from sgdn.detect.detector import GraspDetector
 from sgdn.detect.postprocess import best_grasps, peak_grasps
 from sgdn.encoding import angle_to_bin, encode_width, expand_angle_targets

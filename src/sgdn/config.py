@@ -2,7 +2,7 @@
 
 An experiment file (``configs/*.yaml``) has the sections ``model``, ``loss``, ``train`` and
 ``data`` whose keys are the fields of :class:`ModelConfig`, :class:`LossConfig`,
-:class:`TrainConfig` and :class:`DataConfig`; missing keys take the defaults below (the paper's
+:class:`TrainConfig` and :class:`DataConfig` (with ``data.augment``: :class:`AugmentConfig`); missing keys take the defaults below (the paper's
 choices where the paper gives one). Command-line overrides are ``section.field=value`` strings
 (``train.epochs=3``, ``model.aspp_rates=[6,12,18]``), values parsed as YAML.
 
@@ -19,19 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-
-try:  # the data helper's augmentation config; a stand-in with the same role until it lands
-    from sgdn.data.transforms import AugmentConfig
-except ImportError:  # pragma: no cover - only while sgdn.data.transforms does not exist
-
-    @dataclass
-    class AugmentConfig:  # type: ignore[no-redef]
-        """Placeholder of :class:`sgdn.data.transforms.AugmentConfig` (online augmentation)."""
-
-        crop_size: int = 320
-        rotate: bool = True
-        zoom_range: tuple[float, float] = (0.9, 1.1)
-        scale: float = 1.0
 
 
 @dataclass
@@ -105,6 +92,33 @@ class TrainConfig:
             raise ValueError(f"train.amp must be 'auto', 'bf16' or 'off', got {self.amp!r}")
         if self.batch_size < 1 or self.epochs < 1:
             raise ValueError("train.batch_size and train.epochs must be >= 1")
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Online augmentation for training (paper section V-A); evaluation never augments."""
+
+    crop_size: int = 320  # network input side; the paper crops 320 x 320 from Cornell's 640 x 480
+    rotate: bool = True  # random angle in [0, 2*pi): the direction is learnt, so all of them
+    zoom_range: tuple[float, float] = (0.9, 1.1)  # random zoom about the crop centre
+    hflip: bool = False  # mirrors angles too (theta -> pi - theta); off in the paper
+    color_jitter: float = 0.0  # max relative brightness / contrast / saturation change
+    center: str = "label"  # "label": mean of grasp pixels (paper); "image": image centre
+    translate_px: float = 0.0  # random shift of the crop centre, so grasps are not always central
+    scale: float = 1.0  # fixed resize before augmenting (e.g. 0.3125 for 1024 px Jacquard)
+
+    def __post_init__(self) -> None:
+        if self.crop_size < 1:
+            raise ValueError(f"crop_size must be >= 1, got {self.crop_size}")
+        lo, hi = self.zoom_range
+        if not 0 < lo <= hi:
+            raise ValueError(
+                f"zoom_range must be (lo, hi) with 0 < lo <= hi, got {self.zoom_range}"
+            )
+        if self.center not in ("label", "image"):
+            raise ValueError(f"center must be 'label' or 'image', got {self.center!r}")
+        if self.color_jitter < 0 or self.scale <= 0:
+            raise ValueError("color_jitter must be >= 0 and scale > 0")
 
 
 @dataclass

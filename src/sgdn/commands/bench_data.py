@@ -73,8 +73,9 @@ def _measure(dataset, size: int, num: int, repeat: int) -> tuple[list[float], li
 
     import torch
 
+    from sgdn.config import AugmentConfig
     from sgdn.data.pipeline import GraspTargetDataset
-    from sgdn.data.transforms import AugmentConfig, build_train_transform
+    from sgdn.data.transforms import build_train_transform
 
     torch.manual_seed(0)
     data = GraspTargetDataset(dataset, build_train_transform(AugmentConfig(crop_size=size)))

@@ -59,6 +59,14 @@ class GraspLabel:
         """Number of labelled grasp pixels."""
         return int(self.confidence.sum())
 
+    def bounds(self) -> tuple[int, int, int, int] | None:
+        """``(r0, r1, c0, c1)``: the bounding box (ends exclusive) of the grasp pixels, or None."""
+        any_row = np.flatnonzero(self.confidence.any(axis=1))
+        if any_row.size == 0:
+            return None
+        any_col = np.flatnonzero(self.confidence[any_row[0] : any_row[-1] + 1].any(axis=0))
+        return int(any_row[0]), int(any_row[-1]) + 1, int(any_col[0]), int(any_col[-1]) + 1
+
 
 @dataclass
 class GroundTruth:

@@ -6,7 +6,7 @@
 
 Images are ``uint8 [H, W, 3]`` RGB numpy arrays or paths of image files (read with OpenCV and
 converted from BGR). Each image is cropped and resized to the network input with the
-evaluation transform (a label-free crop, :func:`sgdn.data.transforms.eval_affine`), decoded by
+evaluation transform (a label-free crop, :func:`sgdn.data.crops.eval_affine`), decoded by
 :mod:`sgdn.detect.postprocess` and mapped back with the inverse affine, so every grasp is in
 the original image's pixel coordinates (``x`` = column, ``y`` = row, ``theta`` radians
 counter-clockwise on screen towards the single finger, ``width`` pixels).
@@ -22,7 +22,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from sgdn.data.transforms import eval_affine, invert_affine, map_grasp, warp_image
+from sgdn.data.affine import invert_affine, map_grasp
+from sgdn.data.crops import eval_affine
+from sgdn.data.warp import warp_image
 from sgdn.detect.postprocess import (
     GraspDecoding,
     decode_best,
@@ -156,7 +158,7 @@ class GraspDetector:
 
     ``model`` maps float ``[B, 3, S, S]`` RGB in ``[0, 1]`` to ``GraspOutputs``; ``input_size``
     is ``S``; ``crop`` is the label-free evaluation crop (``"center"`` or ``"object"``) and
-    ``scale`` the resize applied before it (:func:`sgdn.data.transforms.eval_affine`: an
+    ``scale`` the resize applied before it (:func:`sgdn.data.crops.eval_affine`: an
     ``S x S`` window of ``S / scale`` original pixels).
     ``confidence_threshold`` and ``min_distance`` (pixels at the network input) drive decoding;
     ``base`` is the triangle base in network-input pixels. ``precision`` (``fp32``, ``bf16``,

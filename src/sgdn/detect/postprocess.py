@@ -13,7 +13,7 @@ images of ``H x W`` network-input pixels:
 Output grasps are in **network-input pixel coordinates**: ``x`` = column, ``y`` = row (pixel
 centres at integer coordinates), ``theta`` radians counter-clockwise on screen towards the
 single-finger apex, ``width`` in pixels, ``score`` = the grasp probability at the point. Map
-them to the original image with :func:`sgdn.data.transforms.map_grasp`.
+them to the original image with :func:`sgdn.data.affine.map_grasp`.
 
 All the work stays on the tensors' device (torch ops) until one small final transfer of at
 most ``B x top_k`` values per field, so decoding costs a fraction of the network's time.

@@ -395,7 +395,7 @@ def batch_predictions(
     batch's ``affine`` (original pixel -> input pixel) with :func:`map_grasp`; its base is
     ``base_px`` (original pixels: the gripper's, not the network's).
     """
-    from sgdn.data.transforms import invert_affine, map_grasp
+    from sgdn.data.affine import invert_affine, map_grasp
     from sgdn.detect.postprocess import best_grasps
 
     predictions = {}
