@@ -6,9 +6,9 @@ import json
 
 import pytest
 
+from sgdn.checkpoint import load_model
 from sgdn.cli import main
 from sgdn.detect.detector import GraspDetector
-from sgdn.train.checkpoint import load_model
 
 
 def test_short_demo_writes_checkpoint_metrics_overlays_and_curves(tmp_path, capsys):
@@ -32,7 +32,7 @@ def test_short_demo_writes_checkpoint_metrics_overlays_and_curves(tmp_path, caps
     assert cfg.model.input_size == 64
     assert cfg.data.gripper_base_px == pytest.approx(40 * 128 / 320)  # the scenes' gripper
     detector = GraspDetector.from_checkpoint(out / "checkpoint.pt")
-    assert detector.scale == 0.5 and detector.base == pytest.approx(8.0)  # input pixels
+    assert detector.scale == 0.5 and detector.base_px == pytest.approx(16.0)  # original pixels
     printed = capsys.readouterr().out
     assert "direction-aware" in printed and "images/s" in printed
 

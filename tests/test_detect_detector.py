@@ -43,7 +43,7 @@ def test_detects_bright_spot_in_original_pixels(scale):
     assert abs(best.x - 70) <= 1.5 and abs(best.y - 50) <= 1.5
     assert best.theta == pytest.approx(math.pi / 2, abs=1e-6)
     assert best.width == pytest.approx(30 / scale, rel=1e-6)
-    assert best.base == pytest.approx(40 / scale, rel=1e-6)
+    assert best.base == 40.0  # the gripper's d in original pixels, whatever the resize
     x_in, y_in = result.affine @ [best.x, best.y, 1.0]  # back on an integer input pixel
     assert (x_in, y_in) == pytest.approx((round(x_in), round(y_in)), abs=1e-6)
 

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import pytest
 import torch
 
-from sgdn.detect.postprocess import best_grasps, decode_best, peak_decodings, peak_grasps
+from sgdn.decoding import best_grasps, decode_best, peak_decodings, peak_grasps
 from sgdn.encoding import angle_to_bin, encode_width
 
 try:

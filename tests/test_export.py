@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from conftest import write_tiny_checkpoint
+from sgdn.checkpoint import load_model
 from sgdn.cli import main
 from sgdn.detect.export import export_onnx
-from sgdn.train.checkpoint import load_model
 
 SIZE = 64
 

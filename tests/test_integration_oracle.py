@@ -1,7 +1,7 @@
 """End-to-end conventions, proven with oracles.
 
 An oracle turns a sample's compact training targets (or the geometry it reads from the image)
-into network outputs. Decoded with :mod:`sgdn.detect.postprocess`, mapped back to original
+into network outputs. Decoded with :mod:`sgdn.decoding`, mapped back to original
 pixels through the inverse of the input affine, and scored with :mod:`sgdn.metric`, an oracle
 must score 100 %: every step between (geometry -> labels -> transforms -> compact targets ->
 decoding -> mapping back -> metric) agrees on x = column, y = row, angles counter-clockwise on
@@ -37,8 +37,8 @@ from sgdn.data.sample import GraspLabel, GroundTruth, Sample
 from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.data.transforms import build_eval_transform, build_train_transform
 from sgdn.data.warp import apply_affine, warp_image
+from sgdn.decoding import best_grasps, peak_grasps
 from sgdn.detect.detector import GraspDetector
-from sgdn.detect.postprocess import best_grasps, peak_grasps
 from sgdn.encoding import angle_to_bin, encode_width, expand_angle_targets
 from sgdn.geometry import TriangleGrasp, angle_difference, direction
 from sgdn.metric import MetricSettings, evaluate_predictions, grasp_is_correct
@@ -399,14 +399,14 @@ def marker_scene(height=150, width=230, x=170.0, y=45.0, theta_deg=130.0, grasp_
 )
 def test_detector_maps_a_painted_grasp_back_to_original_pixels(crop, scale, top_k):
     image = marker_scene()
-    detector = GraspDetector(MarkerOracle(), input_size=96, crop=crop, scale=scale, base=20.0)
+    detector = GraspDetector(MarkerOracle(), input_size=96, crop=crop, scale=scale, base_px=20.0)
     result = detector.detect(image, top_k=top_k)
     best = result.best
     assert result.image_size == (150, 230)
     assert (best.x, best.y) == pytest.approx((170.0, 45.0), abs=1.0 / scale)
     assert math.degrees(angle_difference(best.theta, math.radians(130.0), "directional")) < 6
     assert best.width == pytest.approx(36.0, abs=1.5 / scale)
-    assert best.base == pytest.approx(20.0 / scale, rel=1e-6)
+    assert best.base == 20.0  # the gripper's d in original pixels, whatever the resize
     apex_x, apex_y = best.apex
     assert (apex_x, apex_y) == pytest.approx(
         (170 + 18 * math.cos(math.radians(130)), 45 - 18 * math.sin(math.radians(130))), abs=2.5
@@ -455,8 +455,9 @@ def test_detector_with_an_oracle_model_scores_everything(synth_scenes, crop, sca
         view = transform(s)
         outputs = oracle_outputs(make_batch([view]))
         table[view.image.tobytes()] = outputs
-    detector = GraspDetector(LookupOracle(table), input_size=size, crop=crop, scale=scale)
-    detector.base = SYNTH_BASE * scale  # network-input pixels
+    detector = GraspDetector(
+        LookupOracle(table), input_size=size, crop=crop, scale=scale, base_px=SYNTH_BASE
+    )
     results = detector.detect([s.image for s in scenes])
     predictions = {s.image_id: r.grasps for s, r in zip(scenes, results, strict=True)}
     for grasps in predictions.values():

@@ -10,16 +10,21 @@ import numpy as np
 import pytest
 import torch
 
+from sgdn.checkpoint import load_checkpoint, rng_state, set_rng_state
 from sgdn.config import ExperimentConfig, config_to_dict, load_config
 from sgdn.data.sample import GraspLabel, GroundTruth, Sample
+from sgdn.geometry import DEFAULT_BASE_PX
 from sgdn.train import fit, load_model, save_checkpoint
-from sgdn.train.checkpoint import load_checkpoint, rng_state, set_rng_state
 
 SIZE = 64
 
 
 class FakeScenes:
     """A bright bar on a dark background, graspable across its middle (the dataset contract)."""
+
+    name = "fake"
+    num_dropped_rectangles = 0
+    gripper_base_px = None
 
     def __init__(self, num: int = 8, seed: int = 0):
         rng = np.random.default_rng(seed)
@@ -49,6 +54,9 @@ class FakeScenes:
 
     def ground_truth(self, image_id: str) -> GroundTruth:
         return self[self.image_ids.index(image_id)].ground_truth()
+
+    def object_id(self, image_id: str) -> str:
+        return image_id
 
 
 def tiny_config(**train) -> ExperimentConfig:
@@ -116,7 +124,12 @@ def test_fit_writes_the_run_directory_and_resumes_exactly(tmp_path):
         run / "checkpoints" / "best.pt"
     ).is_file()
     assert list((run / "tensorboard").iterdir())
-    assert load_config(run / "config.yaml") == tiny_config()
+    # the stored config is the run's, with the gripper base resolved when the run started
+    resolved = tiny_config()
+    resolved = dataclasses.replace(
+        resolved, data=dataclasses.replace(resolved.data, gripper_base_px=DEFAULT_BASE_PX)
+    )
+    assert load_config(run / "config.yaml") == resolved
     assert (run / "splits" / "val.txt").read_text().split() == FakeScenes(3).image_ids
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [r["epoch"] for r in rows] == ["1", "2"]
@@ -164,10 +177,10 @@ def test_validation_maps_grasps_back_to_original_pixels():
     """Outputs equal to the targets (an oracle) score 100 %; shifted ones fail the metric."""
     from sgdn.data.pipeline import GraspTargetDataset
     from sgdn.data.transforms import build_eval_transform
+    from sgdn.decoding import GraspDecoder
     from sgdn.encoding import encode_width, expand_angle_targets
     from sgdn.metric import evaluate_predictions
     from sgdn.model import GraspOutputs
-    from sgdn.train.trainer import batch_predictions
 
     scenes = FakeScenes(4, seed=4)
     items = GraspTargetDataset(scenes, build_eval_transform(SIZE, "center"))
@@ -180,11 +193,14 @@ def test_validation_maps_grasps_back_to_original_pixels():
         encode_width(batch["width"].float()).unsqueeze(1),
     )
     truth = {i: scenes.ground_truth(i) for i in scenes.image_ids}
-    predictions = batch_predictions(outputs, batch, scenes, 0.5, 40.0)
-    assert evaluate_predictions(predictions, truth)["accuracy"] == 1.0
+    decoder = GraspDecoder(confidence_threshold=0.5, base_px=40.0)
+
+    def predictions(out):
+        return dict(zip(scenes.image_ids, decoder.grasps(out, batch["affine"]), strict=True))
+
+    assert evaluate_predictions(predictions(outputs), truth)["accuracy"] == 1.0
     shifted = outputs._replace(confidence=outputs.confidence.roll(12, dims=-1))
-    predictions = batch_predictions(shifted, batch, scenes, 0.5, 40.0)
-    assert evaluate_predictions(predictions, truth)["accuracy"] < 1.0
+    assert evaluate_predictions(predictions(shifted), truth)["accuracy"] < 1.0
 
 
 @pytest.mark.gpu
@@ -200,16 +216,16 @@ def test_bf16_channels_last_training_on_gpu(tmp_path):
 def test_fit_on_synthetic_scenes_through_the_real_pipeline(tmp_path, capsys):
     from sgdn.cli import main
     from sgdn.data.synth import SynthConfig, SynthDataset
-    from sgdn.train.trainer import gripper_base_px
+    from sgdn.train.trainer import resolve_gripper_base
 
     scenes = SynthDataset(8, seed=0, cfg=SynthConfig(image_size=SIZE, max_objects=2))
     cfg = tiny_config(epochs=1)
-    assert gripper_base_px(cfg, scenes) == pytest.approx(40 * SIZE / 320)
+    assert resolve_gripper_base(cfg, scenes).data.gripper_base_px == pytest.approx(40 * SIZE / 320)
     result = fit(cfg, tmp_path / "run", dataset=scenes, progress=False, log=lambda s: None)
     row = result["history"][-1]
     assert row["val_images"] == 2 and 0.0 <= row["val_accuracy"] <= 1.0
     state = load_checkpoint(tmp_path / "run" / "checkpoints" / "last.pt")
-    assert state["extra"]["detector"]["base"] == pytest.approx(40 * SIZE / 320)
+    assert state["config"]["data"]["gripper_base_px"] == pytest.approx(40 * SIZE / 320)
     train_ids = (tmp_path / "run" / "splits" / "train.txt").read_text().split()
     val_ids = (tmp_path / "run" / "splits" / "val.txt").read_text().split()
     assert len(train_ids) == 6 and not set(train_ids) & set(val_ids)
@@ -234,14 +250,15 @@ def test_fit_on_synthetic_scenes_through_the_real_pipeline(tmp_path, capsys):
 
 
 def test_augmentation_depends_on_seed_epoch_and_image_not_on_workers():
-    from sgdn.train.trainer import make_runtime, target_datasets, train_loader
+    from sgdn.runtime import make_runtime
+    from sgdn.train.loaders import target_datasets, train_loader
 
     scenes = FakeScenes(4)
 
     def batches(workers: int, epoch: int) -> list[torch.Tensor]:
         cfg = tiny_config(num_workers=workers)
         train, _ = target_datasets(cfg, scenes, scenes, [0, 1, 2, 3], [0])
-        loader = train_loader(train, make_runtime(cfg), cfg)
+        loader = train_loader(train, make_runtime(cfg.train), cfg)
         loader.sampler.set_epoch(epoch)
         return [(b["index"], b["image"]) for b in loader]
 

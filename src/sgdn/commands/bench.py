@@ -45,16 +45,8 @@ def make_detector(args: argparse.Namespace):
     if args.checkpoint:
         return GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **options)
     from sgdn.config import load_config
-    from sgdn.model import build_model
 
-    cfg = load_config(args.config)
-    from dataclasses import replace
-
-    model = build_model(replace(cfg.model, pretrained=None, backbone_weights=None))
-    return GraspDetector(
-        model, cfg.model.input_size, crop=cfg.data.eval_crop, device=args.device,
-        config=cfg, **options,
-    )  # fmt: skip
+    return GraspDetector.from_config(load_config(args.config), device=args.device, **options)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import time
-from dataclasses import replace
 from pathlib import Path
 
 NAME = "demo"
@@ -66,26 +65,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-class MaterializedDataset:
-    """Samples generated once and kept in memory (scene generation is not repeated per epoch)."""
-
-    def __init__(self, source) -> None:
-        self.samples = [source[i] for i in range(len(source))]
-        self.image_ids = [s.image_id for s in self.samples]
-        self._index = {image_id: i for i, image_id in enumerate(self.image_ids)}
-        self.num_dropped_rectangles = 0
-        self.name = getattr(source, "name", "synth")
-
-    def __len__(self) -> int:
-        return len(self.samples)
-
-    def __getitem__(self, index: int):
-        return self.samples[index]
-
-    def ground_truth(self, image_id: str):
-        return self.samples[self._index[image_id]].ground_truth()
-
-
 def default_config_path() -> Path | None:
     """``cpu_small.yaml`` shipped inside the package (``configs/`` of the source tree links there)."""
     import sgdn
@@ -106,24 +85,25 @@ def demo_config(config: str | None, overrides: list[str], minutes: float):
 
 def make_scenes(num_train: int, num_val: int, num_test: int, seed: int):
     """(train, val, test) in-memory synthetic datasets with disjoint seeds, and the config."""
+    from sgdn.data.dataset import InMemoryDataset
     from sgdn.data.synth import SynthConfig, SynthDataset
 
     cfg = SynthConfig(image_size=SCENE_SIZE, label_radius_px=LABEL_RADIUS_PX)
     parts = [
-        MaterializedDataset(SynthDataset(num, seed=seed * 1000 + offset, cfg=cfg))
+        InMemoryDataset.of(SynthDataset(num, seed=seed * 1000 + offset, cfg=cfg))
         for num, offset in ((num_train, 1), (num_val, 2), (num_test, 3))
     ]
     return (*parts, cfg)
 
 
 def run(args: argparse.Namespace) -> int:
+    from sgdn.checkpoint import save_checkpoint
     from sgdn.commands.eval_predictions import format_result
     from sgdn.detect.detector import GraspDetector
     from sgdn.detect.drawing import overlay_panel, save_png
     from sgdn.detect.evaluate import detect_dataset
     from sgdn.io import atomic_write_json
     from sgdn.metric import MetricSettings, evaluate_predictions
-    from sgdn.train.checkpoint import save_checkpoint
     from sgdn.train.trainer import fit
 
     if args.minutes <= 0:
@@ -135,10 +115,6 @@ def run(args: argparse.Namespace) -> int:
     train, val, test, synth_cfg = make_scenes(
         args.train_scenes, args.val_scenes, args.test_scenes, args.seed
     )
-    # the gripper's base d: original (scene) pixels in the config, network-input pixels for
-    # decoding (map_grasp scales it back with the image)
-    cfg = replace(cfg, data=replace(cfg.data, gripper_base_px=synth_cfg.gripper_px().base_px))
-    base_px = cfg.data.gripper_base_px * cfg.data.augment.scale
     print(
         f"generated {len(train)} train / {len(val)} validation / {len(test)} test scenes "
         f"({SCENE_SIZE}x{SCENE_SIZE}) in {time.time() - started:.1f}s"
@@ -146,16 +122,12 @@ def run(args: argparse.Namespace) -> int:
     train_start = time.time()
     summary = fit(cfg, out / "run", train_dataset=train, val_dataset=val, progress=False)
     train_seconds = time.time() - train_start
-    model = summary["model"]
+    model, cfg = summary["model"], summary["config"]  # cfg now holds the resolved gripper base
     extra = {"demo": {"scene_size": SCENE_SIZE, "label_radius_px": LABEL_RADIUS_PX}}
     save_checkpoint(
         out / "checkpoint.pt", model, None, None, summary["epochs_completed"], cfg, extra
     )
-    detector = GraspDetector(
-        model, cfg.model.input_size, crop=cfg.data.eval_crop, scale=cfg.data.augment.scale,
-        device=next(model.parameters()).device,
-        confidence_threshold=cfg.train.confidence_threshold, base=base_px, config=cfg,
-    )  # fmt: skip
+    detector = GraspDetector.from_config(cfg, model, device=next(model.parameters()).device)
     predictions, timing = detect_dataset(detector, test)
     truth = {image_id: test.ground_truth(image_id) for image_id in test.image_ids}
     result = evaluate_predictions(predictions, truth, MetricSettings(angle_mode="directional"))

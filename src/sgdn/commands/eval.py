@@ -43,7 +43,7 @@ def held_out_ids(dataset, cfg, split: str) -> list[str]:
     """Image ids of the held-out part of ``split`` under the checkpoint's split settings."""
     if split == "all":
         return list(dataset.image_ids)
-    from sgdn.train.trainer import split_indices
+    from sgdn.train.loaders import split_indices
 
     cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, split=split))
     _, held_out = split_indices(dataset, cfg)

@@ -45,8 +45,8 @@ def check_onnx(path, model, input_size: int, atol: float = 1e-4) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sgdn.checkpoint import load_model
     from sgdn.detect.export import export_onnx, export_torchscript
-    from sgdn.train.checkpoint import load_model
 
     model, cfg = load_model(args.checkpoint, device="cpu")
     size = cfg.model.input_size

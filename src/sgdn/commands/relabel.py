@@ -9,6 +9,9 @@ HELP = "Label a dataset for the three-finger gripper from rectangles, masks, or 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sgdn.data.labeller import GripperConfig
+
+    defaults = GripperConfig()
     parser.add_argument("--data", required=True, help="dataset spec FORMAT:PATH")
     parser.add_argument("--out", required=True, help="output folder (sgdn layout)")
     parser.add_argument(
@@ -20,7 +23,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "sample has a mask or depth, else rectangles",
     )
     parser.add_argument("--limit", type=int, default=None, help="only the first N samples")
-    defaults = _default_gripper()
     parser.add_argument(
         "--base-px",
         type=float,
@@ -40,74 +42,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def _default_gripper():
+def run(args: argparse.Namespace) -> int:
+    from sgdn.data import open_dataset
     from sgdn.data.labeller import GripperConfig
+    from sgdn.data.relabel import RelabelledDataset
+    from sgdn.data.writers import write_dataset
 
-    return GripperConfig()
-
-
-def gripper_from_args(args: argparse.Namespace):
-    """The labeller's :class:`~sgdn.data.labeller.GripperConfig` from the command's flags."""
-    from dataclasses import replace
-
-    return replace(
-        _default_gripper(),
+    gripper = GripperConfig(
         base_px=args.base_px,
         max_opening_px=args.max_opening_px,
         finger_radius_px=args.finger_radius_px,
     )
-
-
-def relabel_sample(sample, source: str, gripper=None):
-    """The sample with a new label (and directional rectangles when masks were used).
-
-    ``gripper`` (a :class:`~sgdn.data.labeller.GripperConfig`, pixels) defaults to the paper's.
-    """
-    from dataclasses import replace
-
-    from sgdn.data.labeller import label_from_mask, occupancy_from, refine_rectangles
-    from sgdn.data.labels import label_from_rectangles
-
-    has_geometry = sample.mask is not None or sample.depth is not None
-    if source == "auto":
-        source = "both" if has_geometry else "rectangles"
-    if source in ("masks", "both") and not has_geometry:
-        raise ValueError(f"{sample.source}: --source {source} needs a mask or depth map")
-    gripper = gripper or _default_gripper()
-    shape = sample.image.shape[:2]
-    if source == "rectangles":
-        label = label_from_rectangles(sample.rectangles, shape, directional=sample.directional)
-        return replace(sample, label=label)
-    if source == "masks":
-        label, rects = label_from_mask(sample.mask, sample.depth, gripper)
-        return replace(sample, label=label, rectangles=rects, directional=True)
-    rects = sample.rectangles
-    if not sample.directional:
-        rects = refine_rectangles(rects, occupancy_from(sample.mask, sample.depth), gripper)
-    label = label_from_rectangles(rects, shape, directional=True)
-    return replace(sample, label=label, rectangles=rects, directional=True)
-
-
-class _Relabelled:
-    def __init__(self, dataset, source: str, limit: int | None, gripper) -> None:
-        self.dataset, self.source, self.gripper = dataset, source, gripper
-        self.num = len(dataset) if limit is None else min(limit, len(dataset))
-
-    def __len__(self) -> int:
-        return self.num
-
-    def __getitem__(self, index: int):
-        return relabel_sample(self.dataset[index], self.source, self.gripper)
-
-
-def run(args: argparse.Namespace) -> int:
-    from sgdn.data import open_dataset
-    from sgdn.data.writers import write_dataset
-
-    dataset = open_dataset(args.data)
-    wrapped = _Relabelled(dataset, args.source, args.limit, gripper_from_args(args))
-    out = write_dataset(
-        wrapped, args.out, "sgdn", meta={"relabelled_from": args.data, "source": args.source}
-    )
-    print(f"relabelled {len(wrapped)} images of {args.data} into {out} (source: {args.source})")
+    relabelled = RelabelledDataset(open_dataset(args.data), args.source, gripper, args.limit)
+    meta = {"relabelled_from": args.data, "source": args.source}
+    out = write_dataset(relabelled, args.out, "sgdn", meta=meta)
+    print(f"relabelled {len(relabelled)} images of {args.data} into {out} (source: {args.source})")
     return 0

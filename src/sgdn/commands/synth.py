@@ -49,7 +49,7 @@ def config_from_args(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from sgdn.data.synth import write_synthetic_dataset
+    from sgdn.data.writers import write_synthetic_dataset
 
     start = time.perf_counter()
     out = write_synthetic_dataset(

@@ -55,6 +55,7 @@ class CornellDataset:
     """Cornell grasps, one :class:`~sgdn.data.sample.Sample` per ``pcdXXXX`` image."""
 
     name = "cornell"
+    gripper_base_px = None  # the paper's 40 px are given in Cornell's pixels
 
     def __init__(
         self, root: str | Path, z_path: str | Path | None = None, depth: bool = True

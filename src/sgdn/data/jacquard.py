@@ -53,6 +53,7 @@ class JacquardDataset:
     """Jacquard scenes; ``depth="perfect"`` (default) or ``"stereo"`` fills ``Sample.depth``."""
 
     name = "jacquard"
+    gripper_base_px = None
 
     def __init__(self, root: str | Path, depth: str = "perfect") -> None:
         self.root = Path(root)

@@ -98,6 +98,7 @@ class SGDNLabelDataset:
             )
         self.image_ids = list(self._labels)
         self.num_dropped_rectangles = 0
+        self.gripper_base_px: float | None = None
         self._objects = self._read_objects()
         self.split_lists = self._read_split_lists()
 

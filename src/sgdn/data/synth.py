@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -424,6 +423,11 @@ class SynthDataset:
         self._truth.setdefault(sample.image_id, GroundTruth(sample.rectangles, True))
         return sample
 
+    @property
+    def gripper_base_px(self) -> float:
+        """The labeller's triangle base ``d`` at this scene size (:meth:`SynthConfig.gripper_px`)."""
+        return float(self.cfg.gripper_px().base_px)
+
     def object_id(self, image_id: str) -> str:
         """Every scene holds its own random objects: the object id is the image id."""
         return image_id
@@ -450,16 +454,3 @@ def open_synth_spec(path: str, cfg: SynthConfig | None = None) -> SynthDataset:
     if len(values) == 3:
         cfg = replace(cfg, image_size=values[2])
     return SynthDataset(values[0], values[1] if len(values) > 1 else 0, cfg)
-
-
-def write_synthetic_dataset(
-    out_dir: str | Path,
-    num: int,
-    seed: int = 0,
-    fmt: str = "sgdn",
-    cfg: SynthConfig | None = None,
-) -> Path:
-    """Write ``num`` scenes to ``out_dir`` in ``fmt`` (``sgdn``, ``cornell`` or ``jacquard``)."""
-    from sgdn.data.writers import write_dataset
-
-    return write_dataset(SynthDataset(num, seed, cfg), out_dir, fmt)

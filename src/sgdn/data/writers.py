@@ -23,11 +23,12 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, is_dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.geometry import GraspRectangle, circular_difference
 from sgdn.io import atomic_write, atomic_write_json, atomic_write_text
 
@@ -70,14 +71,12 @@ def symmetric_unique(rects: np.ndarray) -> np.ndarray:
     return np.array(out).reshape(-1, 5)
 
 
-def _object_id(dataset, sample) -> str:
-    return sample.object_id or sample.image_id
-
-
 def write_dataset(
     dataset, out_dir: str | Path, fmt: str = "sgdn", meta: dict | None = None
 ) -> Path:
-    """Write every sample of ``dataset`` to ``out_dir`` in ``fmt`` (module docstring)."""
+    """Write every sample of a :class:`~sgdn.data.dataset.GraspDataset` to ``out_dir`` in ``fmt``
+    (module docstring); ``meta`` goes into ``synth.json`` beside the format, the number of
+    scenes and the dataset's gripper base."""
     if fmt not in WRITE_FORMATS:
         raise ValueError(f"format must be one of {WRITE_FORMATS}, got {fmt!r}")
     out = Path(out_dir)
@@ -92,18 +91,12 @@ def write_dataset(
     for k in range(len(dataset)):
         sample = dataset[k]
         written_id = writer(out, k, sample)
-        objects.append((written_id, _object_id(dataset, sample)))
+        objects.append((written_id, sample.object_id or sample.image_id))
     if fmt == "sgdn":
         atomic_write_text(out / "objects.txt", "".join(f"{i} {o}\n" for i, o in objects))
     if fmt == "cornell":
         atomic_write_text(out / "z.txt", "".join(f"{i[3:]} {o} synthetic\n" for i, o in objects))
-    info = {"format": fmt, "num": len(dataset)}
-    cfg = getattr(dataset, "cfg", None)
-    if cfg is not None and is_dataclass(cfg):
-        info["config"] = asdict(cfg)
-    for key in ("seed",):
-        if hasattr(dataset, key):
-            info[key] = getattr(dataset, key)
+    info = {"format": fmt, "num": len(dataset), "gripper_base_px": dataset.gripper_base_px}
     info.update(meta or {})
     atomic_write_json(out / "synth.json", json.loads(json.dumps(info, default=str)))
     return out
@@ -168,17 +161,15 @@ def _write_jacquard(out: Path, k: int, sample) -> str:
     return stem
 
 
-def open_written_synth(path: str | Path, **kwargs):
-    """Open a folder :func:`write_dataset` wrote, in the format its ``synth.json`` names."""
-    from sgdn.data.spec import DATASET_FORMATS
-
-    info_path = Path(path) / "synth.json"
-    if not info_path.exists():
-        raise FileNotFoundError(
-            f"{path} has no synth.json: open it as sgdn:, cornell: or jacquard: instead, or "
-            "use synth:N[:SEED[:SIZE]] for in-memory scenes"
-        )
-    fmt = json.loads(info_path.read_text()).get("format")
-    if fmt not in WRITE_FORMATS:
-        raise ValueError(f"{info_path}: unknown format {fmt!r}; expected one of {WRITE_FORMATS}")
-    return DATASET_FORMATS[fmt](str(path), **kwargs)
+def write_synthetic_dataset(
+    out_dir: str | Path,
+    num: int,
+    seed: int = 0,
+    fmt: str = "sgdn",
+    cfg: SynthConfig | None = None,
+) -> Path:
+    """Write ``num`` synthetic scenes (:class:`~sgdn.data.synth.SynthDataset`) to ``out_dir`` in
+    ``fmt`` (``sgdn``, ``cornell`` or ``jacquard``); ``synth.json`` records their config and
+    seed."""
+    dataset = SynthDataset(num, seed, cfg)
+    return write_dataset(dataset, out_dir, fmt, meta={"config": asdict(dataset.cfg), "seed": seed})

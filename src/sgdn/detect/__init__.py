@@ -8,6 +8,6 @@ export and benchmarks.
 * :mod:`sgdn.detect.bench`: latency and throughput measurements.
 """
 
-from sgdn.detect.postprocess import GraspDecoding, best_grasps, decode_best, peak_grasps
+from sgdn.decoding import GraspDecoding, best_grasps, decode_best, peak_grasps
 
 __all__ = ["GraspDecoding", "best_grasps", "decode_best", "peak_grasps"]

@@ -5,7 +5,7 @@
 * ``end_to_end``: ``B`` uint8 RGB images of ``image_size`` on the host through
   :meth:`GraspDetector.detect` (crop/resize, host-to-device copy, network, best-grasp decode,
   mapping back to original pixels);
-* ``peaks``: multi-grasp peak picking on the device (:func:`sgdn.detect.postprocess.peak_points`,
+* ``peaks``: multi-grasp peak picking on the device (:func:`sgdn.decoding.peak_points`,
   ``top_k`` peaks, synchronised) on the network's outputs, to compare with the network's time.
 
 Each is run ``warmup`` times untimed, then ``iterations`` times; p50/p95 are per-call latency
@@ -22,14 +22,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
+from sgdn.decoding import peak_points
 from sgdn.detect.detector import GraspDetector
-from sgdn.detect.postprocess import peak_points
-
-
-def synchronize(device: torch.device) -> None:
-    """Wait for the device's queued work (CUDA); nothing to wait for on the CPU."""
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
+from sgdn.runtime import synchronize
 
 
 def time_calls(fn: Callable[[], object], device, warmup: int, iterations: int, batch: int) -> dict:

@@ -7,9 +7,10 @@
 Images are ``uint8 [H, W, 3]`` RGB numpy arrays or paths of image files (read with OpenCV and
 converted from BGR). Each image is cropped and resized to the network input with the
 evaluation transform (a label-free crop, :func:`sgdn.data.crops.eval_affine`), decoded by
-:mod:`sgdn.detect.postprocess` and mapped back with the inverse affine, so every grasp is in
-the original image's pixel coordinates (``x`` = column, ``y`` = row, ``theta`` radians
-counter-clockwise on screen towards the single finger, ``width`` pixels).
+a :class:`sgdn.decoding.GraspDecoder` and mapped back with the inverse affine, so every grasp is
+in the original image's pixel coordinates (``x`` = column, ``y`` = row, ``theta`` radians
+counter-clockwise on screen towards the single finger, ``width`` pixels, ``base`` = the
+gripper's ``d`` in original pixels, the value the model was validated with).
 """
 
 from __future__ import annotations
@@ -22,20 +23,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from sgdn.data.affine import invert_affine, map_grasp
+from sgdn.checkpoint import load_model
 from sgdn.data.crops import eval_affine
 from sgdn.data.warp import warp_image
-from sgdn.detect.postprocess import (
-    GraspDecoding,
-    decode_best,
-    grasp_probability,
-    peak_decodings,
-)
-from sgdn.geometry import DEFAULT_BASE_PX, TriangleGrasp
+from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
+from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, grasp_to_pose
+from sgdn.runtime import PRECISIONS, autocast, resolve_device
 
 ImageInput = np.ndarray | str | Path
-PRECISIONS = {"fp32": None, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
 # --- inputs ---------------------------------------------------------------------------------
@@ -132,25 +128,10 @@ class Detection:
         return out
 
 
-def _maps_from_outputs(outputs: Any, index: int) -> dict[str, np.ndarray]:
-    from sgdn.encoding import bin_to_angle, decode_width
-
-    prob = grasp_probability(outputs.confidence[index : index + 1])[0]
-    k = outputs.angle.shape[1]
-    angle = bin_to_angle(outputs.angle[index].argmax(dim=0), k)
-    width = decode_width(outputs.width[index, 0].float()).clamp(min=0)
-    return {
-        "confidence": prob.cpu().numpy(),
-        "angle": angle.cpu().numpy(),
-        "width": width.cpu().numpy(),
-    }
-
-
 def eval_scale(cfg: Any) -> float:
     """The evaluation resize of an experiment, the one its validation used
     (``data.augment.scale``: 1.0 for the paper's 320 px crops of Cornell)."""
-    augment = getattr(cfg.data, "augment", None)
-    return float(getattr(augment, "scale", 1.0))
+    return float(cfg.data.augment.scale)
 
 
 class GraspDetector:
@@ -159,10 +140,14 @@ class GraspDetector:
     ``model`` maps float ``[B, 3, S, S]`` RGB in ``[0, 1]`` to ``GraspOutputs``; ``input_size``
     is ``S``; ``crop`` is the label-free evaluation crop (``"center"`` or ``"object"``) and
     ``scale`` the resize applied before it (:func:`sgdn.data.crops.eval_affine`: an
-    ``S x S`` window of ``S / scale`` original pixels).
-    ``confidence_threshold`` and ``min_distance`` (pixels at the network input) drive decoding;
-    ``base`` is the triangle base in network-input pixels. ``precision`` (``fp32``, ``bf16``,
-    ``fp16``) runs the network under autocast; ``channels_last`` sets the memory format.
+    ``S x S`` window of ``S / scale`` original pixels). ``decoder`` (a
+    :class:`~sgdn.decoding.GraspDecoder`: confidence threshold, peak distance, triangle base in
+    original pixels) turns the maps into grasps; ``confidence_threshold``, ``min_distance`` and
+    ``base_px`` build one when it is not given. ``precision`` (``fp32``, ``bf16``, ``fp16``)
+    runs the network under autocast; ``channels_last`` sets the memory format.
+
+    Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
+    setting from the model's config, as its validation did.
     """
 
     def __init__(
@@ -172,21 +157,20 @@ class GraspDetector:
         crop: str = "center",
         scale: float = 1.0,
         device: str | torch.device = "cpu",
-        confidence_threshold: float = 0.5,
-        min_distance: int = 5,
-        base: float = DEFAULT_BASE_PX,
+        decoder: GraspDecoder | None = None,
         config: Any = None,
         precision: str = "fp32",
         channels_last: bool = False,
+        **decoder_settings: Any,
     ):
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.input_size = int(input_size)
         self.crop = crop
         self.scale = float(scale)
-        self.confidence_threshold = float(confidence_threshold)
-        self.min_distance = int(min_distance)
-        self.base = float(base)
+        if decoder is not None and decoder_settings:
+            raise ValueError(f"pass a decoder or {sorted(decoder_settings)}, not both")
+        self.decoder = decoder or GraspDecoder(**decoder_settings)
         self.config = config
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
@@ -196,32 +180,60 @@ class GraspDetector:
             self.model = self.model.to(memory_format=torch.channels_last)
 
     @classmethod
-    def from_checkpoint(
-        cls, path: str | Path, device: str | torch.device = "cpu", **kwargs: Any
+    def from_config(
+        cls,
+        cfg: Any,
+        model: torch.nn.Module | None = None,
+        device: str | torch.device = "cpu",
+        **overrides: Any,
     ) -> GraspDetector:
-        """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only).
-
-        Input size, evaluation crop, scale (``data.augment.scale``), confidence threshold and
-        triangle base (``data.gripper_base_px``, original pixels, else 40 px at the network
-        input) come from the checkpoint's config unless given as keyword arguments.
+        """The detector of an experiment config: its model (random weights when ``model`` is
+        None), input size, evaluation crop and scale (``data.augment.scale``), and its
+        :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
+        them: ``crop``, ``scale``, ``precision``, ``channels_last``, ``confidence_threshold``,
+        ``min_distance``, ``base_px``.
         """
-        from sgdn.train.checkpoint import load_model
-        from sgdn.train.trainer import resolve_device
+        decoder_keys = ("confidence_threshold", "min_distance", "base_px")
+        decoder = GraspDecoder.from_config(
+            cfg, **{k: overrides.pop(k) for k in decoder_keys if k in overrides}
+        )
+        if model is None:
+            from dataclasses import replace
 
+            from sgdn.model import build_model
+
+            model = build_model(replace(cfg.model, pretrained=None, backbone_weights=None))
+        settings = {"crop": cfg.data.eval_crop, "scale": eval_scale(cfg), **overrides}
+        return cls(
+            model, cfg.model.input_size, device=resolve_device(str(device)), decoder=decoder,
+            config=cfg, **settings,
+        )  # fmt: skip
+
+    @classmethod
+    def from_checkpoint(
+        cls, path: str | Path, device: str | torch.device = "cpu", **overrides: Any
+    ) -> GraspDetector:
+        """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only) and build
+        :meth:`from_config` of its stored config (``overrides`` as there)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"checkpoint {path} does not exist")
         device = resolve_device(str(device))
         model, cfg = load_model(path, device=device)
-        gripper_base = getattr(cfg.data, "gripper_base_px", None)  # original pixels
-        if gripper_base is not None:
-            scale = kwargs.get("scale", eval_scale(cfg))
-            kwargs.setdefault("base", float(gripper_base) * scale)
-        kwargs.setdefault("input_size", cfg.model.input_size)
-        kwargs.setdefault("crop", cfg.data.eval_crop)
-        kwargs.setdefault("scale", eval_scale(cfg))
-        kwargs.setdefault("confidence_threshold", cfg.train.confidence_threshold)
-        return cls(model, device=device, config=cfg, **kwargs)
+        return cls.from_config(cfg, model, device=device, **overrides)
+
+    @property
+    def confidence_threshold(self) -> float:
+        return self.decoder.confidence_threshold
+
+    @property
+    def min_distance(self) -> int:
+        return self.decoder.min_distance
+
+    @property
+    def base_px(self) -> float:
+        """The triangle base ``d`` of every detected grasp, in original-image pixels."""
+        return self.decoder.base_px
 
     @property
     def num_angle_bins(self) -> int | None:
@@ -248,22 +260,12 @@ class GraspDetector:
         """The model's ``GraspOutputs`` for an input batch (autocast for bf16 / fp16)."""
         if self.channels_last:
             batch = batch.contiguous(memory_format=torch.channels_last)
-        dtype = PRECISIONS[self.precision]
-        if dtype is None:
-            return self.model(batch)
-        with torch.autocast(self.device.type, dtype=dtype):
+        with autocast(self.device, PRECISIONS[self.precision]):
             return self.model(batch)
 
     def decode(self, outputs: Any, top_k: int = 1) -> list[list[GraspDecoding]]:
         """Decodings per image in network-input pixels (best grasp, or up to ``top_k`` peaks)."""
-        if top_k < 1:
-            raise ValueError(f"top_k must be >= 1, got {top_k}")
-        if top_k == 1:
-            best = decode_best(outputs, self.confidence_threshold, self.base)
-            return [[d] if d is not None else [] for d in best]
-        return peak_decodings(
-            outputs, top_k, self.min_distance, self.confidence_threshold, self.base
-        )
+        return self.decoder.decode(outputs, top_k)
 
     # -- the API -----------------------------------------------------------------------------
 
@@ -305,14 +307,14 @@ class GraspDetector:
         decoded = self.decode(outputs, top_k)
         results = []
         for index, (image, affine, found) in enumerate(zip(images, affines, decoded, strict=True)):
-            back = invert_affine(affine)
-            grasps = [map_grasp(d.grasp, back) for d in found]
-            angles = [self._map_angles(d, back) for d in found]
+            mapped = [self.decoder.to_original(d, affine) for d in found]
+            grasps = [grasp for grasp, _ in mapped]
+            angles = [angles for _, angles in mapped]
             result = Detection(grasps, angles, image.shape[:2], affine)
             if intr is not None and depths[index] is not None:
                 self._add_poses(result, depths[index], intr, camera_to_world, top_down)
             if return_maps:
-                result.maps = _maps_from_outputs(outputs, index)
+                result.maps = decode_maps(outputs, index)
             results.append(result)
         return results[0] if single else results
 
@@ -331,14 +333,6 @@ class GraspDetector:
         if not isinstance(depth, list | tuple) or len(depth) != count:
             raise ValueError(f"a batch of {count} images needs a list of {count} depth maps")
         return [None if d is None else np.asarray(d) for d in depth]
-
-    @staticmethod
-    def _map_angles(decoding: GraspDecoding, back: np.ndarray) -> tuple[float, ...]:
-        g = decoding.grasp
-        return tuple(
-            map_grasp(TriangleGrasp(g.x, g.y, a, max(g.width, 1.0), g.base), back).theta
-            for a in decoding.angles
-        )
 
     @staticmethod
     def _add_poses(result, depth, intrinsics, camera_to_world, top_down) -> None:

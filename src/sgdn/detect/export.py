@@ -4,7 +4,7 @@ The exported graph is the network alone: input ``images`` float32 ``[B, 3, S, S]
 ``[0, 1]`` (ImageNet normalisation is inside), outputs ``confidence`` ``[B, 2, S, S]``
 logits, ``angle`` ``[B, k, S, S]`` logits and ``width`` ``[B, 1, S, S]`` (pixels / 150), the
 fields of :class:`sgdn.model.GraspOutputs`. ``B`` is dynamic; ``S`` is the checkpoint's
-``model.input_size``. Decode the outputs as :mod:`sgdn.detect.postprocess` does.
+``model.input_size``. Decode the outputs as :mod:`sgdn.decoding` does.
 """
 
 from __future__ import annotations

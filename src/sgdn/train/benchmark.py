@@ -20,10 +20,11 @@ import time
 import torch
 
 from sgdn.config import ExperimentConfig, config_to_dict, load_config
-from sgdn.detect.bench import synchronize
 from sgdn.model import build_model, count_parameters
 from sgdn.model.losses import SGDNLoss
-from sgdn.train.trainer import Runtime, _autocast, make_runtime, train_loader, train_one_epoch
+from sgdn.runtime import Runtime, make_runtime, synchronize
+from sgdn.train.loaders import split_indices, target_datasets, train_loader
+from sgdn.train.trainer import train_one_epoch
 
 
 def _random_batch(cfg: ExperimentConfig, device: torch.device) -> dict[str, torch.Tensor]:
@@ -54,7 +55,7 @@ def benchmark_model(cfg: ExperimentConfig, runtime: Runtime, steps: int, warmup:
         if step == warmup:
             synchronize(runtime.device)
             start = time.perf_counter()
-        with _autocast(runtime):
+        with runtime.autocast():
             outputs = model(images)
         loss = loss_fn(outputs, batch)["total"]
         optimizer.zero_grad(set_to_none=True)
@@ -67,7 +68,6 @@ def benchmark_model(cfg: ExperimentConfig, runtime: Runtime, steps: int, warmup:
 def benchmark_pipeline(cfg: ExperimentConfig, runtime: Runtime, steps: int) -> dict:
     """The real training loop for ``steps`` batches: samples/s and data-wait fraction."""
     from sgdn.data import open_dataset
-    from sgdn.train.trainer import split_indices, target_datasets
 
     dataset = open_dataset(cfg.data.spec)
     train_idx, val_idx = split_indices(dataset, cfg)
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     overrides = list(args.overrides) + ([f"data.spec={args.data}"] if args.data else [])
     cfg = load_config(args.config, overrides)
-    runtime = make_runtime(cfg)
+    runtime = make_runtime(cfg.train)
     device = (
         torch.cuda.get_device_name(runtime.device)
         if runtime.device.type == "cuda"

@@ -1,5 +1,8 @@
 """From the network's maps to triangle grasps (paper section V-B and its multi-grasp figure).
 
+The decode beside :mod:`sgdn.encoding`'s encode; shared by training validation
+(:mod:`sgdn.train`) and inference (:mod:`sgdn.detect`), through one :class:`GraspDecoder`.
+
 Input: a ``GraspOutputs``-like named structure (see :mod:`sgdn.model`) for a batch of ``B``
 images of ``H x W`` network-input pixels:
 
@@ -10,10 +13,13 @@ images of ``H x W`` network-input pixels:
 * ``width``: ``float [B, 1, H, W]``, the encoded width (pixels / 150,
   :func:`sgdn.encoding.decode_width`).
 
-Output grasps are in **network-input pixel coordinates**: ``x`` = column, ``y`` = row (pixel
-centres at integer coordinates), ``theta`` radians counter-clockwise on screen towards the
-single-finger apex, ``width`` in pixels, ``score`` = the grasp probability at the point. Map
-them to the original image with :func:`sgdn.data.affine.map_grasp`.
+The functions below give grasps in **network-input pixel coordinates**: ``x`` = column,
+``y`` = row (pixel centres at integer coordinates), ``theta`` radians counter-clockwise on
+screen towards the single-finger apex, ``width`` in pixels, ``score`` = the grasp probability
+at the point. :class:`GraspDecoder` maps them back to the original image through the inverse
+of the crop's affine (:func:`sgdn.data.affine.map_grasp`) and gives them the gripper's base
+``d`` in original-image pixels: the one value a model was validated with
+(``data.gripper_base_px`` of its config, resolved when training starts).
 
 All the work stays on the tensors' device (torch ops) until one small final transfer of at
 most ``B x top_k`` values per field, so decoding costs a fraction of the network's time.
@@ -21,13 +27,14 @@ most ``B x top_k`` values per field, so decoding costs a fraction of the network
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
+from sgdn.data.affine import invert_affine, map_grasp
 from sgdn.encoding import bin_to_angle, decode_width
 from sgdn.geometry import DEFAULT_BASE_PX, TriangleGrasp
 
@@ -230,3 +237,91 @@ def peak_grasps(
         [d.grasp for d in found]
         for found in peak_decodings(outputs, top_k, min_distance, threshold, base)
     ]
+
+
+def decode_maps(outputs: Any, index: int) -> dict[str, np.ndarray]:
+    """``{"confidence", "angle", "width"}`` float maps ``[H, W]`` of batch image ``index`` at the
+    network input: grasp probability, most probable angle (radians), width (pixels)."""
+    confidence, angle, width = _check_outputs(outputs)
+    prob = grasp_probability(confidence[index : index + 1])[0]
+    best_angle = bin_to_angle(angle[index].argmax(dim=0), angle.shape[1])
+    width_px = decode_width(width[index, 0].float()).clamp(min=0)
+    return {
+        "confidence": prob.cpu().numpy(),
+        "angle": best_angle.cpu().numpy(),
+        "width": width_px.cpu().numpy(),
+    }
+
+
+@dataclass(frozen=True)
+class GraspDecoder:
+    """Network maps to triangle grasps in original-image pixels, with one model's settings.
+
+    * ``confidence_threshold``: a grasp pixel's probability must exceed it (else "no grasp");
+    * ``min_distance``: multi-grasp peaks are at least this many network-input pixels apart;
+    * ``base_px``: the triangle base ``d`` of every grasp, in **original-image** pixels (the
+      rectangle metric's jaw): the gripper's, not the network's.
+
+    Build it with :meth:`from_config` so that validation, ``sgdn eval``, ``sgdn predict``, the
+    demo and the benchmarks decode a model the same way.
+    """
+
+    confidence_threshold: float = 0.5
+    min_distance: int = 5
+    base_px: float = DEFAULT_BASE_PX
+
+    @classmethod
+    def from_config(cls, cfg: Any, **overrides: Any) -> GraspDecoder:
+        """The decoder of an experiment: ``train.confidence_threshold`` and
+        ``data.gripper_base_px`` (``None`` in configs written before it was resolved at the start
+        of training: the paper's 40 px), unless given in ``overrides``."""
+        base = cfg.data.gripper_base_px
+        settings = {
+            "confidence_threshold": cfg.train.confidence_threshold,
+            "base_px": DEFAULT_BASE_PX if base is None else float(base),
+        }
+        settings.update(overrides)
+        return cls(**settings)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.confidence_threshold < 1.0:
+            raise ValueError(
+                f"confidence threshold must be in [0, 1), got {self.confidence_threshold}"
+            )
+        if self.min_distance < 0 or not self.base_px > 0:
+            raise ValueError(
+                f"need min_distance >= 0 and base_px > 0, got {self.min_distance}, {self.base_px}"
+            )
+
+    def decode(self, outputs: Any, top_k: int = 1) -> list[list[GraspDecoding]]:
+        """Per image: the best grasp (``top_k=1``) or up to ``top_k`` peaks, network-input
+        pixels, best first; an empty list is "no grasp"."""
+        if top_k < 1:
+            raise ValueError(f"top_k must be >= 1, got {top_k}")
+        threshold = self.confidence_threshold
+        if top_k == 1:
+            return [[d] if d is not None else [] for d in decode_best(outputs, threshold)]
+        return peak_decodings(outputs, top_k, self.min_distance, threshold)
+
+    def to_original(
+        self, decoding: GraspDecoding, affine: np.ndarray
+    ) -> tuple[TriangleGrasp, tuple[float, ...]]:
+        """The grasp and its likely directions in the original image, whose pixels ``affine``
+        (``2 x 3``, original -> network input) mapped to the network input."""
+        back = invert_affine(affine)
+        grasp = replace(map_grasp(decoding.grasp, back), base=self.base_px)
+        g = decoding.grasp
+        angles = tuple(
+            map_grasp(TriangleGrasp(g.x, g.y, a, max(g.width, 1.0)), back).theta
+            for a in decoding.angles
+        )
+        return grasp, angles
+
+    def grasps(self, outputs: Any, affines: Any, top_k: int = 1) -> list[list[TriangleGrasp]]:
+        """Grasps in original pixels per image, best first; ``affines[i]`` maps image ``i``'s
+        original pixels to the network input (a ``[B, 2, 3]`` array or tensor)."""
+        result = []
+        for found, affine in zip(self.decode(outputs, top_k), affines, strict=True):
+            affine = np.asarray(affine.double().cpu() if hasattr(affine, "cpu") else affine)
+            result.append([self.to_original(d, affine)[0] for d in found])
+        return result

@@ -1,5 +1,8 @@
 """Checkpoints: a dict of state dicts plus the config and the package version.
 
+Written by training (:mod:`sgdn.train`), read by training (resume) and inference
+(:mod:`sgdn.detect`), so it lives below both.
+
 Layout (every value loads with ``torch.load(..., weights_only=True)``)::
 
     {"model": state_dict, "optimizer": state_dict | None, "scheduler": state_dict | None,
@@ -24,6 +27,7 @@ from torch import nn
 
 from sgdn.config import ExperimentConfig, config_from_dict, config_to_dict
 from sgdn.io import atomic_torch_save
+from sgdn.model import build_model
 
 
 def unwrap_model(model: nn.Module) -> nn.Module:
@@ -107,6 +111,22 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     return state
 
 
+def checkpoint_config(state: dict) -> ExperimentConfig:
+    """The experiment config a checkpoint carries.
+
+    Checkpoints written before the triangle base was stored in the config
+    (``data.gripper_base_px`` None) carry the base their validation used as
+    ``extra["detector"]["base"]``, in network-input pixels; it is converted back to original
+    pixels, so every reader of an old checkpoint sees the value its validation used.
+    """
+    cfg = config_from_dict(state["config"])
+    legacy = (state.get("extra") or {}).get("detector") or {}
+    if cfg.data.gripper_base_px is None and legacy.get("base") is not None:
+        base_px = float(legacy["base"]) / cfg.data.augment.scale
+        cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, gripper_base_px=base_px))
+    return cfg
+
+
 def load_model(
     path: str | Path, device: str | torch.device = "cpu"
 ) -> tuple[nn.Module, ExperimentConfig]:
@@ -115,10 +135,8 @@ def load_model(
     The model is rebuilt from the stored config (no weight download: the stored weights
     replace any pretrained ones) and its state dict is loaded strictly.
     """
-    from sgdn.model import build_model
-
     state = load_checkpoint(path, map_location="cpu")
-    cfg = config_from_dict(state["config"])
+    cfg = checkpoint_config(state)
     model_cfg = dataclasses.replace(cfg.model, pretrained=None, backbone_weights=None)
     model = build_model(model_cfg)
     model.load_state_dict(state["model"])

@@ -1,0 +1,126 @@
+"""Where and how the network runs: the device, the precision and the process group.
+
+Shared by training (:mod:`sgdn.train`) and inference (:mod:`sgdn.detect`):
+
+* :func:`resolve_device`: ``"auto"`` means CUDA when available (the local rank's GPU under
+  ``torchrun``), else the CPU; asking for CUDA without one is a clear error;
+* :func:`autocast`: mixed precision for a dtype (``None`` = float32, no autocast);
+* :func:`synchronize`: wait for queued device work, so timings measure the work;
+* :class:`Runtime` and :func:`make_runtime`: one training process's device, precision and rank;
+  :func:`all_reduce_mean` and :func:`any_rank` keep every rank on the same branch.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from dataclasses import dataclass
+
+import torch
+import torch.distributed as dist
+
+from sgdn.config import TrainConfig
+
+PRECISIONS: dict[str, torch.dtype | None] = {
+    "fp32": None,
+    "bf16": torch.bfloat16,
+    "fp16": torch.float16,
+}
+"""Inference precisions by name; ``None`` runs float32 without autocast."""
+
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``"auto"``: CUDA when available (the local rank's GPU under torchrun), else CPU."""
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    device = torch.device(name)
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {name!r} was asked for but no CUDA device is available")
+        if device.index is None:
+            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+    return device
+
+
+def autocast(device: torch.device, dtype: torch.dtype | None):
+    """``torch.autocast`` on ``device`` for ``dtype``; a no-op context for ``None`` (float32)."""
+    if dtype is None:
+        return contextlib.nullcontext()
+    return torch.autocast(device_type=device.type, dtype=dtype)
+
+
+def synchronize(device: torch.device) -> None:
+    """Wait for the device's queued work (CUDA); nothing to wait for on the CPU."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+@dataclass
+class Runtime:
+    """Where and how this training process runs."""
+
+    device: torch.device
+    amp_dtype: torch.dtype | None  # bf16 autocast on GPU, None = float32
+    channels_last: bool
+    rank: int = 0
+    world_size: int = 1
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def distributed(self) -> bool:
+        return self.world_size > 1
+
+    def autocast(self):
+        """Mixed precision of this process (a no-op context in float32)."""
+        return autocast(self.device, self.amp_dtype)
+
+    @property
+    def precision(self) -> str:
+        return "bf16" if self.amp_dtype is torch.bfloat16 else "float32"
+
+
+def make_runtime(train: TrainConfig) -> Runtime:
+    """Device, precision and process group of this process (``torchrun`` sets WORLD_SIZE).
+
+    Under ``torchrun`` the process group is NCCL on GPU and gloo on CPU. bf16 autocast runs on
+    a GPU that supports it (``train.amp`` ``"auto"`` or ``"bf16"``); the CPU trains in float32.
+    """
+    try:
+        device = resolve_device(train.device)
+    except ValueError as error:
+        raise ValueError(f"train.device: {error}") from None
+    amp_dtype = None
+    if device.type == "cuda" and train.amp in ("auto", "bf16"):
+        if torch.cuda.is_bf16_supported():
+            amp_dtype = torch.bfloat16
+        elif train.amp == "bf16":
+            raise ValueError("train.amp=bf16 but this GPU does not support bfloat16")
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    if world_size > 1 and not dist.is_initialized():
+        if device.type == "cuda":
+            torch.cuda.set_device(device)
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    channels_last = train.channels_last and device.type == "cuda"
+    return Runtime(device, amp_dtype, channels_last, rank, world_size)
+
+
+def all_reduce_mean(values: torch.Tensor, runtime: Runtime) -> torch.Tensor:
+    """The mean of ``values`` over all ranks (the values themselves in one process)."""
+    if runtime.distributed:
+        values = values.clone()
+        dist.all_reduce(values)
+        values /= runtime.world_size
+    return values
+
+
+def any_rank(flag: bool, runtime: Runtime) -> bool:
+    """True when ``flag`` is true on any rank (so every rank takes the same branch)."""
+    if not runtime.distributed:
+        return bool(flag)
+    value = torch.tensor([float(flag)], device=runtime.device)
+    dist.all_reduce(value, op=dist.ReduceOp.MAX)
+    return bool(value.item() > 0)

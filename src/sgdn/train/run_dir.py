@@ -1,0 +1,172 @@
+"""The run directory of a training run: what :func:`sgdn.train.trainer.fit` writes, and resume.
+
+::
+
+    RUN_DIR/config.yaml            the resolved ExperimentConfig
+    RUN_DIR/splits/train.txt       image ids, one a line (and val.txt)
+    RUN_DIR/metrics.csv            one row per epoch (loss terms, validation accuracy, speed)
+    RUN_DIR/tensorboard/           TensorBoard events
+    RUN_DIR/curves.png             training curves
+    RUN_DIR/checkpoints/last.pt    written every train.checkpoint_every epochs (resume from it)
+    RUN_DIR/checkpoints/best.pt    best validation accuracy so far
+
+Every file is written atomically (:mod:`sgdn.io`), so a crash leaves the previous version.
+Only rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from sgdn.checkpoint import load_checkpoint, save_checkpoint, set_rng_state, unwrap_model
+from sgdn.config import ExperimentConfig, dump_config
+from sgdn.io import atomic_write, atomic_write_text
+from sgdn.model.losses import LOSS_TERMS
+
+CSV_COLUMNS = (
+    "epoch",
+    "lr",
+    *(f"train_{t}" for t in LOSS_TERMS),
+    *(f"val_{t}" for t in LOSS_TERMS),
+    "val_accuracy",
+    "samples_per_s",
+    "data_wait_fraction",
+    "seconds",
+)
+
+
+class RunDirectory:
+    """One run's folder (layout in the module docstring).
+
+    ``history`` holds one dict per epoch (the CSV's columns and more); ``best`` is
+    ``{"accuracy", "epoch"}`` of the best validation so far.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.history: list[dict] = []
+        self.best: dict[str, Any] = {"accuracy": -1.0, "epoch": None}
+        self._writer = None
+
+    @property
+    def last_checkpoint(self) -> Path:
+        return self.path / "checkpoints" / "last.pt"
+
+    @property
+    def best_checkpoint(self) -> Path:
+        return self.path / "checkpoints" / "best.pt"
+
+    def prepare(self, cfg: ExperimentConfig, train_ids: list[str], val_ids: list[str]) -> None:
+        """Write the resolved config and the split lists."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.path / "config.yaml", dump_config(cfg))
+        splits = self.path / "splits"
+        atomic_write_text(splits / "train.txt", "".join(f"{i}\n" for i in train_ids))
+        atomic_write_text(splits / "val.txt", "".join(f"{i}\n" for i in val_ids))
+
+    def open_tensorboard(self, first_epoch: int) -> None:
+        """Start the TensorBoard writer; events after ``first_epoch`` of an earlier try go."""
+        from torch.utils.tensorboard import SummaryWriter
+
+        self._writer = SummaryWriter(str(self.path / "tensorboard"), purge_step=first_epoch)
+
+    def write_epoch(self, row: dict, model, optimizer, scheduler, cfg: ExperimentConfig) -> None:
+        """Record one epoch: TensorBoard, checkpoints (best when it improved, last), CSV, curves."""
+        self.history.append(row)
+        if self._writer is not None:
+            for key, value in row.items():
+                if key != "epoch" and isinstance(value, int | float) and math.isfinite(value):
+                    self._writer.add_scalar(key.replace("_", "/", 1), value, row["epoch"])
+            self._writer.flush()
+        epoch = row["epoch"]
+        if row.get("val_accuracy") is not None and row["val_accuracy"] > self.best["accuracy"]:
+            self.best = {"accuracy": row["val_accuracy"], "epoch": epoch}
+            save_checkpoint(self.best_checkpoint, model, None, None, epoch, cfg, self._extra())
+        if epoch % cfg.train.checkpoint_every == 0 or epoch == cfg.train.epochs:
+            save_checkpoint(
+                self.last_checkpoint, model, optimizer, scheduler, epoch, cfg, self._extra()
+            )
+        write_metrics_csv(self.path / "metrics.csv", self.history)
+        plot_curves(self.path / "curves.png", self.history)
+
+    def _extra(self) -> dict:
+        return {"history": self.history, "best": self.best}
+
+    def restore(self, model, optimizer, scheduler, cfg: ExperimentConfig) -> int:
+        """Load ``last.pt`` into the model, optimizer, scheduler and RNGs, and the history and
+        best so far; returns the number of epochs completed."""
+        path = self.last_checkpoint
+        state = load_checkpoint(path, map_location="cpu")
+        stored = state["config"]["model"]
+        current = dataclasses.asdict(cfg.model)
+        differs = [
+            k for k in stored if k not in ("pretrained", "backbone_weights")
+            and _plain(stored[k]) != _plain(current.get(k))
+        ]  # fmt: skip
+        if differs:
+            raise ValueError(f"{path}: the checkpoint's model differs from the config in {differs}")
+        unwrap_model(model).load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        set_rng_state(state["rng"])
+        extra = state.get("extra", {})
+        self.best = dict(extra.get("best") or {"accuracy": -1.0, "epoch": None})
+        self.history = list(extra.get("history", []))
+        return int(state["epoch"])
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple | list) else value
+
+
+def write_metrics_csv(path: Path, history: list[dict]) -> None:
+    """All epochs so far as CSV (rewritten atomically, so a resumed run continues the file)."""
+    lines = [",".join(CSV_COLUMNS)]
+    for row in history:
+        lines.append(",".join(_csv_value(row.get(c)) for c in CSV_COLUMNS))
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def _csv_value(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def plot_curves(path: Path, history: list[dict]) -> None:
+    """PNG of the loss terms (train and validation) and the validation accuracy per epoch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_loss, ax_acc) = plt.subplots(1, 2, figsize=(11, 4))
+    epochs = [row["epoch"] for row in history]
+    for term in LOSS_TERMS:
+        ax_loss.plot(epochs, [row[f"train_{term}"] for row in history], label=f"train {term}")
+    val_rows = [row for row in history if row.get("val_total") is not None]
+    ax_loss.plot(
+        [r["epoch"] for r in val_rows],
+        [r["val_total"] for r in val_rows],
+        "k--o",
+        label="val total",
+    )
+    ax_loss.set(xlabel="epoch", ylabel="loss", title="loss terms")
+    ax_loss.set_yscale("log")
+    ax_loss.legend(fontsize=8)
+    ax_acc.plot([r["epoch"] for r in val_rows], [100 * r["val_accuracy"] for r in val_rows], "g-o")
+    ax_acc.set(xlabel="epoch", ylabel="accuracy (%)", title="validation (rectangle metric)")
+    ax_acc.set_ylim(0, 100)
+    fig.tight_layout()
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
+    plt.close(fig)
