@@ -42,7 +42,7 @@ def test_demo_config_ships_inside_the_package():
     from pathlib import Path
 
     import sgdn
-    from sgdn.commands.demo import default_config_path
+    from sgdn.demo import default_config_path
 
     path = default_config_path()
     assert path is not None and path.is_file()

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from sgdn.detect.detector import Detection, GraspDetector, load_rgb
+from sgdn.detect.detector import Detection, GraspDetector
 from sgdn.detect.drawing import overlay_panel, save_png
+from sgdn.detect.inputs import load_rgb
 from sgdn.model import GraspOutputs
 
 K = 36

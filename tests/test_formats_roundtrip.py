@@ -312,19 +312,19 @@ def test_empty_folder(tmp_path, capsys, fmt, expected):
 
 
 def test_train_messages_name_the_stop_reason():
-    from sgdn.commands.train import done_message
+    from sgdn.train.trainer import describe_run
     from sgdn.config import load_config
     from sgdn.train.trainer import _summary_line
 
     root = Path(__file__).resolve().parents[1]
     cfg = load_config(root / "configs" / "cpu_small.yaml", ["train.epochs=3"])
     summary = {"epochs_completed": 3, "stopped": "epochs", "best_accuracy": 0.5, "best_epoch": 2}
-    assert done_message(summary, cfg, "runs/x") == (
+    assert describe_run(summary, cfg, "runs/x") == (
         "done: 3 epochs in runs/x (train.epochs=3); best validation accuracy 50.0% at epoch 2"
     )
     cfg = load_config(root / "configs" / "cpu_small.yaml", ["train.max_minutes=6.5"])
     summary.update(stopped="max_minutes", epochs_completed=2, best_epoch=None)
-    text = done_message(summary, cfg, "runs/x")
+    text = describe_run(summary, cfg, "runs/x")
     assert "stopped by the time budget train.max_minutes=6.5" in text and "(epochs)" not in text
     assert text.endswith("no validation ran")
     row = {"epoch": 4, "train_total": 1.0, "train_confidence": 0.5, "train_angle": 0.3}

@@ -21,10 +21,6 @@ from collections.abc import Sequence
 import sgdn.commands
 
 
-class UserError(Exception):
-    """An error caused by the user's input; printed without a traceback."""
-
-
 def _command_modules() -> list:
     modules = []
     for info in sorted(pkgutil.iter_modules(sgdn.commands.__path__), key=lambda i: i.name):
@@ -57,7 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except (UserError, FileNotFoundError, ValueError) as error:
+    except (FileNotFoundError, ValueError, FloatingPointError) as error:
+        # bad input, or a training run stopped on a non-finite loss (the message names it)
         print(f"sgdn {args.command}: error: {error}", file=sys.stderr)
         return 2
 

@@ -190,3 +190,13 @@ def evaluate_predictions(
         "num_missing_predictions": missing,
         "num_unknown_predictions": len(set(predictions) - set(ground_truth)),
     }
+
+
+def format_result(result: dict) -> str:
+    """One line: accuracy, counts and every metric setting that changes the number."""
+    s = result["settings"]
+    return (
+        f"accuracy {100 * result['accuracy']:.2f}% ({result['num_correct']}/{result['num_images']} images)"
+        f"  angle<{s['angle_threshold_deg']:g}deg {s['angle_mode']}, IoU>{s['iou_threshold']:g} {s['iou']},"
+        f" jaw={s['jaw']}, top-{s['top_k']}"
+    )

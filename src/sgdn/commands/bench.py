@@ -52,9 +52,8 @@ def make_detector(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from sgdn.detect.bench import benchmark, environment
+    from sgdn.detect.bench import benchmark, describe_environment, environment, format_results
     from sgdn.io import atomic_write_json
-    from sgdn.model import count_parameters
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -62,31 +61,11 @@ def run(args: argparse.Namespace) -> int:
     height, width = _ints(args.image_size.lower(), "x", "--image-size")
     detector = make_detector(args)
     env = environment(detector)
-    cfg = detector.config
-    env["model"] = {
-        "backbone": cfg.model.backbone if cfg else None,
-        "num_angle_bins": cfg.model.num_angle_bins if cfg else None,
-        "parameters": count_parameters(detector.model),
-    }
-    print(
-        f"device {env['device']} ({env['device_name']}), dtype {env['dtype']}, threads "
-        f"{env['threads']}, torch {env['torch_version']}, {env['model']['backbone']} "
-        f"k={env['model']['num_angle_bins']} at {env['input_size']}px"
-    )
+    print(describe_environment(env))
     results = benchmark(
         detector, batch_sizes, (height, width), args.warmup, args.iterations, args.top_k
     )
-    print(f"{'batch':>5} {'net p50 ms':>10} {'net p95 ms':>10} {'net img/s':>10} "
-          f"{'e2e p50 ms':>10} {'e2e p95 ms':>10} {'e2e img/s':>10} {'peaks %':>8} "
-          f"{'mem MiB':>8}")  # fmt: skip
-    for r in results:
-        n, e = r["network"], r["end_to_end"]
-        print(
-            f"{r['batch_size']:>5} {n['p50_ms']:>10.1f} {n['p95_ms']:>10.1f} "
-            f"{n['images_per_s']:>10.1f} {e['p50_ms']:>10.1f} {e['p95_ms']:>10.1f} "
-            f"{e['images_per_s']:>10.1f} {100 * r['peaks']['share_of_network']:>7.1f}% "
-            f"{r['peak_memory_mb']:>8.0f}"
-        )
+    print(format_results(results))
     if args.json_out:
         atomic_write_json(args.json_out, {**env, "image_size": [height, width], "results": results})
     return 0

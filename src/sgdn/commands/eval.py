@@ -9,9 +9,8 @@ the checkpoint (never augmented, never the label-centred crop unless ``--crop la
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
-from sgdn.commands.eval_predictions import add_metric_arguments, metric_settings_from_args
+from sgdn.commands._metric_options import add_metric_arguments, metric_settings_from_args
 
 NAME = "eval"
 HELP = "Evaluate a checkpoint on a dataset split with the rectangle metric (accuracy, k, fps)."
@@ -32,44 +31,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictions-out", help="write the predictions as PRED.json")
     parser.add_argument("--threshold", type=float, default=None, help="grasp probability")
     parser.add_argument(
-        "--crop", choices=["center", "object", "label"], default=None,
-        help="evaluation crop (default: the checkpoint's data.eval_crop)",
+        "--crop", choices=["center", "object"], default=None,
+        help="label-free evaluation crop (default: the checkpoint's data.eval_crop)",
     )  # fmt: skip
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
 
 
-def held_out_ids(dataset, cfg, split: str) -> list[str]:
-    """Image ids of the held-out part of ``split`` under the checkpoint's split settings."""
-    if split == "all":
-        return list(dataset.image_ids)
-    from sgdn.train.loaders import split_indices
-
-    cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, split=split))
-    _, held_out = split_indices(dataset, cfg)
-    return [dataset.image_ids[i] for i in held_out]
-
-
 def run(args: argparse.Namespace) -> int:
-    from sgdn.commands.eval_predictions import format_result
     from sgdn.data import open_dataset
+    from sgdn.data.splits import held_out_ids
     from sgdn.detect.detector import GraspDetector
     from sgdn.detect.evaluate import evaluate_detector, format_table, write_failures
     from sgdn.io import atomic_write_json
+    from sgdn.metric import format_result
     from sgdn.predictions import write_predictions
 
     settings = metric_settings_from_args(args)
     kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
-    if args.crop == "label":
-        raise ValueError(
-            "--crop label needs each image's labels at detection time, which leaks the label "
-            "position into the test; use center or object"
-        )
     if args.crop is not None:
         kwargs["crop"] = args.crop
     detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
     dataset = open_dataset(args.data)
-    ids = held_out_ids(dataset, detector.config, args.split)
+    ids = held_out_ids(dataset, detector.config.data, args.split)
     result, predictions = evaluate_detector(detector, dataset, ids, settings, args.batch_size)
     result.update(
         data=args.data,
@@ -78,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         num_angle_bins=detector.num_angle_bins,
         crop=detector.crop,
         num_dropped_predictions=0,
-        num_dropped_ground_truth=getattr(dataset, "num_dropped_rectangles", 0),
+        num_dropped_ground_truth=dataset.num_dropped_rectangles,
         device=str(detector.device),
     )
     print(format_table([result]))

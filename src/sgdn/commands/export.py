@@ -21,32 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-check", action="store_true", help="skip the onnxruntime check")
 
 
-def check_onnx(path, model, input_size: int, atol: float = 1e-4) -> float:
-    """Run the ONNX file with onnxruntime at batch 3 and return the max abs difference to
-    PyTorch; raises ``ValueError`` above ``atol``."""
-    import numpy as np
-    import onnxruntime
-    import torch
-
-    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    images = torch.rand(3, 3, input_size, input_size)
-    with torch.no_grad():
-        reference = model.cpu().eval()(images)
-    outputs = session.run(None, {"images": images.numpy()})
-    diff = max(
-        float(np.abs(out - ref.numpy()).max())
-        for out, ref in zip(
-            outputs, (reference.confidence, reference.angle, reference.width), strict=True
-        )
-    )
-    if diff > atol:
-        raise ValueError(f"{path}: onnxruntime differs from PyTorch by {diff:.3g} (> {atol})")
-    return diff
-
-
 def run(args: argparse.Namespace) -> int:
     from sgdn.checkpoint import load_model
-    from sgdn.detect.export import export_onnx, export_torchscript
+    from sgdn.detect.export import check_onnx, export_onnx, export_torchscript
 
     model, cfg = load_model(args.checkpoint, device="cpu")
     size = cfg.model.input_size

@@ -61,31 +61,14 @@ def resolve_config(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from sgdn.cli import UserError
     from sgdn.train import fit
+    from sgdn.train.trainer import describe_run
 
     cfg = resolve_config(args)
     out = args.resume or args.out or f"runs/{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.resume and not (Path(out) / "checkpoints" / "last.pt").is_file():
         raise FileNotFoundError(f"--resume {out}: no checkpoints/last.pt in that directory")
-    try:
-        summary = fit(cfg, out, resume=bool(args.resume), progress=not args.no_progress)
-    except FloatingPointError as error:
-        raise UserError(str(error)) from error
+    summary = fit(cfg, out, resume=bool(args.resume), progress=not args.no_progress)
     if summary["rank"] == 0:
-        print(done_message(summary, cfg, out))
+        print(describe_run(summary, cfg, out))
     return 0
-
-
-def done_message(summary: dict, cfg, out) -> str:
-    """The final line: epochs run, why training stopped, and the best validation accuracy."""
-    done = summary["epochs_completed"]
-    if summary["stopped"] == "max_minutes":
-        budget = f"train.max_minutes={cfg.train.max_minutes:g}"
-        text = f"done: {done} epochs in {out}, stopped by the time budget {budget}; "
-    else:
-        text = f"done: {done} epochs in {out} (train.epochs={cfg.train.epochs}); "
-    if summary["best_epoch"] is None:
-        return text + "no validation ran"
-    best = summary["best_accuracy"]
-    return text + f"best validation accuracy {100 * best:.1f}% at epoch {summary['best_epoch']}"

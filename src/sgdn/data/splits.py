@@ -101,14 +101,29 @@ def object_wise_split(
 def make_split(
     dataset, kind: str = "image-wise", test_fraction: float = 0.25, seed: int = 0, contiguous=False
 ) -> Split:
-    """Split a dataset (``image_ids``; ``object_id(image_id)`` for object-wise)."""
+    """Split a :class:`~sgdn.data.dataset.GraspDataset` (``image_ids``; ``object_id(image_id)``,
+    None when unknown, for object-wise)."""
     if kind == "image-wise":
         return image_wise_split(dataset.image_ids, test_fraction, seed)
     if kind == "object-wise":
-        lookup = getattr(dataset, "object_id", None)
-        objects = [lookup(i) if lookup else None for i in dataset.image_ids]
+        objects = [dataset.object_id(i) for i in dataset.image_ids]
         return object_wise_split(dataset.image_ids, objects, test_fraction, seed, contiguous)
     raise ValueError(f"split kind must be one of {SPLIT_KINDS}, got {kind!r}")
+
+
+def split_of(dataset, data_cfg, kind: str | None = None) -> Split:
+    """The split an experiment's ``data`` section makes of ``dataset`` (:class:`sgdn.config.
+    DataConfig`: ``split``, ``test_fraction``, ``split_seed``); ``kind`` replaces its ``split``,
+    e.g. to score an image-wise model on its object-wise held-out images."""
+    kind = data_cfg.split if kind is None else kind
+    return make_split(dataset, kind, data_cfg.test_fraction, data_cfg.split_seed)
+
+
+def held_out_ids(dataset, data_cfg, kind: str) -> list[str]:
+    """Image ids held out by :func:`split_of` (``kind="all"``: every image)."""
+    if kind == "all":
+        return list(dataset.image_ids)
+    return split_of(dataset, data_cfg, kind).test
 
 
 def write_split(folder: str | Path, split: Split, name: str | None = None) -> tuple[Path, Path]:

@@ -98,10 +98,11 @@ def benchmark(
 
 
 def environment(detector: GraspDetector) -> dict:
-    """Device, dtype, threads and versions, reported beside every figure."""
+    """Device, dtype, threads, versions and the model, reported beside every figure."""
     from sgdn import __version__
+    from sgdn.model import count_parameters
 
-    device = detector.device
+    device, cfg = detector.device, detector.config
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else platform.processor()
     return {
         "device": str(device),
@@ -112,4 +113,37 @@ def environment(detector: GraspDetector) -> dict:
         "torch_version": torch.__version__,
         "sgdn_version": __version__,
         "input_size": detector.input_size,
+        "model": {
+            "backbone": cfg.model.backbone if cfg else None,
+            "num_angle_bins": cfg.model.num_angle_bins if cfg else None,
+            "parameters": count_parameters(detector.model),
+        },
     }
+
+
+def describe_environment(env: dict) -> str:
+    """The line ``sgdn bench`` prints before its table."""
+    model = env["model"]
+    return (
+        f"device {env['device']} ({env['device_name']}), dtype {env['dtype']}, threads "
+        f"{env['threads']}, torch {env['torch_version']}, {model['backbone']} "
+        f"k={model['num_angle_bins']} at {env['input_size']}px"
+    )
+
+
+def format_results(results: list[dict]) -> str:
+    """The table ``sgdn bench`` prints: one row per batch size (milliseconds, images/s, the
+    share of peak picking in the network's time, peak memory)."""
+    rows = [
+        f"{'batch':>5} {'net p50 ms':>10} {'net p95 ms':>10} {'net img/s':>10} "
+        f"{'e2e p50 ms':>10} {'e2e p95 ms':>10} {'e2e img/s':>10} {'peaks %':>8} {'mem MiB':>8}"
+    ]
+    for r in results:
+        n, e = r["network"], r["end_to_end"]
+        rows.append(
+            f"{r['batch_size']:>5} {n['p50_ms']:>10.1f} {n['p95_ms']:>10.1f} "
+            f"{n['images_per_s']:>10.1f} {e['p50_ms']:>10.1f} {e['p95_ms']:>10.1f} "
+            f"{e['images_per_s']:>10.1f} {100 * r['peaks']['share_of_network']:>7.1f}% "
+            f"{r['peak_memory_mb']:>8.0f}"
+        )
+    return "\n".join(rows)

@@ -27,62 +27,10 @@ from sgdn.checkpoint import load_model
 from sgdn.data.crops import eval_affine
 from sgdn.data.warp import warp_image
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
+from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device
-
-ImageInput = np.ndarray | str | Path
-
-
-# --- inputs ---------------------------------------------------------------------------------
-
-
-def load_rgb(image: ImageInput) -> np.ndarray:
-    """An ``uint8 [H, W, 3]`` RGB array from an array or an image file path.
-
-    Raises ``TypeError``/``ValueError``/``FileNotFoundError`` saying what was expected.
-    """
-    if isinstance(image, str | Path):
-        import cv2
-
-        path = Path(image)
-        if not path.is_file():
-            raise FileNotFoundError(f"image file {path} does not exist")
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"{path}: not an image OpenCV can read (expected PNG, JPEG, ...)")
-        return np.ascontiguousarray(bgr[:, :, ::-1])
-    if not isinstance(image, np.ndarray):
-        raise TypeError(
-            "expected an RGB image as a numpy uint8 array [H, W, 3] or an image file path, "
-            f"got {type(image).__name__}"
-        )
-    if image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError(f"expected an RGB image [H, W, 3], got an array of shape {image.shape}")
-    if image.dtype != np.uint8:
-        raise ValueError(
-            f"expected a uint8 RGB image (values 0-255), got dtype {image.dtype}; "
-            "convert with (image * 255).round().astype(np.uint8) if it is in [0, 1]"
-        )
-    return image
-
-
-def parse_intrinsics(intrinsics: Any) -> tuple[float, float, float, float]:
-    """``(fx, fy, cx, cy)`` from 4 numbers, a 3x3 camera matrix or a dict with those keys."""
-    if isinstance(intrinsics, dict):
-        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in intrinsics]
-        if missing:
-            raise ValueError(f"intrinsics dict lacks {missing}; expected fx, fy, cx, cy")
-        return tuple(float(intrinsics[k]) for k in ("fx", "fy", "cx", "cy"))  # type: ignore[return-value]
-    values = np.asarray(intrinsics, dtype=np.float64)
-    if values.shape == (3, 3):
-        return (values[0, 0], values[1, 1], values[0, 2], values[1, 2])
-    if values.shape == (4,):
-        return tuple(float(v) for v in values)  # type: ignore[return-value]
-    raise ValueError(
-        f"intrinsics must be (fx, fy, cx, cy), a 3x3 camera matrix or a dict, got shape {values.shape}"
-    )
-
 
 # --- results --------------------------------------------------------------------------------
 

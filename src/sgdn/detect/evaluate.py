@@ -70,6 +70,21 @@ def evaluate_detector(
     return result, predictions
 
 
+def evaluate_prediction_file(
+    path: str | Path, dataset: Any, settings: MetricSettings | None = None
+) -> dict:
+    """Score a PRED.json file (:mod:`sgdn.predictions`) against every image of ``dataset``;
+    the result of :func:`sgdn.metric.evaluate_predictions` with the dropped-record counts."""
+    from sgdn.predictions import read_predictions
+
+    predictions, dropped = read_predictions(path)
+    truth = {image_id: dataset.ground_truth(image_id) for image_id in dataset.image_ids}
+    result = evaluate_predictions(predictions, truth, settings or MetricSettings())
+    result["num_dropped_predictions"] = dropped
+    result["num_dropped_ground_truth"] = dataset.num_dropped_rectangles
+    return result
+
+
 def write_failures(
     out_dir: str | Path,
     dataset: Any,

@@ -76,3 +76,25 @@ def export_torchscript(model: nn.Module, input_size: int, path: str | Path) -> P
         warnings.simplefilter("ignore")
         traced = torch.jit.trace(wrapped, example)
         return atomic_write(path, lambda f: torch.jit.save(traced, f))
+
+
+def check_onnx(path, model, input_size: int, atol: float = 1e-4) -> float:
+    """Run the ONNX file with onnxruntime at batch 3 and return the max abs difference to
+    PyTorch; raises ``ValueError`` above ``atol``."""
+    import numpy as np
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    images = torch.rand(3, 3, input_size, input_size)
+    with torch.no_grad():
+        reference = model.cpu().eval()(images)
+    outputs = session.run(None, {"images": images.numpy()})
+    diff = max(
+        float(np.abs(out - ref.numpy()).max())
+        for out, ref in zip(
+            outputs, (reference.confidence, reference.angle, reference.width), strict=True
+        )
+    )
+    if diff > atol:
+        raise ValueError(f"{path}: onnxruntime differs from PyTorch by {diff:.3g} (> {atol})")
+    return diff

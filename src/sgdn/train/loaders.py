@@ -32,10 +32,9 @@ def split_indices(dataset, cfg: ExperimentConfig) -> tuple[list[int], list[int]]
     Uses :func:`sgdn.data.splits.make_split`: image-wise shuffles image ids; object-wise holds
     out whole objects and refuses datasets without object ids.
     """
-    from sgdn.data.splits import make_split
+    from sgdn.data.splits import split_of
 
-    split = make_split(dataset, cfg.data.split, cfg.data.test_fraction, cfg.data.split_seed)
-    return split.indices(dataset)
+    return split_of(dataset, cfg.data).indices(dataset)
 
 
 def target_datasets(

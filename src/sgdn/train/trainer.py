@@ -318,4 +318,25 @@ def fit(
     }
 
 
-__all__ = ["LOSS_TERMS", "evaluate", "fit", "resolve_gripper_base", "train_one_epoch"]
+def describe_run(summary: dict, cfg: ExperimentConfig, out) -> str:
+    """The final line: epochs run, why training stopped, and the best validation accuracy."""
+    done = summary["epochs_completed"]
+    if summary["stopped"] == "max_minutes":
+        budget = f"train.max_minutes={cfg.train.max_minutes:g}"
+        text = f"done: {done} epochs in {out}, stopped by the time budget {budget}; "
+    else:
+        text = f"done: {done} epochs in {out} (train.epochs={cfg.train.epochs}); "
+    if summary["best_epoch"] is None:
+        return text + "no validation ran"
+    best = summary["best_accuracy"]
+    return text + f"best validation accuracy {100 * best:.1f}% at epoch {summary['best_epoch']}"
+
+
+__all__ = [
+    "LOSS_TERMS",
+    "describe_run",
+    "evaluate",
+    "fit",
+    "resolve_gripper_base",
+    "train_one_epoch",
+]

@@ -1,0 +1,43 @@
+"""The rectangle metric's flags, shared by the commands that score grasps (not a command)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_metric_arguments(parser: argparse.ArgumentParser) -> None:
+    """The metric's flags, shared by every command that scores grasps."""
+    parser.add_argument(
+        "--angle-mode",
+        choices=["symmetric", "directional"],
+        default=None,
+        help="compare angles mod pi (symmetric) or on the circle mod 2pi (directional); "
+        "default: what the ground truth supports",
+    )
+    parser.add_argument(
+        "--iou", choices=["exact", "raster"], default="exact", help="IoU on polygons or pixels"
+    )
+    parser.add_argument(
+        "--jaw",
+        choices=["base", "half-opening"],
+        default="base",
+        help="jaw size of the predicted rectangle: the triangle base d, or opening/2",
+    )
+    parser.add_argument(
+        "--top-k", type=int, default=1, help="an image is correct if any of its top K grasps is"
+    )
+    parser.add_argument("--angle-threshold", type=float, default=30.0, help="degrees (default 30)")
+    parser.add_argument("--iou-threshold", type=float, default=0.25, help="default 0.25")
+
+
+def metric_settings_from_args(args: argparse.Namespace):
+    from sgdn.metric import MetricSettings
+
+    return MetricSettings(
+        angle_threshold_deg=args.angle_threshold,
+        iou_threshold=args.iou_threshold,
+        angle_mode=args.angle_mode,
+        iou=args.iou,
+        jaw=args.jaw,
+        top_k=args.top_k,
+    )

@@ -1,0 +1,153 @@
+"""Inputs of detection: images, depth maps and camera files, read with a clear error each.
+
+* images: ``uint8 [H, W, 3]`` RGB arrays, or files OpenCV reads (converted from BGR);
+* depth: ``float32 [H, W]`` metres from ``.npy`` / float ``.tif(f)``, or 16-bit ``.png`` in
+  millimetres;
+* camera: ``(fx, fy, cx, cy)`` in pixels, from 4 numbers, a 3x3 matrix, a dict, or a JSON/YAML
+  file (:func:`read_camera_file`, optionally with ``camera_to_world`` and ``depth_is_range``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ImageInput = np.ndarray | str | Path
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+DEPTH_SUFFIXES = (".npy", ".tiff", ".tif", ".png")
+
+
+def load_rgb(image: ImageInput) -> np.ndarray:
+    """An ``uint8 [H, W, 3]`` RGB array from an array or an image file path.
+
+    Raises ``TypeError``/``ValueError``/``FileNotFoundError`` saying what was expected.
+    """
+    if isinstance(image, str | Path):
+        import cv2
+
+        path = Path(image)
+        if not path.is_file():
+            raise FileNotFoundError(f"image file {path} does not exist")
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"{path}: not an image OpenCV can read (expected PNG, JPEG, ...)")
+        return np.ascontiguousarray(bgr[:, :, ::-1])
+    if not isinstance(image, np.ndarray):
+        raise TypeError(
+            "expected an RGB image as a numpy uint8 array [H, W, 3] or an image file path, "
+            f"got {type(image).__name__}"
+        )
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"expected an RGB image [H, W, 3], got an array of shape {image.shape}")
+    if image.dtype != np.uint8:
+        raise ValueError(
+            f"expected a uint8 RGB image (values 0-255), got dtype {image.dtype}; "
+            "convert with (image * 255).round().astype(np.uint8) if it is in [0, 1]"
+        )
+    return image
+
+
+def parse_intrinsics(intrinsics: Any) -> tuple[float, float, float, float]:
+    """``(fx, fy, cx, cy)`` from 4 numbers, a 3x3 camera matrix or a dict with those keys."""
+    if isinstance(intrinsics, dict):
+        missing = [k for k in ("fx", "fy", "cx", "cy") if k not in intrinsics]
+        if missing:
+            raise ValueError(f"intrinsics dict lacks {missing}; expected fx, fy, cx, cy")
+        return tuple(float(intrinsics[k]) for k in ("fx", "fy", "cx", "cy"))  # type: ignore[return-value]
+    values = np.asarray(intrinsics, dtype=np.float64)
+    if values.shape == (3, 3):
+        return (values[0, 0], values[1, 1], values[0, 2], values[1, 2])
+    if values.shape == (4,):
+        return tuple(float(v) for v in values)  # type: ignore[return-value]
+    raise ValueError(
+        f"intrinsics must be (fx, fy, cx, cy), a 3x3 camera matrix or a dict, got shape {values.shape}"
+    )
+
+
+def collect_images(inputs: list[str]) -> list[Path]:
+    """Image files from files and folders (folders: ``*.png *.jpg *.jpeg *.bmp``, sorted)."""
+    images: list[Path] = []
+    for item in inputs:
+        path = Path(item)
+        if path.is_dir():
+            found = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+            if not found:
+                raise ValueError(f"{path}: no images ({', '.join(IMAGE_SUFFIXES)}) in this folder")
+            images.extend(found)
+        elif path.is_file():
+            images.append(path)
+        else:
+            raise FileNotFoundError(f"{path}: no such image file or folder")
+    stems = [p.stem for p in images]
+    duplicates = sorted({s for s in stems if stems.count(s) > 1})
+    if duplicates:
+        raise ValueError(f"several inputs share the output name(s) {duplicates}; rename them")
+    return images
+
+
+def read_depth(path: str | Path) -> np.ndarray:
+    """A depth map in metres from ``.npy``, float ``.tif(f)`` (metres) or 16-bit ``.png`` (mm)."""
+    import cv2
+
+    path = Path(path)
+    if path.suffix.lower() == ".npy":
+        depth = np.load(path)
+    else:
+        depth = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if depth is None:
+            raise ValueError(f"{path}: not a depth image OpenCV can read")
+        if depth.dtype == np.uint16:
+            depth = depth.astype(np.float32) / 1000.0
+    depth = np.asarray(depth, np.float32)
+    if depth.ndim != 2:
+        raise ValueError(f"{path}: expected a single-channel [H, W] depth map, got {depth.shape}")
+    return depth
+
+
+def depth_files_for(depth: list[str] | None, images: list[Path]) -> list[Path | None]:
+    """The depth file of each image: one file per image in order, or one folder searched for
+    ``<image stem>`` + each of :data:`DEPTH_SUFFIXES`; ``None`` everywhere without depth."""
+    if depth is None:
+        return [None] * len(images)
+    if len(depth) == 1 and Path(depth[0]).is_dir():
+        folder = Path(depth[0])
+        out: list[Path | None] = []
+        for image in images:
+            found = [folder / f"{image.stem}{s}" for s in DEPTH_SUFFIXES]
+            found = [p for p in found if p.is_file() and p != image]
+            if not found:
+                raise FileNotFoundError(
+                    f"no depth for {image.name} in {folder} (looked for {image.stem}"
+                    f"{{{','.join(DEPTH_SUFFIXES)}}})"
+                )
+            out.append(found[0])
+        return out
+    if len(depth) != len(images):
+        raise ValueError(f"--depth got {len(depth)} files for {len(images)} images")
+    return [Path(d) for d in depth]
+
+
+def read_camera_file(path: str | Path) -> dict:
+    """``{"intrinsics": (fx, fy, cx, cy), "camera_to_world": 4x4 | None, "depth_is_range"}``."""
+    import yaml
+
+    path = Path(path)
+    data = yaml.safe_load(path.read_text())
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping with fx, fy, cx, cy (or K)")
+    try:
+        intrinsics = parse_intrinsics(data["K"] if "K" in data else data)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from None
+    transform = data.get("camera_to_world")
+    if transform is not None:
+        transform = np.asarray(transform, np.float64)
+        if transform.shape != (4, 4):
+            raise ValueError(f"{path}: camera_to_world must be 4x4, got {transform.shape}")
+    return {
+        "intrinsics": intrinsics,
+        "camera_to_world": transform,
+        "depth_is_range": bool(data.get("depth_is_range", False)),
+    }
