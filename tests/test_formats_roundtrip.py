@@ -312,9 +312,8 @@ def test_empty_folder(tmp_path, capsys, fmt, expected):
 
 
 def test_train_messages_name_the_stop_reason():
-    from sgdn.train.trainer import describe_run
     from sgdn.config import load_config
-    from sgdn.train.trainer import _summary_line
+    from sgdn.train.trainer import _summary_line, describe_run
 
     root = Path(__file__).resolve().parents[1]
     cfg = load_config(root / "configs" / "cpu_small.yaml", ["train.epochs=3"])
