@@ -10,7 +10,6 @@ from sgdn.encoding import (
     WIDTH_SCALE,
     angle_to_bin,
     bin_to_angle,
-    decode_angle_scores,
     decode_width,
     encode_width,
     expand_angle_targets,
@@ -58,10 +57,3 @@ def test_expand_angle_targets_one_two_and_any():
     assert t[0, :, 0, 1].tolist() == [1, 0, 0, 0, 1, 0, 0, 0]
     assert t[0, :, 1, 0].tolist() == [1, 0, 0, 0, 0, 0, 0, 0]
     assert t[0, :, 1, 1].tolist() == [1] * k
-
-
-def test_decode_angle_scores():
-    probs = torch.tensor([[0.1, 0.9, 0.2, 0.6]])
-    best, above = decode_angle_scores(probs)
-    assert best.item() == pytest.approx(2 * math.pi / 4)
-    assert above.tolist() == [[False, True, False, True]]

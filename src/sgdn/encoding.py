@@ -35,8 +35,6 @@ WIDTH_SCALE = 150.0
 MAX_ANGLES_PER_PIXEL = 4
 """Angle slots ``S`` per pixel in the compact targets."""
 
-PAPER_ANGLE_BINS = (36, 72, 120)
-
 
 def encode_width(width_px):
     """Pixels to the network's width target (``width_px / 150``); numpy, torch or float."""
@@ -95,14 +93,3 @@ def expand_angle_targets(
     target.clamp_(max=1.0)
     target.masked_fill_(any_angle.bool().unsqueeze(1), 1.0)
     return target
-
-
-def decode_angle_scores(angle_probs: torch.Tensor, threshold: float = 0.5):
-    """Best angle and the set of likely angles from per-class probabilities ``[..., k]``.
-
-    Returns ``(best_angle, above)``: the centre angle of the most probable class, and a bool
-    mask ``[..., k]`` of classes with probability above ``threshold``.
-    """
-    num_bins = angle_probs.shape[-1]
-    best = bin_to_angle(angle_probs.argmax(dim=-1), num_bins)
-    return best, angle_probs > threshold

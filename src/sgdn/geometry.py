@@ -23,7 +23,7 @@ Conventions (every function below follows them):
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -310,12 +310,6 @@ class TriangleGrasp:
             base=record.get("base", DEFAULT_BASE_PX),
             score=record.get("score"),
         )
-
-
-def rectangles_to_array(rectangles: Iterable[GraspRectangle]) -> np.ndarray:
-    """Stack rectangles into an ``(N, 5)`` float64 array ``[x, y, angle, opening, jaw]``."""
-    rows = [r.as_array() for r in rectangles]
-    return np.stack(rows) if rows else np.zeros((0, 5))
 
 
 def rectangle_corners_array(rects: np.ndarray) -> np.ndarray:

@@ -11,15 +11,12 @@ Pixels are ``(x, y)`` = (column, row); the affines map original to network-input
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
 
 from sgdn.data.affine import similarity_affine
 from sgdn.data.sample import Sample
 from sgdn.data.warp import output_shape
 
-EvalCrop = Literal["center", "object", "label"]
 EVAL_CROPS = ("center", "object", "label")
 
 

@@ -16,7 +16,7 @@ gripper's ``d`` in original pixels, the value the model was validated with).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +56,6 @@ class Detection:
     poses: list[GripperPose | None] | None = None
     pose_errors: list[str | None] | None = None
     maps: dict[str, np.ndarray] | None = None
-    extra: dict = field(default_factory=dict)
 
     @property
     def best(self) -> TriangleGrasp | None:
@@ -265,8 +264,6 @@ class GraspDetector:
                 result.maps = decode_maps(outputs, index)
             results.append(result)
         return results[0] if single else results
-
-    __call__ = detect
 
     # -- helpers -----------------------------------------------------------------------------
 

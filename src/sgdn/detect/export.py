@@ -17,7 +17,6 @@ from torch import nn
 
 INPUT_NAMES = ["images"]
 OUTPUT_NAMES = ["confidence", "angle", "width"]
-FORMATS = ("onnx", "torchscript")
 
 
 class TupleOutputs(nn.Module):
