@@ -91,6 +91,20 @@ def test_poses_and_overlay(tmp_path):
     assert save_png(tmp_path / "o.png", panel).stat().st_size > 0
 
 
+def test_a_gripper_in_metres_sets_the_base_of_grasps_with_a_pose():
+    from sgdn.pose import GripperSize
+
+    depth = np.full((96, 128), 0.8, np.float32)  # 0.8 / 500 = 1.6 mm per pixel
+    sized = GraspDetector(BrightSpotModel(), input_size=64, gripper=GripperSize(0.032))
+    result = sized.detect(spot_image(), depth=depth, intrinsics=(500, 500, 64, 48))
+    assert result.best.base == pytest.approx(20.0) and result.poses[0].base == 0.032
+    assert GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image()).best.base == 40
+    tight = GraspDetector(BrightSpotModel(), input_size=64, gripper=GripperSize(0.03, 0.01))
+    result = tight.detect(spot_image(), depth=depth, intrinsics=(500, 500, 64, 48))
+    assert result.poses == [None] and "stroke" in result.pose_errors[0]
+    assert result.best.base == 40.0  # no pose: the model's pixels stay
+
+
 def test_real_model_runs_end_to_end():
     from sgdn.config import ModelConfig
     from sgdn.model import build_model

@@ -102,3 +102,20 @@ def test_quaternion_and_bad_inputs():
         grasp_to_pose(TriangleGrasp(1, 1, 0, 1), np.zeros((2, 2, 2)), INTR)
     d = grasp_to_pose(TriangleGrasp(CX, CY, 0.3, 10), plane_depth(), INTR).as_dict()
     assert set(d) >= {"position", "quaternion_xyzw", "opening", "depth_source", "frame"}
+
+
+def test_base_in_metres_and_the_gripper_size_wins_with_depth():
+    from sgdn.pose import GripperSize
+
+    grasp = TriangleGrasp(CX, CY, theta=0.0, width=100.0, base=40.0)
+    depth = plane_depth(distance=0.5)  # 1 px = 0.5 / 500 = 1 mm
+    pose = grasp_to_pose(grasp, depth, INTR)
+    assert pose.base == pytest.approx(0.040) and pose.grasp.base == 40.0
+    # a 30 mm base at 1 mm per pixel is 30 px, whatever the model's pixels said
+    sized = grasp_to_pose(grasp, depth, INTR, gripper=GripperSize(base_m=0.03))
+    assert sized.grasp.base == pytest.approx(30.0) and sized.base == pytest.approx(0.03)
+    assert sized.opening == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="more than the gripper's stroke 0.0800 m"):
+        grasp_to_pose(grasp, depth, INTR, gripper=GripperSize(0.03, max_opening_m=0.08))
+    with pytest.raises(ValueError, match="gripper base"):
+        GripperSize(base_m=-0.01)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,6 +39,31 @@ NORMAL_RADIUS_PX = 4
 
 
 @dataclass(frozen=True)
+class GripperSize:
+    """A gripper's physical size in metres, for poses from depth and intrinsics.
+
+    * ``base_m``: the base ``d``, the distance between the two fingers of the two-finger side;
+    * ``max_opening_m``: the stroke, the widest opening (None: not checked).
+
+    Which ``d`` wins: the triangle base in image pixels comes from the model (the value it was
+    trained and validated with, ``data.gripper_base_px``) until depth and intrinsics give the
+    scale of a grasp; then, with a ``GripperSize``, the physical base wins for that grasp
+    (``d_px = base_m / metres per pixel`` at its depth, across ``theta``), and a grasp that
+    needs more opening than the stroke gets no pose.
+    """
+
+    base_m: float
+    max_opening_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.base_m) and self.base_m > 0):
+            raise ValueError(f"gripper base must be a length > 0 in metres, got {self.base_m}")
+        stroke = self.max_opening_m
+        if stroke is not None and not (math.isfinite(stroke) and stroke > 0):
+            raise ValueError(f"gripper stroke must be a length > 0 in metres, got {stroke}")
+
+
+@dataclass(frozen=True)
 class GripperPose:
     """A 7D grasp: 3D position, 3D orientation and opening (see the module's conventions).
 
@@ -46,6 +71,7 @@ class GripperPose:
     * ``rotation``: ``(3, 3)`` rotation whose columns are the gripper's x (closing, towards the
       apex), y (along the base) and z (approach) axes in ``frame``;
     * ``opening``: gripper opening in metres (the triangle height ``omega`` at the grasp depth);
+    * ``base``: the triangle base ``d`` in metres at the grasp depth (across ``theta``);
     * ``depth``: the depth value used, metres along the optical axis;
     * ``depth_source``: ``"pixel"`` (the grasp pixel's depth) or ``"neighbourhood"`` (it was
       missing and the nearest valid depth within ``search_radius`` was used);
@@ -58,6 +84,7 @@ class GripperPose:
     position: np.ndarray
     rotation: np.ndarray
     opening: float
+    base: float
     depth: float
     depth_source: str
     normal_source: str
@@ -86,6 +113,7 @@ class GripperPose:
             "quaternion_xyzw": [float(v) for v in self.quaternion()],
             "rotation": [[float(v) for v in row] for row in self.rotation],
             "opening": float(self.opening),
+            "base": float(self.base),
             "depth": float(self.depth),
             "depth_source": self.depth_source,
             "normal_source": self.normal_source,
@@ -213,6 +241,7 @@ def grasp_to_pose(
     search_radius: int = 5,
     normal_radius: int = NORMAL_RADIUS_PX,
     depth_is_range: bool = False,
+    gripper: GripperSize | None = None,
 ) -> GripperPose:
     """The 7D gripper pose of ``grasp`` (original-image pixels) from a depth map.
 
@@ -224,7 +253,11 @@ def grasp_to_pose(
       ``camera_to_world``, else the optical axis); closing axis = ``theta`` carried onto the
       plane perpendicular to the approach (see :func:`_closing_axis`);
     * opening: ``omega`` pixels at depth ``z`` along ``theta``,
-      ``omega * z * sqrt((cos(theta) / fx)^2 + (sin(theta) / fy)^2)`` metres.
+      ``omega * z * sqrt((cos(theta) / fx)^2 + (sin(theta) / fy)^2)`` metres; the base ``d``
+      likewise across ``theta`` (``sin`` and ``cos`` swapped);
+    * with ``gripper`` (:class:`GripperSize`): the returned pose's ``grasp`` carries the
+      gripper's base in pixels at this depth, ``base`` is ``gripper.base_m``, and an opening
+      wider than ``gripper.max_opening_m`` raises ``ValueError``.
 
     The result is in the camera frame, or the world frame when ``camera_to_world`` is given.
     """
@@ -257,6 +290,15 @@ def grasp_to_pose(
     rotation = np.stack([x_axis, np.cross(z_axis, x_axis), z_axis], axis=1)
     c, s = math.cos(grasp.theta), math.sin(grasp.theta)
     opening = grasp.width * z_point * math.hypot(c / fx, s / fy)
+    metres_across = z_point * math.hypot(s / fx, c / fy)  # per pixel along the base
+    if gripper is not None:
+        if gripper.max_opening_m is not None and opening > gripper.max_opening_m:
+            raise ValueError(
+                f"the grasp at (x={grasp.x:.1f}, y={grasp.y:.1f}) needs an opening of "
+                f"{opening:.4f} m, more than the gripper's stroke {gripper.max_opening_m:.4f} m"
+            )
+        grasp = replace(grasp, base=gripper.base_m / metres_across)
+    base = grasp.base * metres_across
 
     frame = "camera"
     if camera_to_world is not None:
@@ -268,6 +310,7 @@ def grasp_to_pose(
         position=point,
         rotation=rotation,
         opening=float(opening),
+        base=float(base),
         depth=z_point,
         depth_source=depth_source,
         normal_source=normal_source,

@@ -29,6 +29,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top-down", action="store_true", help="approach along the table normal")
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
     parser.add_argument("--no-overlay", action="store_true", help="skip the PNG overlays")
+    parser.add_argument(
+        "--gripper-base-m", type=float, default=None,
+        help="the gripper's base d in metres: with depth, grasps take it instead of the "
+        "model's pixels",
+    )  # fmt: skip
+    parser.add_argument(
+        "--gripper-stroke-m", type=float, default=None,
+        help="the gripper's widest opening in metres: wider grasps get no pose",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,6 +51,12 @@ def run(args: argparse.Namespace) -> int:
     if args.depth and camera is None:
         raise ValueError("--depth needs --intrinsics FILE to compute 7D poses")
     kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
+    if args.gripper_base_m is not None:
+        from sgdn.pose import GripperSize
+
+        kwargs["gripper"] = GripperSize(args.gripper_base_m, args.gripper_stroke_m)
+    elif args.gripper_stroke_m is not None:
+        raise ValueError("--gripper-stroke-m needs --gripper-base-m too")
     detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
     predict_files(
         detector, images, args.out, depth_files, camera, args.top_k, args.top_down,

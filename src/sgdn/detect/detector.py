@@ -29,7 +29,7 @@ from sgdn.data.warp import warp_image
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
 from sgdn.geometry import TriangleGrasp
-from sgdn.pose import GripperPose, grasp_to_pose
+from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device
 
 # --- results --------------------------------------------------------------------------------
@@ -91,7 +91,10 @@ class GraspDetector:
     :class:`~sgdn.decoding.GraspDecoder`: confidence threshold, peak distance, triangle base in
     original pixels) turns the maps into grasps; ``confidence_threshold``, ``min_distance`` and
     ``base_px`` build one when it is not given. ``precision`` (``fp32``, ``bf16``, ``fp16``)
-    runs the network under autocast; ``channels_last`` sets the memory format.
+    runs the network under autocast; ``channels_last`` sets the memory format. ``gripper``
+    (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
+    base at their depth, and refuses poses that need more than its stroke (see there which
+    ``d`` wins).
 
     Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
     setting from the model's config, as its validation did.
@@ -108,6 +111,7 @@ class GraspDetector:
         config: Any = None,
         precision: str = "fp32",
         channels_last: bool = False,
+        gripper: GripperSize | None = None,
         **decoder_settings: Any,
     ):
         self.device = torch.device(device)
@@ -125,6 +129,7 @@ class GraspDetector:
         self.channels_last = bool(channels_last)
         if self.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
+        self.gripper = gripper
 
     @classmethod
     def from_config(
@@ -137,8 +142,8 @@ class GraspDetector:
         """The detector of an experiment config: its model (random weights when ``model`` is
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
-        them: ``crop``, ``scale``, ``precision``, ``channels_last``, ``confidence_threshold``,
-        ``min_distance``, ``base_px``.
+        them: ``crop``, ``scale``, ``precision``, ``channels_last``, ``gripper``,
+        ``confidence_threshold``, ``min_distance``, ``base_px``.
         """
         decoder_keys = ("confidence_threshold", "min_distance", "base_px")
         decoder = GraspDecoder.from_config(
@@ -279,18 +284,24 @@ class GraspDetector:
             raise ValueError(f"a batch of {count} images needs a list of {count} depth maps")
         return [None if d is None else np.asarray(d) for d in depth]
 
-    @staticmethod
-    def _add_poses(result, depth, intrinsics, camera_to_world, top_down) -> None:
+    def _add_poses(self, result, depth, intrinsics, camera_to_world, top_down) -> None:
+        """7D poses of ``result``'s grasps; with :attr:`gripper` each grasp with a pose takes
+        the gripper's physical base."""
         if depth.shape[:2] != tuple(result.image_size):
             raise ValueError(
                 f"depth map shape {depth.shape} does not match the image {tuple(result.image_size)}"
             )
         poses, errors = [], []
-        for grasp in result.grasps:
+        for index, grasp in enumerate(result.grasps):
             try:
-                poses.append(grasp_to_pose(grasp, depth, intrinsics, camera_to_world, top_down))
-                errors.append(None)
-            except ValueError as error:  # reported per grasp: missing depth around the point
+                pose = grasp_to_pose(
+                    grasp, depth, intrinsics, camera_to_world, top_down, gripper=self.gripper
+                )
+            except ValueError as error:  # per grasp: missing depth, opening beyond the stroke
                 poses.append(None)
                 errors.append(str(error))
+                continue
+            poses.append(pose)
+            errors.append(None)
+            result.grasps[index] = pose.grasp
         result.poses, result.pose_errors = poses, errors
