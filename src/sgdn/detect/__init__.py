@@ -1,8 +1,10 @@
-"""Grasp detection at inference time: decoding the network's maps, the detector API, drawing,
-export and benchmarks.
+"""Grasp detection at inference time: the detector API and what is built on it.
 
-* :mod:`sgdn.detect.postprocess`: best grasp and multi-grasp peaks from :class:`GraspOutputs`;
-* :mod:`sgdn.detect.detector`: :class:`GraspDetector` (images in, grasps in original pixels out);
+* :mod:`sgdn.detect.detector`: :class:`GraspDetector` (images in, grasps in original pixels
+  out; the maps are decoded by :mod:`sgdn.decoding`, shared with training validation);
+* :mod:`sgdn.detect.inputs`: reading images, depth maps and camera files;
+* :mod:`sgdn.detect.predict`: ``sgdn predict``'s per-image JSON and overlays;
+* :mod:`sgdn.detect.evaluate`: scoring a detector or a predictions file on a dataset;
 * :mod:`sgdn.detect.drawing`: overlays of triangles and the network's maps;
 * :mod:`sgdn.detect.export`: ONNX and TorchScript export;
 * :mod:`sgdn.detect.bench`: latency and throughput measurements.

@@ -1,4 +1,7 @@
-"""Training SGDN: checkpoints, one-epoch and validation functions, and :func:`fit`."""
+"""Training SGDN: the loop (:mod:`sgdn.train.trainer`: :func:`fit`, :func:`train_one_epoch`,
+:func:`evaluate`), its data (:mod:`sgdn.train.loaders`), its run directory
+(:mod:`sgdn.train.run_dir`) and a throughput benchmark (:mod:`sgdn.train.benchmark`).
+Checkpoints are :mod:`sgdn.checkpoint`, shared with inference."""
 
 from sgdn.checkpoint import load_checkpoint, load_model, save_checkpoint
 from sgdn.train.trainer import evaluate, fit, train_one_epoch
