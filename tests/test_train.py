@@ -159,12 +159,20 @@ def test_training_is_deterministic_given_the_seed(tmp_path):
     assert not torch.equal(_weights(one["model"]), _weights(other["model"]))
 
 
+class HugeWidths(FakeScenes):
+    """Labels whose width overflows float16 targets: the width loss is infinite."""
+
+    def __getitem__(self, index: int) -> Sample:
+        sample = super().__getitem__(index)
+        sample.label.width[sample.label.confidence > 0] = 1e5
+        return sample
+
+
 def test_non_finite_loss_stops_naming_the_term(tmp_path):
-    cfg = tiny_config(epochs=1)
-    cfg = dataclasses.replace(cfg, loss=dataclasses.replace(cfg.loss, width_weight=float("inf")))
-    data = dict(train_dataset=FakeScenes(4), val_dataset=FakeScenes(2))
-    with pytest.raises(FloatingPointError, match="non-finite total loss"):
-        fit(cfg, tmp_path / "r", progress=False, log=lambda s: None, **data)
+    data = dict(train_dataset=HugeWidths(4), val_dataset=FakeScenes(2))
+    with pytest.raises(FloatingPointError, match="non-finite width loss"):
+        fit(tiny_config(epochs=1), tmp_path / "r", progress=False, log=lambda s: None, **data)
+    assert not (tmp_path / "r" / "checkpoints").exists()
 
 
 def test_input_size_and_crop_must_agree(tmp_path):

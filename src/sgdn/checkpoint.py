@@ -78,11 +78,17 @@ def save_checkpoint(
     cfg: ExperimentConfig,
     extra: dict | None = None,
 ) -> Path:
-    """Write a checkpoint atomically; ``epoch`` is the number of epochs completed."""
+    """Write a checkpoint atomically; ``epoch`` is the number of epochs completed.
+
+    Refuses (``FloatingPointError``) a model with non-finite weights: a diverged run must not
+    leave a checkpoint that later detects nothing.
+    """
     from sgdn import __version__
 
+    weights = unwrap_model(model).state_dict()
+    check_finite_weights(weights, f"not writing {path}")
     state = {
-        "model": unwrap_model(model).state_dict(),
+        "model": weights,
         "optimizer": optimizer.state_dict() if optimizer is not None else None,
         "scheduler": scheduler.state_dict() if scheduler is not None else None,
         "epoch": int(epoch),
@@ -94,15 +100,33 @@ def save_checkpoint(
     return atomic_torch_save(path, state)
 
 
+def check_finite_weights(weights: dict[str, torch.Tensor], where: str) -> None:
+    """Raise ``FloatingPointError`` naming the tensors of a state dict that hold NaN or inf."""
+    bad = [
+        name for name, t in weights.items()
+        if torch.is_tensor(t) and t.is_floating_point() and not torch.isfinite(t).all()
+    ]  # fmt: skip
+    if bad:
+        raise FloatingPointError(
+            f"{where}: {len(bad)} of {len(weights)} weight tensors are not finite (e.g. "
+            f"{bad[:3]}); the run diverged: lower train.lr and train again"
+        )
+
+
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
     """Read a checkpoint with ``weights_only=True``; clear errors for missing/foreign files."""
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a folder; expected a checkpoint file (.pt)")
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path}: the checkpoint file is empty (an interrupted copy?)")
     try:
         state = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as error:  # unpickling errors come in many types; name the file
-        raise ValueError(f"{path}: not a readable sgdn checkpoint ({error})") from error
+        reason = str(error) or type(error).__name__
+        raise ValueError(f"{path}: not a readable sgdn checkpoint ({reason})") from error
     missing = [
         k for k in ("model", "config", "epoch") if not isinstance(state, dict) or k not in state
     ]
@@ -136,8 +160,39 @@ def load_model(
     replace any pretrained ones) and its state dict is loaded strictly.
     """
     state = load_checkpoint(path, map_location="cpu")
-    cfg = checkpoint_config(state)
+    try:
+        cfg = checkpoint_config(state)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{path}: the checkpoint's config is not valid ({error})") from None
     model_cfg = dataclasses.replace(cfg.model, pretrained=None, backbone_weights=None)
     model = build_model(model_cfg)
-    model.load_state_dict(state["model"])
+    weights = state["model"]
+    if not isinstance(weights, dict):
+        raise ValueError(f"{path}: the checkpoint's model is not a state dict")
+    _check_matches(model, weights, model_cfg, path)
+    check_finite_weights(weights, f"{path}")
+    model.load_state_dict(weights)
     return model.to(device).eval(), cfg
+
+
+def _check_matches(model: nn.Module, weights: dict, model_cfg, path) -> None:
+    """Name the first tensor where the stored weights and the stored config disagree."""
+    expected = model.state_dict()
+    says = (
+        f"the config (model.backbone={model_cfg.backbone}, "
+        f"model.num_angle_bins={model_cfg.num_angle_bins}) builds"
+    )
+    missing = [k for k in expected if k not in weights]
+    unexpected = [k for k in weights if k not in expected]
+    if missing or unexpected:
+        raise ValueError(
+            f"{path}: the weights do not fit the network {says}: {len(missing)} tensor(s) "
+            f"missing (e.g. {missing[:2]}), {len(unexpected)} unexpected (e.g. {unexpected[:2]})"
+        )
+    for name, tensor in expected.items():
+        stored = weights[name]
+        if not torch.is_tensor(stored) or tuple(stored.shape) != tuple(tensor.shape):
+            shape = tuple(stored.shape) if torch.is_tensor(stored) else type(stored).__name__
+            raise ValueError(
+                f"{path}: tensor {name!r} is {shape} in the file but {says} {tuple(tensor.shape)}"
+            )

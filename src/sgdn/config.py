@@ -13,12 +13,23 @@ the exact configuration it was trained with (:func:`config_from_dict`).
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+
+def _check(ok: bool, message: str) -> None:
+    """Raise ``ValueError(message)`` unless ``ok`` (every range check of the configs)."""
+    if not ok:
+        raise ValueError(message)
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value)
 
 
 @dataclass
@@ -61,6 +72,13 @@ class LossConfig:
                 raise ValueError(
                     f"loss.{name} must be 'grasp' or 'all', got {getattr(self, name)!r}"
                 )
+        for name in ("confidence_weight", "angle_weight", "width_weight"):
+            value = getattr(self, name)
+            _check(_finite(value) and value >= 0, f"loss.{name} must be >= 0, got {value}")
+        _check(
+            _finite(self.positive_weight) and self.positive_weight > 0,
+            f"loss.positive_weight must be > 0, got {self.positive_weight}",
+        )
 
 
 @dataclass
@@ -92,6 +110,33 @@ class TrainConfig:
             raise ValueError(f"train.amp must be 'auto', 'bf16' or 'off', got {self.amp!r}")
         if self.batch_size < 1 or self.epochs < 1:
             raise ValueError("train.batch_size and train.epochs must be >= 1")
+        _check(_finite(self.lr) and self.lr > 0, f"train.lr must be > 0, got {self.lr}")
+        _check(
+            _finite(self.lr_gamma) and self.lr_gamma > 0,
+            f"train.lr_gamma must be > 0, got {self.lr_gamma}",
+        )
+        _check(
+            _finite(self.weight_decay) and self.weight_decay >= 0,
+            f"train.weight_decay must be >= 0, got {self.weight_decay}",
+        )
+        for name in ("val_every", "checkpoint_every"):
+            value = getattr(self, name)
+            _check(value >= 1, f"train.{name} must be >= 1 (epochs), got {value}")
+        _check(self.num_workers >= 0, f"train.num_workers must be >= 0, got {self.num_workers}")
+        _check(
+            _finite(self.confidence_threshold) and 0 <= self.confidence_threshold < 1,
+            f"train.confidence_threshold must be in [0, 1), got {self.confidence_threshold}",
+        )
+        steps = self.max_steps_per_epoch
+        _check(
+            steps is None or steps >= 1,
+            f"train.max_steps_per_epoch must be >= 1 (or null: no cap), got {steps}",
+        )
+        minutes = self.max_minutes
+        _check(
+            minutes is None or (_finite(minutes) and minutes > 0),
+            f"train.max_minutes must be > 0 (or null: no budget), got {minutes}",
+        )
 
 
 @dataclass(frozen=True)
@@ -119,6 +164,7 @@ class AugmentConfig:
             raise ValueError(f"center must be 'label' or 'image', got {self.center!r}")
         if self.color_jitter < 0 or self.scale <= 0:
             raise ValueError("color_jitter must be >= 0 and scale > 0")
+        _check(self.translate_px >= 0, f"translate_px must be >= 0, got {self.translate_px}")
 
 
 @dataclass
@@ -140,6 +186,19 @@ class DataConfig:
     def __post_init__(self) -> None:
         if self.split not in ("image-wise", "object-wise"):
             raise ValueError(f"data.split must be image-wise or object-wise, got {self.split!r}")
+        _check(
+            _finite(self.test_fraction) and 0 < self.test_fraction < 1,
+            f"data.test_fraction must be in (0, 1), got {self.test_fraction}",
+        )
+        _check(
+            self.eval_crop in ("center", "object", "label"),
+            f"data.eval_crop must be 'center', 'object' or 'label', got {self.eval_crop!r}",
+        )
+        base = self.gripper_base_px
+        _check(
+            base is None or (_finite(base) and base > 0),
+            f"data.gripper_base_px must be > 0 pixels (or null), got {base}",
+        )
 
 
 @dataclass
@@ -190,6 +249,12 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
         return _coerce(value, args[0], where) if len(args) == 1 else value
     if hint is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if hint is float and isinstance(value, str):
+        # YAML 1.1 reads 1e-4 (no dot) as a string: accept it as the number it means
+        try:
+            return float(value)
+        except ValueError:
+            pass
     if hint is str and isinstance(value, bool):
         raise ValueError(
             f"{where} must be str, got {value!r} (YAML reads off/on/no/yes as booleans: "

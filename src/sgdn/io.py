@@ -1,7 +1,10 @@
 """Atomic file output: a crash never leaves a half-written file behind.
 
-Every writer goes to a temporary file in the destination folder, flushes it to disk and then
-renames it over the destination (``os.replace`` is atomic on POSIX and Windows).
+Every writer goes to a temporary file ``.<name>.<random>.tmp`` in the destination folder,
+flushes it to disk and then renames it over the destination (``os.replace`` is atomic on POSIX
+and Windows). Files get the usual permissions (``0666`` minus the umask), not the temporary
+file's ``0600``. A process killed mid-write leaves only such a temporary file, which
+:func:`remove_stale_temporaries` clears.
 """
 
 from __future__ import annotations
@@ -24,10 +27,49 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path
+
+
+def current_umask() -> int:
+    """The process's umask (reading it means setting it: put back at once)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def remove_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Delete the temporary files an interrupted :func:`atomic_write` left in ``folder``."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    stale = [p for p in folder.glob(".*.tmp") if p.is_file()]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
+def check_writable(path: str | Path) -> Path:
+    """Raise a clear error now, before any work, if ``path`` cannot be written later.
+
+    Creates the missing parent folders; refuses a path that is a folder or lies under a file.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a folder; give a file name to write")
+    parent = path.parent
+    for ancestor in [parent, *parent.parents]:
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise NotADirectoryError(f"cannot write {path}: {ancestor} is a file, not a folder")
+            break
+    parent.mkdir(parents=True, exist_ok=True)
+    if not os.access(parent, os.W_OK):
+        raise PermissionError(f"cannot write {path}: the folder {parent} is not writable")
     return path
 
 
@@ -48,6 +90,18 @@ def atomic_torch_save(path: str | Path, obj: Any) -> Path:
     return atomic_write(path, lambda f: torch.save(obj, f))
 
 
+def read_text_file(path: str | Path, what: str = "text") -> str:
+    """The UTF-8 text of ``path``; a clear error naming the file when it is not text."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(
+            f"{path}: not a {what} file (byte {error.object[error.start]:#04x} at offset "
+            f"{error.start} is not UTF-8 text)"
+        ) from None
+
+
 def read_number_lines(
     path: str | Path, num_fields: int, expected: str, sep: str | None = None
 ) -> list[tuple[int, list[float]]]:
@@ -60,7 +114,7 @@ def read_number_lines(
     """
     path = Path(path)
     records = []
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+    for line_no, line in enumerate(read_text_file(path).splitlines(), start=1):
         text = line.strip()
         if not text:
             continue

@@ -60,6 +60,14 @@ class MetricSettings:
             raise ValueError(f"jaw must be 'base' or 'half-opening', got {self.jaw!r}")
         if self.top_k < 1:
             raise ValueError(f"top_k must be >= 1, got {self.top_k}")
+        if not 0 < self.angle_threshold_deg <= 180:  # NaN fails too
+            raise ValueError(
+                f"angle threshold must be in (0, 180] degrees, got {self.angle_threshold_deg}"
+            )
+        if not 0 <= self.iou_threshold < 1:
+            raise ValueError(f"IoU threshold must be in [0, 1), got {self.iou_threshold}")
+        if not self.label_radius >= 0:
+            raise ValueError(f"label radius must be >= 0 pixels, got {self.label_radius}")
 
 
 def rectangle_iou(a: np.ndarray, b: np.ndarray, mode: IouMode = "exact") -> float:
@@ -161,12 +169,16 @@ def evaluate_predictions(
     """Score predictions of many images against their ground truth.
 
     An image is correct when any of its ``top_k`` highest-scoring grasps is correct; an image
-    without prediction counts as a failure. Predictions for unknown image ids are ignored and
-    counted. Returns ``{"accuracy", "num_images", "num_correct", "per_image", "settings",
-    "num_missing_predictions", "num_unknown_predictions"}``.
+    without prediction counts as a failure, and so does an image without any ground-truth grasp
+    (counted in ``num_empty_ground_truth`` and named in ``empty_ground_truth``, since no
+    prediction can be right there). Predictions for unknown image ids are ignored and counted.
+    Returns ``{"accuracy", "num_images", "num_correct", "per_image", "settings",
+    "num_missing_predictions", "num_unknown_predictions", "num_empty_ground_truth",
+    "empty_ground_truth"}``.
     """
     per_image: dict[str, bool] = {}
     missing = 0
+    empty = [image_id for image_id, truth in ground_truth.items() if not has_grasps(truth)]
     for image_id, truth in ground_truth.items():
         grasps = rank_grasps(predictions.get(image_id, []))[: settings.top_k]
         if image_id not in predictions or not grasps:
@@ -189,7 +201,40 @@ def evaluate_predictions(
         "settings": resolved,
         "num_missing_predictions": missing,
         "num_unknown_predictions": len(set(predictions) - set(ground_truth)),
+        "num_empty_ground_truth": len(empty),
+        "empty_ground_truth": empty,
     }
+
+
+def has_grasps(truth: GroundTruth) -> bool:
+    """Whether ``truth`` holds any ground-truth grasp (a rectangle or a labelled pixel)."""
+    if len(np.asarray(truth.rectangles).reshape(-1, 5)):
+        return True
+    return truth.label is not None and truth.label.num_pixels > 0
+
+
+def result_warnings(result: dict, data: str) -> list[str]:
+    """The lines every report prints beside the score when something did not count as usual."""
+    lines = []
+    if result["num_missing_predictions"]:
+        count = result["num_missing_predictions"]
+        lines.append(f"{count} images had no prediction (counted as failures)")
+    if result.get("num_empty_ground_truth"):
+        count, ids = result["num_empty_ground_truth"], result["empty_ground_truth"]
+        lines.append(
+            f"{count} images of {data} have no ground-truth grasp (counted as failures), "
+            f"e.g. {ids[:3]}"
+        )
+    if result.get("num_dropped_ground_truth"):
+        lines.append(
+            f"{result['num_dropped_ground_truth']} ground-truth rectangles of {data} were "
+            "dropped (NaN coordinates)"
+        )
+    if result.get("num_dropped_predictions"):
+        lines.append(
+            f"{result['num_dropped_predictions']} predicted grasps were dropped (non-finite)"
+        )
+    return lines
 
 
 def format_result(result: dict) -> str:

@@ -53,12 +53,21 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from sgdn.detect.bench import benchmark, describe_environment, environment, format_results
-    from sgdn.io import atomic_write_json
+    from sgdn.io import atomic_write_json, check_writable
 
     if args.threads:
         torch.set_num_threads(args.threads)
     batch_sizes = _ints(args.batch_sizes, ",", "--batch-sizes")
-    height, width = _ints(args.image_size.lower(), "x", "--image-size")
+    size = _ints(args.image_size.lower(), "x", "--image-size")
+    if len(size) != 2:
+        raise ValueError(
+            f"--image-size must be HEIGHTxWIDTH, e.g. 480x640, got {args.image_size!r}"
+        )
+    height, width = size
+    if args.iterations < 1 or args.warmup < 0:
+        raise ValueError("--iterations must be >= 1 and --warmup >= 0")
+    if args.json_out:
+        check_writable(args.json_out)  # before the work, not after it
     detector = make_detector(args)
     env = environment(detector)
     print(describe_environment(env))

@@ -9,6 +9,7 @@ the checkpoint (never augmented, never the label-centred crop unless ``--crop la
 from __future__ import annotations
 
 import argparse
+import sys
 
 from sgdn.commands._metric_options import add_metric_arguments, metric_settings_from_args
 
@@ -43,11 +44,14 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.data.splits import held_out_ids
     from sgdn.detect.detector import GraspDetector
     from sgdn.detect.evaluate import evaluate_detector, format_table, write_failures
-    from sgdn.io import atomic_write_json
-    from sgdn.metric import format_result
+    from sgdn.io import atomic_write_json, check_writable
+    from sgdn.metric import format_result, result_warnings
     from sgdn.predictions import write_predictions
 
     settings = metric_settings_from_args(args)
+    for path in (args.json_out, args.predictions_out):
+        if path:
+            check_writable(path)  # before the work, not after it
     kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
     if args.crop is not None:
         kwargs["crop"] = args.crop
@@ -67,6 +71,8 @@ def run(args: argparse.Namespace) -> int:
     )
     print(format_table([result]))
     print(format_result(result))
+    for line in result_warnings(result, args.data):
+        print(f"  warning: {line}", file=sys.stderr)
     if args.failures:
         written = write_failures(args.failures, dataset, result, predictions)
         print(f"wrote {len(written)} failure image(s) to {args.failures}")

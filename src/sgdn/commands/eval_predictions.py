@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from sgdn.commands._metric_options import add_metric_arguments, metric_settings_from_args
 
@@ -22,22 +23,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from sgdn.data import open_dataset
     from sgdn.detect.evaluate import evaluate_prediction_file
-    from sgdn.io import atomic_write_json
-    from sgdn.metric import format_result
+    from sgdn.io import atomic_write_json, check_writable
+    from sgdn.metric import format_result, result_warnings
 
+    if args.json_out:
+        check_writable(args.json_out)
     result = evaluate_prediction_file(
         args.predictions, open_dataset(args.data), metric_settings_from_args(args)
     )
     result["data"] = args.data
     print(format_result(result))
-    if result["num_missing_predictions"]:
-        print(
-            f"  {result['num_missing_predictions']} images had no prediction (counted as failures)"
-        )
-    if result["num_unknown_predictions"]:
-        print(
-            f"  {result['num_unknown_predictions']} predicted image ids are not in {args.data} (ignored)"
-        )
+    for line in result_warnings(result, args.data):
+        print(f"  warning: {line}", file=sys.stderr)
     if args.json_out:
         atomic_write_json(args.json_out, result)
     return 0

@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from sgdn.checkpoint import load_model
     from sgdn.detect.export import check_onnx, export_onnx, export_torchscript
+    from sgdn.io import check_writable
 
+    check_writable(args.out)  # before the export, not after it
     model, cfg = load_model(args.checkpoint, device="cpu")
     size = cfg.model.input_size
     if args.format == "onnx":

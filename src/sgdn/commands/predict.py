@@ -58,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
     elif args.gripper_stroke_m is not None:
         raise ValueError("--gripper-stroke-m needs --gripper-base-m too")
     detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
-    predict_files(
+    _, skipped = predict_files(
         detector, images, args.out, depth_files, camera, args.top_k, args.top_down,
         overlays=not args.no_overlay,
     )  # fmt: skip
-    return 0
+    return 1 if skipped else 0  # finished, but not every image could be read

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 NAME = "relabel"
 HELP = "Label a dataset for the three-finger gripper from rectangles, masks, or both."
@@ -55,6 +56,12 @@ def run(args: argparse.Namespace) -> int:
     )
     relabelled = RelabelledDataset(open_dataset(args.data), args.source, gripper, args.limit)
     meta = {"relabelled_from": args.data, "source": args.source}
-    out = write_dataset(relabelled, args.out, "sgdn", meta=meta)
-    print(f"relabelled {len(relabelled)} images of {args.data} into {out} (source: {args.source})")
-    return 0
+    skipped: list[str] = []
+    out = write_dataset(relabelled, args.out, "sgdn", meta=meta, skipped=skipped)
+    written = len(relabelled) - len(skipped)
+    print(f"relabelled {written} images of {args.data} into {out} (source: {args.source})")
+    for line in skipped:
+        print(f"  skipped {line}", file=sys.stderr)
+    if skipped:
+        print(f"skipped {len(skipped)} unreadable image(s), named in {out}/synth.json")
+    return 1 if skipped else 0  # finished, but not every image could be read

@@ -12,6 +12,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -34,6 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--backbone-weights", metavar="FILE", help="local backbone state dict (offline)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--overwrite", action="store_true",
+        help="train into a run directory that holds a run, deleting its outputs first",
+    )  # fmt: skip
     parser.add_argument(
         "overrides", nargs="*", metavar="section.field=value", help="config overrides"
     )
@@ -68,7 +73,16 @@ def run(args: argparse.Namespace) -> int:
     out = args.resume or args.out or f"runs/{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     if args.resume and not (Path(out) / "checkpoints" / "last.pt").is_file():
         raise FileNotFoundError(f"--resume {out}: no checkpoints/last.pt in that directory")
-    summary = fit(cfg, out, resume=bool(args.resume), progress=not args.no_progress)
+    if args.resume and args.overwrite:
+        raise ValueError("--resume continues a run and --overwrite deletes it: pass one of them")
+    try:
+        summary = fit(
+            cfg, out, resume=bool(args.resume), progress=not args.no_progress,
+            overwrite=args.overwrite,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"interrupted; resume with: sgdn train --resume {out}", file=sys.stderr)
+        raise
     if summary["rank"] == 0:
         print(describe_run(summary, cfg, out))
     return 0

@@ -24,7 +24,7 @@ import numpy as np
 
 from sgdn.data.sample import GroundTruth, Sample
 from sgdn.geometry import GraspRectangle
-from sgdn.io import read_number_lines
+from sgdn.io import read_number_lines, read_text_file
 
 _ID_PATTERN = re.compile(r"^(pcd\d{4})cpos\.txt$")
 
@@ -142,7 +142,7 @@ def read_z_file(path: str | Path) -> dict[str, str]:
     """``{"pcd0100": object_id}`` from a Cornell ``z.txt`` (duplicate lines must agree)."""
     path = Path(path)
     out: dict[str, str] = {}
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+    for line_no, line in enumerate(read_text_file(path, "text").splitlines(), start=1):
         fields = line.split()
         if not fields:
             continue
@@ -162,7 +162,7 @@ def read_pcd_depth(path: str | Path, shape=(480, 640)) -> np.ndarray:
     import cv2
 
     path = Path(path)
-    lines = path.read_text().splitlines()
+    lines = read_text_file(path, "text").splitlines()
     fields, start = None, None
     for line_no, line in enumerate(lines, start=1):
         if line.startswith("FIELDS"):

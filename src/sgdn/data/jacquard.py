@@ -44,8 +44,11 @@ def read_depth_tiff(path: Path) -> np.ndarray:
     if depth is None:
         from PIL import Image
 
-        with Image.open(path) as img:
-            depth = np.asarray(img)
+        try:
+            with Image.open(path) as img:
+                depth = np.asarray(img)
+        except Exception as error:  # PIL raises many types for corrupt files; name the file
+            raise ValueError(f"{path}: not a readable depth TIFF ({error})") from None
     return np.asarray(depth, np.float32)
 
 

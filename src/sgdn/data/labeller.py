@@ -44,6 +44,13 @@ class GripperConfig:
     max_opening_px: float = 150.0  # the gripper's stroke (paper's width scale)
     clearance_px: float = 6.0  # opening = object extent + 2 * clearance along the closing line
 
+    def __post_init__(self) -> None:
+        for name in ("base_px", "finger_radius_px", "max_opening_px"):
+            if not getattr(self, name) > 0:  # NaN fails too
+                raise ValueError(f"gripper {name} must be > 0 pixels, got {getattr(self, name)}")
+        if not self.clearance_px >= 0:
+            raise ValueError(f"gripper clearance_px must be >= 0, got {self.clearance_px}")
+
 
 _RIM = np.array([[math.cos(a), math.sin(a)] for a in np.arange(8) * math.pi / 4])
 _PATH_STEPS = 80  # samples per closing path (<= 1 px apart for openings up to 150 px)

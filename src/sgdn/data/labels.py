@@ -42,6 +42,7 @@ import numpy as np
 from sgdn.data.sample import GraspLabel
 from sgdn.encoding import MAX_ANGLES_PER_PIXEL
 from sgdn.geometry import circular_difference, direction, normal, wrap_angle
+from sgdn.io import read_text_file
 
 SAME_ANGLE_TOL = 1e-3
 """Radians: two label angles closer than this (on the circle) are the same angle."""
@@ -180,7 +181,7 @@ def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
     if not path.is_file():
         raise FileNotFoundError(f"label file {path} does not exist")
     height, width = int(shape[0]), int(shape[1])
-    text = path.read_text()
+    text = read_text_file(path, "label")
     records = _parse_label_text(text, height, width)
     if records is None:  # something is wrong: the line-by-line reader names the line
         records = _parse_label_lines(path, text, height, width)

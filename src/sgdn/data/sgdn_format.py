@@ -28,7 +28,7 @@ import numpy as np
 
 from sgdn.data.labels import read_label_file
 from sgdn.data.sample import GroundTruth, Sample
-from sgdn.io import read_number_lines
+from sgdn.io import read_number_lines, read_text_file
 
 _LABEL = re.compile(r"^(.+)Label\.txt$")
 IMAGE_SUFFIXES = ("r.png", ".png", ".jpg", ".jpeg")
@@ -106,7 +106,7 @@ class SGDNLabelDataset:
         path = self.root / "objects.txt"
         out: dict[str, str] = {}
         if path.exists():
-            for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+            for line_no, line in enumerate(read_text_file(path, "text").splitlines(), start=1):
                 fields = line.split()
                 if not fields:
                     continue
@@ -122,7 +122,7 @@ class SGDNLabelDataset:
             if not re.search(r"-(train|test)\.txt$", path.name):
                 continue
             ids = []
-            for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+            for line_no, line in enumerate(read_text_file(path, "text").splitlines(), start=1):
                 name = line.strip()
                 if not name:
                     continue

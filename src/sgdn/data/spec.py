@@ -8,8 +8,11 @@ them. Every dataset follows :class:`sgdn.data.dataset.GraspDataset` (``image_ids
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from pathlib import Path
+
+from sgdn.io import read_text_file
 
 
 def _cornell(path: str, **kwargs):
@@ -59,7 +62,7 @@ def _open_written_synth(path: str | Path, **kwargs):
         )
     from sgdn.data.writers import WRITE_FORMATS
 
-    info = json.loads(info_path.read_text())
+    info = json.loads(read_text_file(info_path, "JSON"))
     fmt = info.get("format")
     if fmt not in WRITE_FORMATS:
         raise ValueError(f"{info_path}: unknown format {fmt!r}; expected one of {WRITE_FORMATS}")
@@ -67,6 +70,27 @@ def _open_written_synth(path: str | Path, **kwargs):
     if info.get("gripper_base_px") is not None:
         dataset.gripper_base_px = float(info["gripper_base_px"])
     return dataset
+
+
+def image_id_of_file(path: str | Path) -> str:
+    """The image id of an image file, by the rule every loader follows.
+
+    The id is the file name without its extension and without the suffix the dataset layouts
+    add to the id: ``_RGB`` (Jacquard ``<k>_<hash>_RGB.png``), and ``r`` (Cornell
+    ``pcdXXXXr.png``, the sgdn layout's ``<id>r.png``) when it stands beside that id's label
+    file (``<id>cpos.txt``, ``<id>Label.txt``) or the id is Cornell's ``pcd`` + 4 digits.
+    Any other image keeps its name (``shoe.jpg`` -> ``shoe``).
+    """
+    path = Path(path)
+    stem = path.stem
+    if stem.endswith("_RGB") and len(stem) > 4:
+        return stem[:-4]
+    if stem.endswith("r") and len(stem) > 1:
+        base = stem[:-1]
+        beside = any(path.with_name(base + s).exists() for s in ("cpos.txt", "Label.txt"))
+        if beside or re.fullmatch(r"pcd\d{4}", base):
+            return base
+    return stem
 
 
 def parse_spec(spec: str) -> tuple[str, str]:

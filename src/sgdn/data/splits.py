@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sgdn.io import atomic_write_text
+from sgdn.io import atomic_write_text, read_text_file
 
 SPLIT_KINDS = ("image-wise", "object-wise")
 
@@ -140,7 +140,7 @@ def read_id_list(path: str | Path) -> list[str]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"split list {path} does not exist")
-    ids = [ln.split("#")[0].strip() for ln in path.read_text().splitlines()]
+    ids = [ln.split("#")[0].strip() for ln in read_text_file(path, "split list").splitlines()]
     ids = [i for i in ids if i]
     if len(set(ids)) != len(ids):
         raise ValueError(f"{path}: an image id is listed twice")

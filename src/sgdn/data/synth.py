@@ -66,6 +66,15 @@ class SynthConfig:
             raise ValueError("need 1 <= min_objects <= max_objects")
         if self.image_size < 32:
             raise ValueError(f"image_size must be >= 32, got {self.image_size}")
+        for name in ("wall_prob", "near_prob"):
+            value = getattr(self, name)
+            if not 0 <= value <= 1:  # NaN fails too
+                raise ValueError(f"{name} is a probability in [0, 1], got {value}")
+        for name in ("texture", "lighting", "noise", "min_gap_px", "label_radius_px"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.base_px is not None and not self.base_px > 0:
+            raise ValueError(f"base_px must be > 0 pixels (or None), got {self.base_px}")
 
     @property
     def scale(self) -> float:

@@ -23,6 +23,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import shutil
+import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
@@ -30,7 +33,7 @@ import numpy as np
 
 from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.geometry import GraspRectangle, circular_difference
-from sgdn.io import atomic_write, atomic_write_json, atomic_write_text
+from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, current_umask
 
 WRITE_FORMATS = ("sgdn", "cornell", "jacquard")
 
@@ -72,11 +75,22 @@ def symmetric_unique(rects: np.ndarray) -> np.ndarray:
 
 
 def write_dataset(
-    dataset, out_dir: str | Path, fmt: str = "sgdn", meta: dict | None = None
+    dataset,
+    out_dir: str | Path,
+    fmt: str = "sgdn",
+    meta: dict | None = None,
+    skipped: list[str] | None = None,
 ) -> Path:
     """Write every sample of a :class:`~sgdn.data.dataset.GraspDataset` to ``out_dir`` in ``fmt``
     (module docstring); ``meta`` goes into ``synth.json`` beside the format, the number of
-    scenes and the dataset's gripper base."""
+    scenes and the dataset's gripper base.
+
+    The folder appears complete or not at all: everything is written into a hidden sibling
+    ``.<name>.partial-*`` that is renamed to ``out_dir`` at the end (and deleted on failure),
+    so a crash never leaves a folder that loads as a smaller dataset. With a ``skipped`` list,
+    a sample that cannot be read is left out and named there (``"<image id>: <why>"``, also
+    in ``synth.json``) instead of stopping the write.
+    """
     if fmt not in WRITE_FORMATS:
         raise ValueError(f"format must be one of {WRITE_FORMATS}, got {fmt!r}")
     out = Path(out_dir)
@@ -85,21 +99,45 @@ def write_dataset(
             f"output folder {out} is not empty: write {fmt} scenes into a new or empty folder "
             "(files already there would be read back with the new ones)"
         )
-    out.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        count = _write_all(dataset, partial, fmt, meta, skipped)
+        if out.exists():
+            out.rmdir()  # empty, checked above
+        os.replace(partial, out)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    os.chmod(out, 0o777 & ~current_umask())
+    if count == 0:
+        raise ValueError(f"{out}: no sample could be written ({len(skipped or [])} skipped)")
+    return out
+
+
+def _write_all(dataset, out: Path, fmt: str, meta, skipped) -> int:
     writer = {"sgdn": _write_sgdn, "cornell": _write_cornell, "jacquard": _write_jacquard}[fmt]
     objects = []
     for k in range(len(dataset)):
-        sample = dataset[k]
-        written_id = writer(out, k, sample)
+        try:
+            sample = dataset[k]
+        except (OSError, ValueError) as error:
+            if skipped is None:
+                raise
+            skipped.append(f"{dataset.image_ids[k]}: {error}")
+            continue
+        written_id = writer(out, len(objects), sample)
         objects.append((written_id, sample.object_id or sample.image_id))
     if fmt == "sgdn":
         atomic_write_text(out / "objects.txt", "".join(f"{i} {o}\n" for i, o in objects))
     if fmt == "cornell":
         atomic_write_text(out / "z.txt", "".join(f"{i[3:]} {o} synthetic\n" for i, o in objects))
-    info = {"format": fmt, "num": len(dataset), "gripper_base_px": dataset.gripper_base_px}
+    info = {"format": fmt, "num": len(objects), "gripper_base_px": dataset.gripper_base_px}
+    if skipped:
+        info["skipped"] = list(skipped)
     info.update(meta or {})
     atomic_write_json(out / "synth.json", json.loads(json.dumps(info, default=str)))
-    return out
+    return len(objects)
 
 
 def _write_sgdn(out: Path, k: int, sample) -> str:

@@ -31,6 +31,8 @@ def detect_dataset(
     Timing: ``images_per_s`` end to end (pre-processing, network, post-processing; image
     decoding from disk excluded) and ``seconds``.
     """
+    if batch_size < 1:
+        raise ValueError(f"batch size must be >= 1, got {batch_size}")
     ids = list(dataset.image_ids if image_ids is None else image_ids)
     position = {image_id: i for i, image_id in enumerate(dataset.image_ids)}
     unknown = [i for i in ids if i not in position]
@@ -74,10 +76,20 @@ def evaluate_prediction_file(
     path: str | Path, dataset: Any, settings: MetricSettings | None = None
 ) -> dict:
     """Score a PRED.json file (:mod:`sgdn.predictions`) against every image of ``dataset``;
-    the result of :func:`sgdn.metric.evaluate_predictions` with the dropped-record counts."""
+    the result of :func:`sgdn.metric.evaluate_predictions` with the dropped-record counts.
+
+    Ids that match no image of ``dataset`` are an error (a file of another dataset, or ids
+    named by another rule, would otherwise score 0 % without a word)."""
     from sgdn.predictions import read_predictions
 
     predictions, dropped = read_predictions(path)
+    unknown = sorted(set(predictions) - set(dataset.image_ids))
+    if unknown:
+        raise ValueError(
+            f"{path}: {len(unknown)} of {len(predictions)} image ids match no image of the "
+            f"dataset (e.g. {unknown[:3]}; its ids look like {list(dataset.image_ids[:3])}): "
+            "name each image by the id its loader gives it (sgdn.data.spec.image_id_of_file)"
+        )
     truth = {image_id: dataset.ground_truth(image_id) for image_id in dataset.image_ids}
     result = evaluate_predictions(predictions, truth, settings or MetricSettings())
     result["num_dropped_predictions"] = dropped

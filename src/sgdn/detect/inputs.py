@@ -30,6 +30,7 @@ def load_rgb(image: ImageInput) -> np.ndarray:
         path = Path(image)
         if not path.is_file():
             raise FileNotFoundError(f"image file {path} does not exist")
+        _check_decodable(path, "image (expected PNG, JPEG, BMP)")
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise ValueError(f"{path}: not an image OpenCV can read (expected PNG, JPEG, ...)")
@@ -84,6 +85,12 @@ def collect_images(inputs: list[str]) -> list[Path]:
     duplicates = sorted({s for s in stems if stems.count(s) > 1})
     if duplicates:
         raise ValueError(f"several inputs share the output name(s) {duplicates}; rename them")
+    from sgdn.data.spec import image_id_of_file
+
+    ids = [image_id_of_file(p) for p in images]
+    duplicates = sorted({i for i in ids if ids.count(i) > 1})
+    if duplicates:
+        raise ValueError(f"several inputs share the image id(s) {duplicates}; rename them")
     return images
 
 
@@ -92,18 +99,38 @@ def read_depth(path: str | Path) -> np.ndarray:
     import cv2
 
     path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"depth file {path} does not exist")
     if path.suffix.lower() == ".npy":
-        depth = np.load(path)
+        try:
+            depth = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:
+            raise ValueError(f"{path}: not a .npy array of depths ({error})") from None
     else:
+        _check_decodable(path, "depth image")
         depth = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if depth is None:
             raise ValueError(f"{path}: not a depth image OpenCV can read")
         if depth.dtype == np.uint16:
             depth = depth.astype(np.float32) / 1000.0
+    if not isinstance(depth, np.ndarray) or not np.issubdtype(depth.dtype, np.number):
+        raise ValueError(f"{path}: expected a numeric [H, W] depth map")
     depth = np.asarray(depth, np.float32)
     if depth.ndim != 2:
         raise ValueError(f"{path}: expected a single-channel [H, W] depth map, got {depth.shape}")
     return depth
+
+
+def _check_decodable(path: Path, what: str) -> None:
+    """Raise a clean error for a corrupt or truncated image file before OpenCV decodes it
+    (OpenCV's decoders print their own complaint to the terminal and return nothing)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as img:
+            img.verify()
+    except Exception as error:  # PIL raises many types for corrupt files; name the file
+        raise ValueError(f"{path}: not a readable {what} ({error})") from None
 
 
 def depth_files_for(depth: list[str] | None, images: list[Path]) -> list[Path | None]:
@@ -134,7 +161,12 @@ def read_camera_file(path: str | Path) -> dict:
     import yaml
 
     path = Path(path)
-    data = yaml.safe_load(path.read_text())
+    if not path.is_file():
+        raise FileNotFoundError(f"camera file {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        raise ValueError(f"{path}: not a JSON/YAML camera file ({error})") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping with fx, fy, cx, cy (or K)")
     try:

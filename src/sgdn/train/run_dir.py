@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 from pathlib import Path
 from typing import Any
 
 from sgdn.checkpoint import load_checkpoint, save_checkpoint, set_rng_state, unwrap_model
 from sgdn.config import ExperimentConfig, dump_config
-from sgdn.io import atomic_write, atomic_write_text
+from sgdn.io import atomic_write, atomic_write_text, remove_stale_temporaries
 from sgdn.model.losses import LOSS_TERMS
 
 CSV_COLUMNS = (
@@ -59,9 +60,39 @@ class RunDirectory:
     def best_checkpoint(self) -> Path:
         return self.path / "checkpoints" / "best.pt"
 
+    OUTPUTS = ("config.yaml", "splits", "metrics.csv", "tensorboard", "curves.png", "checkpoints")
+    """What a run writes into its folder (and ``overwrite`` deletes)."""
+
+    def claim(self, overwrite: bool = False) -> None:
+        """Make sure a new run does not mix with or replace an earlier one.
+
+        A folder that is missing or empty is fine. One with files is refused (they would be
+        overwritten and TensorBoard would mix runs), unless ``overwrite``: then this run's
+        outputs (:attr:`OUTPUTS`) are deleted; other files stay.
+        """
+        if self.path.exists() and not self.path.is_dir():
+            raise NotADirectoryError(f"run directory {self.path} is a file")
+        if not self.path.is_dir() or not any(self.path.iterdir()):
+            return
+        if not overwrite:
+            raise FileExistsError(
+                f"run directory {self.path} is not empty: continue its run with "
+                f"sgdn train --resume {self.path}, choose a new --out, or pass --overwrite "
+                "to delete its checkpoints, metrics and events"
+            )
+        for name in self.OUTPUTS:
+            target = self.path / name
+            if target.is_dir():
+                shutil.rmtree(target)
+            elif target.exists():
+                target.unlink()
+
     def prepare(self, cfg: ExperimentConfig, train_ids: list[str], val_ids: list[str]) -> None:
-        """Write the resolved config and the split lists."""
+        """Write the resolved config and the split lists; clear temporary files a killed
+        checkpoint write left behind."""
         self.path.mkdir(parents=True, exist_ok=True)
+        for folder in (self.path, self.path / "checkpoints"):
+            remove_stale_temporaries(folder)
         atomic_write_text(self.path / "config.yaml", dump_config(cfg))
         splits = self.path / "splits"
         atomic_write_text(splits / "train.txt", "".join(f"{i}\n" for i in train_ids))

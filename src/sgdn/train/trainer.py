@@ -226,6 +226,7 @@ def fit(
     train_dataset=None,
     val_dataset=None,
     log=print,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Train ``cfg`` into the run directory ``out_dir`` (:mod:`sgdn.train.run_dir`).
 
@@ -233,11 +234,14 @@ def fit(
     here); or ``train_dataset`` and ``val_dataset`` (original, untransformed sgdn datasets,
     :class:`sgdn.data.dataset.GraspDataset`). ``resume`` continues from
     ``out_dir/checkpoints/last.pt`` (model, optimizer, scheduler, epoch, RNG).
-    ``train.max_minutes`` caps the wall-clock time. Returns a summary dict (history, best, the
-    resolved ``config``, the trained ``model``).
+    ``train.max_minutes`` caps the wall-clock time. A run directory that already holds a run is
+    refused unless ``resume`` (continue it) or ``overwrite`` (delete its outputs first). Returns
+    a summary dict (history, best, the resolved ``config``, the trained ``model``).
     """
     started = time.time()
     run = RunDirectory(out_dir)
+    if not resume:
+        run.claim(overwrite)
     runtime = make_runtime(cfg.train)
     if runtime.device.type == "cpu":
         torch.set_flush_denormal(True)  # denormal floats slow CPU convolutions many times over
@@ -291,6 +295,8 @@ def fit(
         last = epoch + 1 == cfg.train.epochs or out_of_time
         if runtime.is_main and ((epoch + 1) % cfg.train.val_every == 0 or last):
             row.update(evaluate(model, loss_fn, val_loader, val_src, runtime, decoder))
+            val_terms = {t: torch.tensor(row[f"val_{t}"]) for t in TERMS}
+            check_finite(val_terms, f"in validation after epoch {epoch + 1}")
         if runtime.is_main:
             run.write_epoch(row, model, optimizer, scheduler, cfg)
             budget = ""
