@@ -306,7 +306,10 @@ def _parse_override_value(text: str) -> Any:
     """
     if not text.strip():
         return None
-    value = yaml.safe_load(text)
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:  # not YAML (e.g. a lone comma): the text itself, the field decides
+        return text.strip()
     if isinstance(value, bool) and text.strip().lower() not in ("true", "false"):
         return text.strip()
     return value

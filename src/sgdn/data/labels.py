@@ -204,8 +204,8 @@ def _parse_label_text(text: str, height: int, width: int):
         values = np.array(list(map(float, chain.from_iterable(fields))), np.float64)
     except ValueError:
         return None
-    if not np.isfinite(values).all():
-        return None
+    if not np.isfinite(values).all() or (np.abs(values) > 2.0**53).any():
+        return None  # the line-by-line reader names the line
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
     rows = np.rint(values[starts]).astype(np.int64)
     cols = np.rint(values[starts + 1]).astype(np.int64)

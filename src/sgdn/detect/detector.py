@@ -167,9 +167,6 @@ class GraspDetector:
     ) -> GraspDetector:
         """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only) and build
         :meth:`from_config` of its stored config (``overrides`` as there)."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"checkpoint {path} does not exist")
         device = resolve_device(str(device))
         model, cfg = load_model(path, device=device)
         return cls.from_config(cfg, model, device=device, **overrides)

@@ -165,8 +165,13 @@ def read_camera_file(path: str | Path) -> dict:
         raise FileNotFoundError(f"camera file {path} does not exist")
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise ValueError(f"{path}: not a JSON/YAML camera file ({error})") from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)  # where the parser stopped, when it knows
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        problem = getattr(error, "problem", None) or type(error).__name__
+        raise ValueError(f"{where}: not a JSON/YAML camera file ({problem})") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a JSON/YAML camera file (not UTF-8 text)") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping with fx, fy, cx, cy (or K)")
     try:

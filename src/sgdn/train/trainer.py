@@ -19,6 +19,7 @@ dropout are seeded from ``(train.seed, epoch)``, so a resumed run continues exac
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Iterable
@@ -238,15 +239,34 @@ def fit(
     refused unless ``resume`` (continue it) or ``overwrite`` (delete its outputs first). Returns
     a summary dict (history, best, the resolved ``config``, the trained ``model``).
     """
-    started = time.time()
     run = RunDirectory(out_dir)
     if not resume:
-        run.claim(overwrite)
+        run.claim(overwrite)  # before any work: never mix with or replace an earlier run
     runtime = make_runtime(cfg.train)
-    if runtime.device.type == "cpu":
-        torch.set_flush_denormal(True)  # denormal floats slow CPU convolutions many times over
+    sources = _sources(cfg, dataset, train_dataset, val_dataset)
+    with _flush_denormals(runtime.device):
+        return _run(cfg, runtime, run, resume, progress, log, sources)
+
+
+@contextlib.contextmanager
+def _flush_denormals(device: torch.device):
+    """On the CPU, flush denormal floats to zero while training (they slow convolutions many
+    times over); the flag is process-wide, so IEEE floats come back afterwards."""
+    if device.type != "cpu":
+        yield
+        return
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
+    """The body of :func:`fit` (same arguments, the sources resolved)."""
+    started = time.time()
     torch.manual_seed(cfg.train.seed)
-    train_src, val_src, train_idx, val_idx = _sources(cfg, dataset, train_dataset, val_dataset)
+    train_src, val_src, train_idx, val_idx = sources
     cfg = resolve_gripper_base(cfg, val_src)
     train_set, val_set = target_datasets(cfg, train_src, val_src, train_idx, val_idx)
     model = build_model(cfg.model).to(runtime.device)
