@@ -46,7 +46,9 @@ class ModelConfig:
     aspp_channels: int = 256  # DeepLabv3+ ASPP width
     low_level_channels: int = 48  # DeepLabv3+ projection of the stride-4 features
     head_channels: int = 256  # hidden width of each head's first 3x3 conv (not in the paper)
-    pretrained: str | None = None  # "imagenet": torchvision's weights (download, cached)
+    # "imagenet": torchvision's weights (ResNets, MobileNetV3; download, cached);
+    # "efficientnet-lite0": the installed package's weights (backbone efficientnet_lite0; offline)
+    pretrained: str | None = None
     backbone_weights: str | None = None  # local state-dict file for the backbone (offline)
 
 

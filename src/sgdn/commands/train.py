@@ -28,7 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", help="run directory (default runs/<name>-<date-time>)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR")
     parser.add_argument(
-        "--pretrained", choices=["imagenet", "none"], help="backbone init (model.pretrained)"
+        "--pretrained",
+        choices=["imagenet", "efficientnet-lite0", "none"],
+        help="backbone init (model.pretrained)",
     )
     parser.add_argument(
         "--backbone-weights", metavar="FILE", help="local backbone state dict (offline)"
@@ -54,7 +56,9 @@ def resolve_config(args: argparse.Namespace):
     if args.split:
         overrides.append(f"data.split={args.split}")
     if args.pretrained:
-        overrides.append(f"model.pretrained={'null' if args.pretrained == 'none' else 'imagenet'}")
+        overrides.append(
+            f"model.pretrained={'null' if args.pretrained == 'none' else args.pretrained}"
+        )
     if args.backbone_weights:
         overrides.append(f"model.backbone_weights={args.backbone_weights}")
     return load_config(path, overrides + list(args.overrides))

@@ -1,14 +1,18 @@
-"""Backbones by name: torchvision classifiers cut into stride-4 and deep feature taps.
+"""Backbones by name: ImageNet classifiers cut into stride-4 and deep feature taps.
 
 Every entry of :data:`BACKBONES` builds a :class:`Backbone` whose ``forward(x)`` returns
 ``{"low": [B, low_channels, H/4, W/4], "out": [B, out_channels, H/s, W/s]}`` with ``s`` the
-output stride (16: the last stage atrous, as in DeepLabv3+; 8: the last two stages atrous).
+output stride (16: the last stage atrous, as in DeepLabv3+; 8: the last two stages atrous;
+32: none). torchvision builds the ResNets and MobileNetV3 (ImageNet weights:
+``pretrained="imagenet"``, downloaded once); timm builds EfficientNet-Lite0 (ImageNet weights:
+``pretrained="efficientnet-lite0"``, from an installed package, offline).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -16,18 +20,24 @@ import torchvision
 from torch import nn
 from torchvision.models._utils import IntermediateLayerGetter
 
+from sgdn.model import efficientnet
+from sgdn.model.weights import read_state_dict
+
+StateDict = dict[str, torch.Tensor]
+
 
 @dataclass(frozen=True)
 class BackboneSpec:
-    """How to cut one torchvision classifier: its taps and their channels."""
+    """How to build one classifier, fill it with weights and cut it at its two taps."""
 
-    build: Callable[[int], nn.Module]  # output_stride -> classifier with atrous stages
-    low_layer: str  # module name of the stride-4 tap
-    out_layer: str  # module name of the deep tap
+    build: Callable[[int], nn.Module]  # output_stride -> network (atrous stages), random init
+    taps: Callable[[nn.Module], nn.Module]  # that network -> module returning {"low", "out"}
     low_channels: int
     out_channels: int
     output_strides: tuple[int, ...]
-    features_attr: str | None = None  # tap inside this child (mobilenet: "features")
+    pretrained: str  # the model.pretrained value naming its ImageNet weights
+    imagenet_weights: Callable[[], StateDict]  # those weights, in the network's naming
+    load: Callable[[nn.Module, StateDict, str], None]  # fill the network; errors name the fix
 
 
 def _dilate_basic_layer(layer: nn.Sequential, dilation: int) -> None:
@@ -67,30 +77,6 @@ def _mobilenet(output_stride: int) -> nn.Module:
     return torchvision.models.mobilenet_v3_large(weights=None, dilated=True)
 
 
-BACKBONES: dict[str, BackboneSpec] = {
-    "resnet18": BackboneSpec(_resnet("resnet18", False), "layer1", "layer4", 64, 512, (8, 16)),
-    "resnet34": BackboneSpec(_resnet("resnet34", False), "layer1", "layer4", 64, 512, (8, 16)),
-    "resnet50": BackboneSpec(_resnet("resnet50", True), "layer1", "layer4", 256, 2048, (8, 16)),
-    "resnet101": BackboneSpec(_resnet("resnet101", True), "layer1", "layer4", 256, 2048, (8, 16)),
-    "mobilenet_v3_large": BackboneSpec(_mobilenet, "3", "16", 24, 960, (16,), "features"),
-}
-"""Known backbones; ``build_backbone`` raises an error listing these names for any other."""
-
-
-class Backbone(nn.Module):
-    """A classifier cut at two taps: ``forward(x) -> {"low": stride 4, "out": deep}``."""
-
-    def __init__(self, body: nn.Module, low_channels: int, out_channels: int, stride: int):
-        super().__init__()
-        self.body = body
-        self.low_channels = low_channels
-        self.out_channels = out_channels
-        self.output_stride = stride
-
-    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        return self.body(x)
-
-
 def imagenet_state_dict(name: str) -> dict[str, torch.Tensor]:
     """torchvision's ImageNet weights of classifier ``name`` through its own API (cached).
 
@@ -109,18 +95,6 @@ def imagenet_state_dict(name: str) -> dict[str, torch.Tensor]:
         ) from error
 
 
-def _load_local_weights(path: str | Path) -> dict[str, torch.Tensor]:
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"backbone weights file {path} does not exist")
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    if isinstance(state, dict) and "model" in state and isinstance(state["model"], dict):
-        state = state["model"]
-    if not isinstance(state, dict):
-        raise ValueError(f"{path}: expected a state dict (parameter name -> tensor)")
-    return state
-
-
 def _load_into(classifier: nn.Module, state: dict[str, torch.Tensor], source: str) -> None:
     """Load a classifier state dict, ignoring its classification layers (fc / classifier)."""
     state = {k: v for k, v in state.items() if not k.startswith(("fc.", "classifier."))}
@@ -137,6 +111,79 @@ def _load_into(classifier: nn.Module, state: dict[str, torch.Tensor], source: st
         )
 
 
+def _cut(
+    low_layer: str, out_layer: str, child: str | None = None
+) -> Callable[[nn.Module], nn.Module]:
+    """Taps of a torchvision classifier by module name (inside ``child`` where given)."""
+
+    def taps(classifier: nn.Module) -> nn.Module:
+        source = getattr(classifier, child) if child else classifier
+        return IntermediateLayerGetter(source, {low_layer: "low", out_layer: "out"})
+
+    return taps
+
+
+def _torchvision(
+    name: str,
+    build: Callable[[int], nn.Module],
+    taps: Callable[[nn.Module], nn.Module],
+    channels: tuple[int, int],
+    output_strides: tuple[int, ...],
+) -> BackboneSpec:
+    """A torchvision classifier ``name``: ImageNet weights ``pretrained="imagenet"``."""
+    low_channels, out_channels = channels
+    weights = partial(imagenet_state_dict, name)
+    return BackboneSpec(
+        build, taps, low_channels, out_channels, output_strides, "imagenet", weights, _load_into
+    )
+
+
+def _resnet_spec(name: str, bottleneck: bool) -> BackboneSpec:
+    channels = (256, 2048) if bottleneck else (64, 512)
+    return _torchvision(
+        name, _resnet(name, bottleneck), _cut("layer1", "layer4"), channels, (8, 16)
+    )
+
+
+BACKBONES: dict[str, BackboneSpec] = {
+    "resnet18": _resnet_spec("resnet18", bottleneck=False),
+    "resnet34": _resnet_spec("resnet34", bottleneck=False),
+    "resnet50": _resnet_spec("resnet50", bottleneck=True),
+    "resnet101": _resnet_spec("resnet101", bottleneck=True),
+    "mobilenet_v3_large": _torchvision(
+        "mobilenet_v3_large", _mobilenet, _cut("3", "16", "features"), (24, 960), (16,)
+    ),
+    "efficientnet_lite0": BackboneSpec(
+        efficientnet.build_lite0_features,
+        efficientnet.FeatureTaps,
+        efficientnet.LITE0_LOW_CHANNELS,
+        efficientnet.LITE0_OUT_CHANNELS,
+        efficientnet.LITE0_OUTPUT_STRIDES,
+        pretrained=efficientnet.LITE0_WEIGHTS,
+        imagenet_weights=efficientnet.lite0_state_dict,
+        load=efficientnet.load_lite0_backbone,
+    ),
+}
+"""Known backbones; ``build_backbone`` raises an error listing these names for any other."""
+
+PRETRAINED = {spec.pretrained for spec in BACKBONES.values()}
+"""Valid ``model.pretrained`` values besides None / "none": "imagenet", "efficientnet-lite0"."""
+
+
+class Backbone(nn.Module):
+    """A classifier cut at two taps: ``forward(x) -> {"low": stride 4, "out": deep}``."""
+
+    def __init__(self, body: nn.Module, low_channels: int, out_channels: int, stride: int):
+        super().__init__()
+        self.body = body
+        self.low_channels = low_channels
+        self.out_channels = out_channels
+        self.output_stride = stride
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        return self.body(x)
+
+
 def build_backbone(
     name: str,
     output_stride: int = 16,
@@ -145,8 +192,10 @@ def build_backbone(
 ) -> Backbone:
     """The backbone called ``name`` (a key of :data:`BACKBONES`) at ``output_stride``.
 
-    ``pretrained="imagenet"`` loads torchvision's ImageNet weights; ``weights_file`` loads a
-    local torchvision state dict instead (it wins when both are given). Default: random init.
+    ``pretrained``: the backbone's ImageNet weights by their :data:`PRETRAINED` name
+    ("imagenet" for torchvision's ResNets and MobileNetV3, downloaded once; "efficientnet-lite0"
+    for ``efficientnet_lite0``, from an installed package). ``weights_file`` loads a local state
+    dict instead (it wins when both are given). Default: random init.
     """
     if name not in BACKBONES:
         raise ValueError(f"unknown backbone {name!r}; known backbones: {sorted(BACKBONES)}")
@@ -156,13 +205,25 @@ def build_backbone(
             f"backbone {name} supports output stride {list(spec.output_strides)}, "
             f"got {output_stride}"
         )
-    if pretrained not in (None, "imagenet", "none"):
-        raise ValueError(f"pretrained must be 'imagenet' or None, got {pretrained!r}")
-    classifier = spec.build(output_stride)
+    pretrained = None if pretrained == "none" else pretrained
+    _check_pretrained(name, spec, pretrained)
+    network = spec.build(output_stride)
     if weights_file is not None:
-        _load_into(classifier, _load_local_weights(weights_file), str(weights_file))
-    elif pretrained == "imagenet":
-        _load_into(classifier, imagenet_state_dict(name), f"torchvision {name} weights")
-    source = getattr(classifier, spec.features_attr) if spec.features_attr else classifier
-    body = IntermediateLayerGetter(source, {spec.low_layer: "low", spec.out_layer: "out"})
-    return Backbone(body, spec.low_channels, spec.out_channels, output_stride)
+        spec.load(network, read_state_dict(weights_file), str(weights_file))
+    elif pretrained is not None:
+        spec.load(network, spec.imagenet_weights(), f"{pretrained} weights of {name}")
+    return Backbone(spec.taps(network), spec.low_channels, spec.out_channels, output_stride)
+
+
+def _check_pretrained(name: str, spec: BackboneSpec, pretrained: str | None) -> None:
+    if pretrained is None or pretrained == spec.pretrained:
+        return
+    if pretrained not in PRETRAINED:
+        raise ValueError(
+            f"model.pretrained must be one of {sorted(PRETRAINED)} or null, got {pretrained!r}"
+        )
+    others = sorted(n for n, s in BACKBONES.items() if s.pretrained == pretrained)
+    raise ValueError(
+        f"model.pretrained={pretrained} holds weights for the backbone(s) {others}, not {name}: "
+        f"use model.pretrained={spec.pretrained} with {name}, or pick one of those backbones"
+    )
