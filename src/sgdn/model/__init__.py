@@ -1,7 +1,7 @@
 """The SGDN network, its factory and its losses.
 
 >>> from sgdn.config import ModelConfig
->>> model = build_model(ModelConfig(backbone="resnet18", num_angle_bins=36, input_size=64))
+>>> model = build_model(ModelConfig(backbone="resnet18", num_angle_bins=36, input_size=64)).eval()
 >>> out = model(torch.rand(1, 3, 64, 64))
 >>> tuple(out.confidence.shape), tuple(out.angle.shape), tuple(out.width.shape)
 ((1, 2, 64, 64), (1, 36, 64, 64), (1, 1, 64, 64))
@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 
 from sgdn.config import ModelConfig
-from sgdn.model.backbones import BACKBONES, Backbone, build_backbone
+from sgdn.model.backbones import BACKBONES, PRETRAINED, Backbone, build_backbone
 from sgdn.model.sgdn import (
     SGDN,
     GraspFeatureExtractor,
@@ -46,6 +46,7 @@ def count_parameters(model: torch.nn.Module) -> int:
 
 __all__ = [
     "BACKBONES",
+    "PRETRAINED",
     "SGDN",
     "Backbone",
     "GraspFeatureExtractor",

@@ -9,7 +9,7 @@ with ``pretrained=False`` (nothing is downloaded). Its input is normalised with 
 mean and std, as :class:`sgdn.model.SGDN` already does.
 
 The backbone (:func:`build_lite0_features`) taps ``blocks.1`` (24 channels, stride 4) and
-``blocks.6`` (320 channels, stride 8, 16 or 32: atrous below that). It uses every tensor of the
+``blocks.6`` (320 channels at output stride 8, 16 or 32; the stages past it atrous). It uses every tensor of the
 file except the classification head (``_conv_head``, its ``_bn1`` and ``_fc``: 8 tensors),
 which :func:`build_lite0_classifier` loads too, so that the whole file can be checked against
 ImageNet labels.
@@ -46,8 +46,10 @@ LITE0_OUT_CHANNELS = 320
 LITE0_OUTPUT_STRIDES = (8, 16, 32)
 
 # File module -> timm module, one table per place in the network.
-_TOP = {"_conv_stem": "conv_stem", "_bn0": "bn1", "_conv_head": "conv_head", "_bn1": "bn2"}
-_CLASSIFIER = {"_fc": "classifier"}
+_STEM_AND_HEAD = {
+    "_conv_stem": "conv_stem", "_bn0": "bn1",
+    "_conv_head": "conv_head", "_bn1": "bn2", "_fc": "classifier",
+}  # fmt: skip
 # Stage 0: depthwise-separable block (depthwise 3x3, project 1x1; no expansion).
 _SEPARABLE_BLOCK = {
     "_depthwise_conv": "conv_dw", "_bn1": "bn1", "_project_conv": "conv_pw", "_bn2": "bn2",
@@ -70,17 +72,15 @@ def lite0_timm_name(file_key: str) -> str:
     Raises ``KeyError`` naming the key when it has no place in EfficientNet-Lite0.
     """
     module, _, tensor = file_key.rpartition(".")
+    target = _STEM_AND_HEAD.get(module)
     parts = module.split(".")
-    target = None
-    if len(parts) == 1:
-        target = {**_TOP, **_CLASSIFIER}.get(parts[0])
-    elif len(parts) == 3 and parts[0] == "_blocks" and parts[1].isdigit():
+    if len(parts) == 3 and parts[0] == "_blocks" and parts[1].isdigit():
         index = int(parts[1])
         if index < len(_BLOCK_POSITIONS):
             stage, position = _BLOCK_POSITIONS[index]
             table = _SEPARABLE_BLOCK if stage == 0 else _INVERTED_RESIDUAL_BLOCK
-            name = table.get(parts[2])
-            target = name and f"blocks.{stage}.{position}.{name}"
+            if parts[2] in table:
+                target = f"blocks.{stage}.{position}.{table[parts[2]]}"
     if target is None or not tensor:
         raise KeyError(f"tensor {file_key!r} has no place in EfficientNet-Lite0")
     return f"{target}.{tensor}"
