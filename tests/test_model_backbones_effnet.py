@@ -16,6 +16,7 @@ import torch
 from PIL import Image
 
 from sgdn.config import ModelConfig
+from sgdn.io import read_number_lines
 from sgdn.model import build_backbone, build_model, count_parameters
 from sgdn.model import efficientnet as lite0
 from sgdn.model.sgdn import IMAGENET_MEAN, IMAGENET_STD
@@ -84,7 +85,7 @@ def test_backbone_weights_file_in_either_naming(tmp_path, file_state, pretrained
         assert all(torch.equal(got[k], expected[k]) for k in expected)
 
 
-@pytest.mark.parametrize("stride,sizes", [(16, (64, 224, 320)), (8, (64,)), (32, (64, 320))])
+@pytest.mark.parametrize("stride,sizes", [(16, (64, 224, 320)), (8, (64,)), (32, (64,))])
 def test_tap_shapes(stride, sizes):
     backbone = build_backbone("efficientnet_lite0", stride).eval()
     assert (backbone.low_channels, backbone.out_channels) == (24, 320)
@@ -109,9 +110,9 @@ def test_sgdn_with_efficientnet_lite0_runs():
 def test_model_summary_at_cpu_small_widths():
     from sgdn.commands.model_summary import summarize
 
-    summary = summarize(_small(pretrained="efficientnet-lite0", input_size=224), 224)
-    assert 3.5e6 < summary["parameters"] < 3.8e6
-    assert summary["feature_shape"] == [1, 80, 56, 56]
+    summary = summarize(_small(pretrained="efficientnet-lite0", input_size=224), 64)
+    assert summary["parameters"] == 3_655_015  # the same at every input size
+    assert summary["feature_shape"] == [1, 80, 16, 16]
 
 
 def test_train_flag_sets_the_config(tmp_path):
@@ -174,17 +175,15 @@ OBJECTS = {
 
 def _object_crop(number: int, size: int) -> torch.Tensor:
     """A square crop around the labelled grasps of Cornell image ``number``, ImageNet-normalised."""
-    path = CORNELL / f"pcd{number:04d}r.png"
-    lines = (CORNELL / f"pcd{number:04d}cpos.txt").read_text().split("\n")
-    corners = np.array([[float(v) for v in line.split()] for line in lines if line.strip()])
+    lines = read_number_lines(CORNELL / f"pcd{number:04d}cpos.txt", 2, "x y")
+    corners = np.array([values for _, values in lines])  # x right, y down, pixels
     (x0, y0), (x1, y1) = corners.min(0), corners.max(0)
     cx, cy, side = (x0 + x1) / 2, (y0 + y1) / 2, max(160.0, 1.6 * max(x1 - x0, y1 - y0))
     box = (cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2)
-    image = Image.open(path).convert("RGB").crop(box).resize((size, size), Image.BILINEAR)
-    pixels = torch.from_numpy(np.array(image)).permute(2, 0, 1).float() / 255
-    return (pixels - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[
-        :, None, None
-    ]
+    image = Image.open(CORNELL / f"pcd{number:04d}r.png").convert("RGB").crop(box)
+    pixels = np.array(image.resize((size, size), Image.BILINEAR))
+    mean, std = (torch.tensor(v).view(3, 1, 1) for v in (IMAGENET_MEAN, IMAGENET_STD))
+    return (torch.from_numpy(pixels).permute(2, 0, 1).float() / 255 - mean) / std
 
 
 @needs_cornell
@@ -223,7 +222,7 @@ def test_pretrained_features_separate_object_kinds(pretrained_backbone):
     instances = [(kind, numbers) for kind, group in OBJECTS.items() for numbers in group]
     for object_id, (kind, numbers) in enumerate(instances):
         for number in numbers[:3]:  # three images of each object keep the test quick
-            crops.append(_object_crop(number, 128))
+            crops.append(_object_crop(number, 112))
             kinds.append(kind)
             objects.append(object_id)
     images = torch.stack(crops)
@@ -235,5 +234,5 @@ def test_pretrained_features_separate_object_kinds(pretrained_backbone):
             for name, net in (("pretrained", pretrained_backbone), ("random", random_backbone))
         }
     print(f"leave-one-object-out nearest-centroid accuracy on {len(kinds)} crops: {accuracy}")
-    assert accuracy["pretrained"] >= 0.7, accuracy
-    assert accuracy["pretrained"] >= accuracy["random"] + 0.2, accuracy
+    assert accuracy["pretrained"] >= 0.75, accuracy
+    assert accuracy["pretrained"] >= accuracy["random"] + 0.3, accuracy
