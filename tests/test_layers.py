@@ -47,7 +47,8 @@ MODULES = _modules()
 
 
 def _imports(path: Path) -> set[str]:
-    """The sgdn modules a file imports (``from sgdn.x import y`` counts y when it is a module)."""
+    """The sgdn modules a file imports (``from sgdn.x import y``: ``sgdn.x.y`` when that is a
+    module, else ``sgdn.x``)."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
@@ -55,12 +56,9 @@ def _imports(path: Path) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             if node.module.split(".")[0] != "sgdn":
                 continue
-            found.add(node.module)
-            found.update(
-                f"{node.module}.{a.name}"
-                for a in node.names
-                if f"{node.module}.{a.name}" in MODULES
-            )
+            for alias in node.names:  # a submodule counts as itself, a name as its module
+                submodule = f"{node.module}.{alias.name}"
+                found.add(submodule if submodule in MODULES else node.module)
     return {name for name in found if name in MODULES}
 
 

@@ -108,7 +108,7 @@ def test_sgdn_with_efficientnet_lite0_runs():
 
 
 def test_model_summary_at_cpu_small_widths():
-    from sgdn.commands.model_summary import summarize
+    from sgdn.model.summary import summarize
 
     summary = summarize(_small(pretrained="efficientnet-lite0", input_size=224), 64)
     assert summary["parameters"] == 3_655_015  # the same at every input size
