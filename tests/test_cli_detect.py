@@ -152,3 +152,24 @@ def test_bench_reports_latency_memory_and_environment(checkpoint, tmp_path, caps
         assert r["peak_memory_mb"] > 0
     assert "img/s" in capsys.readouterr().out
     assert main(["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "0"]) == 2
+
+
+def test_predict_video_writes_an_annotated_mp4_and_a_json_line_per_frame(
+    checkpoint, tmp_path, capsys
+):
+    video = tmp_path / "in.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10, (96, 80))
+    rng = np.random.default_rng(0)
+    for _ in range(7):
+        writer.write(rng.integers(0, 255, (80, 96, 3), dtype=np.uint8))
+    writer.release()
+    out = tmp_path / "out"
+    args = ["predict", "--checkpoint", str(checkpoint), "--video", str(video), "--out", str(out)]
+    assert main([*args, "--threshold", "0", "--top-k", "2"]) == 0
+    lines = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in lines] == list(range(7))
+    assert all(1 <= len(r["grasps"]) <= 2 and "base" in r["grasps"][0] for r in lines)
+    written = cv2.VideoCapture(str(out / "video.mp4"))
+    assert int(written.get(cv2.CAP_PROP_FRAME_COUNT)) == 7
+    assert "frames/s" in capsys.readouterr().out
+    assert main([*args[:3], "--video", str(tmp_path / "none.mp4"), "--out", str(out)]) == 2

@@ -105,6 +105,21 @@ class GripperPose:
         """The orientation as a unit quaternion ``(x, y, z, w)``."""
         return rotation_to_quaternion(self.rotation)
 
+    @classmethod
+    def from_dict(cls, data: dict, grasp: TriangleGrasp) -> GripperPose:
+        """Inverse of :meth:`as_dict` (the image-space ``grasp`` is given separately)."""
+        return cls(
+            position=np.asarray(data["position"], np.float64),
+            rotation=np.asarray(data["rotation"], np.float64),
+            opening=float(data["opening"]),
+            base=float(data["base"]),
+            depth=float(data["depth"]),
+            depth_source=str(data["depth_source"]),
+            normal_source=str(data["normal_source"]),
+            frame=str(data["frame"]),
+            grasp=grasp,
+        )
+
     def as_dict(self) -> dict:
         """JSON-friendly form: position, quaternion (x, y, z, w), rotation rows, opening, ..."""
         return {
@@ -140,7 +155,7 @@ def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     return -q if q[3] < 0 else q
 
 
-def _check_intrinsics(intrinsics: Sequence[float]) -> tuple[float, float, float, float]:
+def check_intrinsics(intrinsics: Sequence[float]) -> tuple[float, float, float, float]:
     values = tuple(float(v) for v in np.asarray(intrinsics, dtype=np.float64).reshape(-1))
     if len(values) != 4 or not all(math.isfinite(v) for v in values):
         raise ValueError(
@@ -153,7 +168,7 @@ def _check_intrinsics(intrinsics: Sequence[float]) -> tuple[float, float, float,
 
 def pixel_rays(cols: np.ndarray, rows: np.ndarray, intrinsics: Sequence[float]) -> np.ndarray:
     """Rays ``[..., 3]`` with ``z = 1`` through pixels ``(col, row)`` (camera frame)."""
-    fx, fy, cx, cy = _check_intrinsics(intrinsics)
+    fx, fy, cx, cy = check_intrinsics(intrinsics)
     cols, rows = np.asarray(cols, np.float64), np.asarray(rows, np.float64)
     return np.stack([(cols - cx) / fx, (rows - cy) / fy, np.ones_like(cols)], axis=-1)
 
@@ -264,7 +279,7 @@ def grasp_to_pose(
     depth = np.asarray(depth)
     if depth.ndim != 2:
         raise ValueError(f"depth must be an [H, W] map in metres, got shape {depth.shape}")
-    fx, fy, _, _ = _check_intrinsics(intrinsics)
+    fx, fy, _, _ = check_intrinsics(intrinsics)
     z = depth_to_z(depth, intrinsics, depth_is_range)
     row, col = int(round(grasp.y)), int(round(grasp.x))
     z_point, depth_source = _find_depth(z, row, col, int(search_radius))

@@ -18,7 +18,13 @@ HELP = "Detect grasps in images; write per-image JSON (grasps, 7D poses) and ove
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
-    parser.add_argument("inputs", nargs="+", metavar="IMAGE|DIR", help="images or folders")
+    parser.add_argument("inputs", nargs="*", metavar="IMAGE|DIR", help="images or folders")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--video", metavar="FILE", help="a video file: annotated MP4 + JSON lines")
+    source.add_argument("--camera", type=int, metavar="INDEX", help="a camera (OpenCV index)")
+    parser.add_argument(
+        "--max-frames", type=int, default=None, help="stop after this many video frames"
+    )
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument(
         "--depth", nargs="+", default=None, help="depth files (one per image) or one folder"
@@ -45,6 +51,15 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.detect.inputs import collect_images, depth_files_for, read_camera_file
     from sgdn.detect.predict import predict_files
 
+    video = args.video if args.video is not None else args.camera
+    if video is not None and args.inputs:
+        raise ValueError("give images, or --video / --camera, not both")
+    if video is None and not args.inputs:
+        raise ValueError("give images or folders to detect in, or --video FILE / --camera INDEX")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
+    if video is not None:
+        return _video(args, video)
     images = collect_images(args.inputs)
     depth_files = depth_files_for(args.depth, images)
     camera = read_camera_file(args.intrinsics) if args.intrinsics else None
@@ -63,3 +78,13 @@ def run(args: argparse.Namespace) -> int:
         overlays=not args.no_overlay,
     )  # fmt: skip
     return 1 if skipped else 0  # finished, but not every image could be read
+
+
+def _video(args: argparse.Namespace, source) -> int:
+    from sgdn.detect.detector import GraspDetector
+    from sgdn.detect.video import predict_video
+
+    kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
+    detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
+    predict_video(detector, source, args.out, args.top_k, args.max_frames)
+    return 0

@@ -16,7 +16,7 @@ gripper's ``d`` in original pixels, the value the model was validated with).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -68,17 +68,56 @@ class Detection:
             "image_size": {"height": self.image_size[0], "width": self.image_size[1]},
             "grasps": [g.as_dict() for g in self.grasps],
             "angles": [list(a) for a in self.angles],
+            "affine": np.asarray(self.affine, np.float64).tolist(),
         }
         if self.poses is not None:
             out["poses"] = [p.as_dict() if p is not None else None for p in self.poses]
             out["pose_errors"] = self.pose_errors
         return out
 
+    @classmethod
+    def from_dict(cls, data: dict) -> Detection:
+        """Inverse of :meth:`as_dict` (and of the service's answer, which has its keys)."""
+        size = data["image_size"]
+        grasps = [TriangleGrasp.from_dict(g) for g in data["grasps"]]
+        poses = None
+        if data.get("poses") is not None:
+            poses = [
+                None if p is None else GripperPose.from_dict(p, g)
+                for p, g in zip(data["poses"], grasps, strict=True)
+            ]
+        return cls(
+            grasps=grasps,
+            angles=[tuple(a) for a in data.get("angles", [[] for _ in grasps])],
+            image_size=(int(size["height"]), int(size["width"])),
+            affine=np.asarray(data["affine"], np.float64),
+            poses=poses,
+            pose_errors=data.get("pose_errors"),
+        )
+
 
 def eval_scale(cfg: Any) -> float:
     """The evaluation resize of an experiment, the one its validation used
     (``data.augment.scale``: 1.0 for the paper's 320 px crops of Cornell)."""
     return float(cfg.data.augment.scale)
+
+
+@dataclass
+class DetectRequest:
+    """One image to detect in, with its own settings (see :meth:`GraspDetector.detect`).
+
+    ``rgb`` is ``uint8 [H, W, 3]``; ``depth`` ``float [H, W]`` metres and ``intrinsics``
+    ``(fx, fy, cx, cy)`` give 7D poses; ``confidence_threshold`` None keeps the model's.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray | None = None
+    intrinsics: Any = None
+    top_k: int = 1
+    confidence_threshold: float | None = None
+    camera_to_world: np.ndarray | None = None
+    top_down: bool = False
+    return_maps: bool = False
 
 
 class GraspDetector:
@@ -251,21 +290,59 @@ class GraspDetector:
             raise ValueError("7D poses need both depth and intrinsics (got only one of them)")
         depths = self._depth_list(depth, len(images), single)
         intr = parse_intrinsics(intrinsics) if intrinsics is not None else None
-        batch, affines = self.preprocess(images)
-        outputs = self.network(batch)
-        decoded = self.decode(outputs, top_k)
-        results = []
-        for index, (image, affine, found) in enumerate(zip(images, affines, decoded, strict=True)):
-            mapped = [self.decoder.to_original(d, affine) for d in found]
-            grasps = [grasp for grasp, _ in mapped]
-            angles = [angles for _, angles in mapped]
-            result = Detection(grasps, angles, image.shape[:2], affine)
-            if intr is not None and depths[index] is not None:
-                self._add_poses(result, depths[index], intr, camera_to_world, top_down)
-            if return_maps:
-                result.maps = decode_maps(outputs, index)
-            results.append(result)
+        requests = [
+            DetectRequest(
+                image, d, intr if d is not None else None, top_k, None, camera_to_world,
+                top_down, return_maps,
+            )
+            for image, d in zip(images, depths, strict=True)
+        ]  # fmt: skip
+        results = self.detect_requests(requests)
         return results[0] if single else results
+
+    def detect_requests(self, requests: Sequence[DetectRequest]) -> list[Detection]:
+        """One network pass for several requests, each decoded with its own settings (the
+        service batches concurrent requests this way); images are ``uint8 [H, W, 3]`` RGB."""
+        if not requests:
+            return []
+        batch, affines = self.preprocess([r.rgb for r in requests])
+        outputs = self.network(batch)
+        found: list[list[GraspDecoding]] = [[] for _ in requests]
+        groups: dict[tuple, list[int]] = {}  # one decode (one device transfer) per setting
+        for index, request in enumerate(requests):
+            groups.setdefault((request.top_k, request.confidence_threshold), []).append(index)
+        for (top_k, threshold), indices in groups.items():
+            decoder = self._decoder(threshold)
+            picked = torch.tensor(indices, device=batch.device)
+            subset = type(outputs)(*(t.index_select(0, picked) for t in outputs))
+            for index, decodings in zip(indices, decoder.decode(subset, top_k), strict=True):
+                found[index] = decodings
+        return [
+            self._result(request, outputs, index, affines[index], found[index])
+            for index, request in enumerate(requests)
+        ]
+
+    def _decoder(self, threshold: float | None) -> GraspDecoder:
+        if threshold is None:
+            return self.decoder
+        return replace(self.decoder, confidence_threshold=float(threshold))
+
+    def _result(self, request, outputs, index: int, affine, found) -> Detection:
+        decoder = self._decoder(request.confidence_threshold)
+        mapped = [decoder.to_original(d, affine) for d in found]
+        result = Detection(
+            [grasp for grasp, _ in mapped], [angles for _, angles in mapped],
+            request.rgb.shape[:2], affine,
+        )  # fmt: skip
+        if request.intrinsics is not None and request.depth is not None:
+            intrinsics = parse_intrinsics(request.intrinsics)
+            self._add_poses(
+                result, np.asarray(request.depth), intrinsics, request.camera_to_world,
+                request.top_down,
+            )  # fmt: skip
+        if request.return_maps:
+            result.maps = decode_maps(outputs, index)
+        return result
 
     # -- helpers -----------------------------------------------------------------------------
 

@@ -1,0 +1,37 @@
+"""``sgdn serve``: the grasp service for robots over HTTP (:mod:`sgdn.serve`)."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "serve"
+HELP = "Serve grasp detection over HTTP: POST /v1/detect, GET /v1/model, /healthz, /docs."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8000, help="port (8000)")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 or auto (cpu)")
+    parser.add_argument("--max-batch", type=int, default=8, help="requests per network pass (8)")
+    parser.add_argument(
+        "--max-wait-ms", type=float, default=5.0,
+        help="how long a request waits for others to batch with (5 ms)",
+    )  # fmt: skip
+    parser.add_argument("--workers", type=int, default=1, help="processes, one model each (1)")
+    parser.add_argument(
+        "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from sgdn.serve.app import ServeSettings
+    from sgdn.serve.server import ServerSettings, serve
+
+    service = ServeSettings(args.max_batch, args.max_wait_ms, args.max_body_mb)
+    serve(
+        ServerSettings(
+            args.checkpoint, args.host, args.port, args.device, args.workers, service=service
+        )
+    )
+    return 0

@@ -1,0 +1,221 @@
+"""The FastAPI application of the grasp service.
+
+* ``POST /v1/detect``: multipart form or JSON (base64 files) with the fields of
+  :mod:`sgdn.serve.requests`; answers ``{"grasps": [{"x", "y", "theta", "width", "base",
+  "score"}], "poses": [...] (with depth and intrinsics), "no_grasp", "model", "timing_ms",
+  "angles", "image_size", "affine", "pose_errors"}``: the grasp keys of PRED.json, in the
+  image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`);
+* ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching;
+* ``GET /healthz``: ``{"status": "ok"}``; the OpenAPI page is ``/docs``.
+
+Every bad request gets a 4xx ``{"error": message}`` saying what was expected; an unexpected
+failure of one request is a 500 for that request only. The service keeps no state between
+requests, so it can be restarted at any moment.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from contextlib import asynccontextmanager
+from dataclasses import dataclass
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException
+
+from sgdn.detect.detector import GraspDetector
+from sgdn.serve.batcher import Answer, MicroBatcher
+from sgdn.serve.requests import FIELDS, RequestError, from_base64, parse_fields
+
+FILE_FIELDS = ("image", "depth")
+
+
+@dataclass(frozen=True)
+class ServeSettings:
+    """How the service batches and what it accepts (``sgdn serve``'s flags)."""
+
+    max_batch: int = 8  # requests per network pass
+    max_wait_ms: float = 5.0  # how long the first request of a batch waits for others
+    max_body_mb: float = 20.0  # larger bodies get a 413
+    model_name: str = ""  # what /v1/model calls the model (default: the config's name)
+
+
+def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, Any]:
+    """What ``GET /v1/model`` answers (also in every detection's ``model``)."""
+    from sgdn.config import config_to_dict
+
+    cfg = detector.config
+    config = config_to_dict(cfg) if cfg is not None else {}
+    digest = hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
+    return {
+        "name": settings.model_name or (cfg.name if cfg is not None else "sgdn"),
+        "backbone": cfg.model.backbone if cfg is not None else None,
+        "num_angle_bins": detector.num_angle_bins,
+        "input_size": detector.input_size,
+        "gripper_base_px": detector.base_px,
+        "confidence_threshold": detector.confidence_threshold,
+        "config_digest": digest,
+        "device": str(detector.device),
+        "precision": detector.precision,
+        "max_batch": settings.max_batch,
+        "max_wait_ms": settings.max_wait_ms,
+    }
+
+
+def create_app(detector: GraspDetector, settings: ServeSettings = ServeSettings()) -> FastAPI:
+    """The service around one loaded detector (module docstring)."""
+    batcher = MicroBatcher(detector.detect_requests, settings.max_batch, settings.max_wait_ms)
+    info = model_info(detector, settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        await batcher.start()
+        yield
+        await batcher.stop()  # after the requests in flight are answered
+
+    app = FastAPI(
+        title="sgdn grasp service",
+        description="Three-finger (and parallel-jaw) grasps from an image: POST /v1/detect.",
+        lifespan=lifespan,
+    )
+    app.add_middleware(BodyLimit, max_bytes=int(settings.max_body_mb * 2**20))
+    app.state.batcher = batcher
+
+    @app.exception_handler(HTTPException)
+    async def http_error(request: Request, error: HTTPException):
+        return JSONResponse({"error": str(error.detail)}, status_code=error.status_code)
+
+    @app.exception_handler(RequestError)
+    async def request_error(request: Request, error: RequestError):
+        return JSONResponse({"error": error.message}, status_code=error.status)
+
+    @app.get("/healthz")
+    async def healthz() -> dict:
+        return {"status": "ok"}
+
+    @app.get("/v1/model")
+    async def model() -> dict:
+        return {**info, "batches": batcher.batches, "requests": batcher.requests}
+
+    @app.post("/v1/detect")
+    async def detect(request: Request) -> JSONResponse:
+        started = time.perf_counter()
+        fields = await read_fields(request)
+        detect_request = await run_in_threadpool(parse_fields, fields)
+        decoded = time.perf_counter()
+        try:
+            answer = await batcher.submit(detect_request)
+        except Exception as error:  # one request's failure, reported to it alone
+            message = f"internal error in this request: {type(error).__name__}: {error}"
+            return JSONResponse({"error": message}, status_code=500)
+        timing = {
+            "decode": 1000 * (decoded - started),
+            "total": 1000 * (time.perf_counter() - started),
+        }
+        return JSONResponse(answer_json(answer, info, timing))
+
+    return app
+
+
+class BodyLimit:
+    """ASGI middleware: a body larger than ``max_bytes`` gets a JSON 413, whether announced by
+    ``Content-Length`` or streamed in chunks (then the request stops being read)."""
+
+    def __init__(self, app, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = int(max_bytes)
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope.get("headers") or {}).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
+            await self._too_large(send)
+            return
+        seen = 0
+        started = False
+
+        async def counted_receive():
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.max_bytes:
+                    raise _TooLarge
+            return message
+
+        async def tracked_send(message):
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, counted_receive, tracked_send)
+        except _TooLarge:
+            if not started:
+                await self._too_large(send)
+
+    async def _too_large(self, send) -> None:
+        limit = self.max_bytes / 2**20
+        body = json.dumps({"error": f"the request body is over the limit of {limit:g} MB"}).encode()
+        headers = [
+            (b"content-type", b"application/json"),
+            (b"content-length", str(len(body)).encode()),
+        ]
+        await send({"type": "http.response.start", "status": 413, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+
+
+class _TooLarge(Exception):
+    pass
+
+
+async def read_fields(request: Request) -> dict[str, Any]:
+    """The request's fields: files as bytes, other values as text or JSON values."""
+    kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if kind == "multipart/form-data":
+        try:
+            form = await request.form(max_files=len(FILE_FIELDS), max_fields=len(FIELDS))
+        except HTTPException:
+            raise
+        except Exception as error:  # the multipart parser's errors: a malformed body
+            raise RequestError(400, f"malformed multipart body ({error})") from None
+        fields = {}
+        for key, value in form.multi_items():
+            if key in fields:
+                raise RequestError(422, f"field {key!r} is given twice")
+            fields[key] = await value.read() if hasattr(value, "read") else value
+        return fields
+    if kind == "application/json":
+        try:
+            body = json.loads(await request.body())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise RequestError(400, "the body is not valid JSON") from None
+        if not isinstance(body, dict):
+            raise RequestError(422, f"the JSON body must be an object with {list(FIELDS)}")
+        for key in FILE_FIELDS:
+            if body.get(key) is not None:
+                body[key] = from_base64(body[key], key)
+        return body
+    raise RequestError(
+        415, f"send multipart/form-data or application/json, not {kind or 'no content type'!r}"
+    )
+
+
+def answer_json(answer: Answer, info: dict, timing: dict) -> dict[str, Any]:
+    """The detection as the service's answer (module docstring)."""
+    detection = answer.detection
+    out = detection.as_dict()
+    out["grasps"] = [{**g.as_dict(), "base": g.base} for g in detection.grasps]
+    out["no_grasp"] = not detection.grasps
+    out["model"] = info
+    out["timing_ms"] = {
+        **timing, "queue": answer.queue_ms, "batch": answer.batch_ms,
+        "batch_size": answer.batch_size,
+    }  # fmt: skip
+    return out

@@ -1,0 +1,141 @@
+"""Concurrent requests batched on the device: one model, one network pass per batch.
+
+Requests wait in a queue; a single worker takes the first, then every request that arrives
+within ``max_wait_ms`` (up to ``max_batch``), and runs them as one batch on one inference
+thread (:meth:`sgdn.detect.detector.GraspDetector.detect_requests`), so the event loop keeps
+accepting and decoding requests meanwhile. A batch that fails is retried one request at a
+time, so one bad request cannot fail the others; a request whose client has gone is dropped
+from its batch's answers.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+from sgdn.detect.detector import Detection, DetectRequest
+
+
+@dataclass
+class _Pending:
+    request: DetectRequest
+    future: asyncio.Future
+    queued: float = field(default_factory=time.perf_counter)
+
+
+@dataclass(frozen=True)
+class Answer:
+    """A request's detection and how long it waited and ran (milliseconds)."""
+
+    detection: Detection
+    queue_ms: float
+    batch_ms: float
+    batch_size: int
+
+
+class MicroBatcher:
+    """``await batcher.submit(request) -> Answer``; :meth:`start` and :meth:`stop` in the app's
+    lifespan. ``detect`` runs a list of requests (one network pass) and returns their
+    detections in order."""
+
+    def __init__(
+        self,
+        detect: Callable[[Sequence[DetectRequest]], list[Detection]],
+        max_batch: int = 8,
+        max_wait_ms: float = 5.0,
+    ) -> None:
+        if max_batch < 1 or not max_wait_ms >= 0:
+            raise ValueError(
+                f"need max_batch >= 1 and max_wait_ms >= 0, got {max_batch}, {max_wait_ms}"
+            )
+        self.detect = detect
+        self.max_batch = int(max_batch)
+        self.max_wait = float(max_wait_ms) / 1000.0
+        self._queue: asyncio.Queue[_Pending] | None = None
+        self._worker: asyncio.Task | None = None
+        self._executor = ThreadPoolExecutor(1, thread_name_prefix="sgdn-inference")
+        self.batches = 0  # counters for /v1/model and the load benchmark
+        self.requests = 0
+
+    async def start(self) -> None:
+        self._queue = asyncio.Queue()
+        self._worker = asyncio.create_task(self._run(), name="sgdn-batcher")
+
+    async def stop(self) -> None:
+        """Stop after the requests already queued are answered."""
+        if self._queue is not None:
+            await self._queue.join()
+        if self._worker is not None:
+            self._worker.cancel()
+            await asyncio.gather(self._worker, return_exceptions=True)
+        self._executor.shutdown(wait=True)
+
+    async def submit(self, request: DetectRequest) -> Answer:
+        if self._queue is None:
+            raise RuntimeError("the batcher is not running (start it in the app's lifespan)")
+        future = asyncio.get_running_loop().create_future()
+        await self._queue.put(_Pending(request, future))
+        return await future
+
+    async def _run(self) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            batch = await self._collect()
+            live = [p for p in batch if not p.future.done()]  # clients still waiting
+            for _ in range(len(batch) - len(live)):
+                self._queue.task_done()
+            if not live:
+                continue
+            started = time.perf_counter()
+            outcomes = await loop.run_in_executor(self._executor, self._detect_isolated, live)
+            batch_ms = 1000.0 * (time.perf_counter() - started)
+            self.batches += 1
+            self.requests += len(live)
+            for pending, outcome in zip(live, outcomes, strict=True):
+                if not pending.future.done():  # its client may have gone meanwhile
+                    if isinstance(outcome, BaseException):
+                        pending.future.set_exception(outcome)
+                    else:
+                        queue_ms = 1000.0 * (started - pending.queued)
+                        answer = Answer(outcome, queue_ms, batch_ms, len(live))
+                        pending.future.set_result(answer)
+                self._queue.task_done()
+
+    async def _collect(self) -> list[_Pending]:
+        """The first waiting request and those that come within ``max_wait`` of it."""
+        batch = [await self._queue.get()]
+        deadline = time.perf_counter() + self.max_wait
+        while len(batch) < self.max_batch:
+            try:
+                batch.append(self._queue.get_nowait())
+                continue
+            except asyncio.QueueEmpty:
+                pass
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                break
+            try:
+                batch.append(await asyncio.wait_for(self._queue.get(), remaining))
+            except TimeoutError:
+                break
+        return batch
+
+    def _detect_isolated(self, batch: list[_Pending]) -> list[Detection | BaseException]:
+        """The batch's detections; when the batch fails, each request alone, so that only a
+        request that fails by itself gets an error (a 500 for its client)."""
+        requests = [p.request for p in batch]
+        try:
+            return self.detect(requests)
+        except Exception as error:
+            if len(requests) == 1:
+                return [error]
+        outcomes: list[Detection | BaseException] = []
+        for request in requests:
+            try:
+                outcomes.extend(self.detect([request]))
+            except Exception as error:
+                outcomes.append(error)
+        return outcomes

@@ -1,0 +1,167 @@
+"""A service request's fields, checked: each bad field is a 4xx with what was expected.
+
+Fields (multipart form parts, or the keys of a JSON body with base64 strings for files):
+
+* ``image`` (required): PNG or JPEG bytes, 8-bit grey, RGB or RGBA (used as RGB);
+* ``depth``: a 16-bit single-channel PNG in millimetres, or a ``.npy`` float array in metres,
+  the size of the image (zero and non-finite values are missing depth);
+* ``intrinsics``: JSON ``{"fx", "fy", "cx", "cy"}`` or a 3x3 matrix, in the image's pixels;
+* ``top_k``: grasps to return (1 to :data:`MAX_TOP_K`, default 1);
+* ``threshold``: grasp probability a grasp must exceed, in ``[0, 1)`` (default: the model's).
+
+Status codes: 400 malformed (not an image, truncated, not base64 or JSON), 413 body too large
+(checked by the app), 415 neither multipart nor JSON, 422 well-formed but unusable (unknown
+fields, depth of another size, non-finite intrinsics, out-of-range numbers).
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import io
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from sgdn.detect.detector import DetectRequest
+
+FIELDS = ("image", "depth", "intrinsics", "top_k", "threshold")
+MAX_TOP_K = 100
+
+
+class RequestError(Exception):
+    """A request the service cannot answer: ``status`` (4xx) and a message for the client."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+def parse_fields(fields: dict[str, Any]) -> DetectRequest:
+    """A :class:`DetectRequest` from raw fields (bytes for files, strings or JSON values else)."""
+    unknown = sorted(set(fields) - set(FIELDS))
+    if unknown:
+        raise RequestError(422, f"unknown field(s) {unknown}; expected some of {list(FIELDS)}")
+    if fields.get("image") is None:
+        raise RequestError(422, "missing field 'image' (PNG or JPEG bytes)")
+    rgb = decode_image(fields["image"])
+    depth = None if fields.get("depth") is None else decode_depth(fields["depth"], rgb.shape)
+    intrinsics = (
+        None if fields.get("intrinsics") is None else parse_intrinsics(fields["intrinsics"])
+    )
+    if (depth is None) != (intrinsics is None):
+        raise RequestError(422, "7D poses need both 'depth' and 'intrinsics' (got one of them)")
+    top_k = _integer(fields.get("top_k", 1), "top_k", 1, MAX_TOP_K)
+    threshold = None
+    if fields.get("threshold") is not None:
+        threshold = _number(fields["threshold"], "threshold")
+        if not 0.0 <= threshold < 1.0:
+            raise RequestError(422, f"'threshold' must be in [0, 1), got {threshold}")
+    return DetectRequest(rgb, depth, intrinsics, top_k, threshold)
+
+
+def from_base64(value: Any, name: str) -> bytes:
+    """The bytes of a JSON body's base64 field."""
+    if not isinstance(value, str):
+        raise RequestError(422, f"'{name}' must be a base64 string in a JSON body")
+    try:
+        return base64.b64decode(value, validate=True)
+    except (binascii.Error, ValueError):
+        raise RequestError(400, f"'{name}' is not valid base64") from None
+
+
+def decode_image(data: bytes) -> np.ndarray:
+    """``uint8 [H, W, 3]`` RGB from PNG/JPEG bytes; 400 when they are not a complete image,
+    422 when the image is not 8-bit."""
+    from PIL import Image
+
+    try:
+        with Image.open(io.BytesIO(data)) as img:
+            mode = img.mode
+            img.verify()
+    except Exception as error:  # PIL raises many types for bad bytes; the message says which
+        raise RequestError(400, f"'image' is not a readable PNG or JPEG ({error})") from None
+    if mode not in ("1", "L", "P", "RGB", "RGBA", "LA", "CMYK", "YCbCr"):
+        raise RequestError(422, f"'image' must be 8-bit grey, RGB or RGBA, got PIL mode {mode!r}")
+    import cv2
+
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise RequestError(400, "'image' could not be decoded (expected PNG or JPEG)")
+    return np.ascontiguousarray(bgr[:, :, ::-1])
+
+
+def decode_depth(data: bytes, image_shape) -> np.ndarray:
+    """Depth in metres from a 16-bit PNG (mm) or ``.npy`` (metres), checked against the image."""
+    if data[:6] == b"\x93NUMPY":
+        try:
+            depth = np.load(io.BytesIO(data), allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:
+            raise RequestError(400, f"'depth' is not a readable .npy array ({error})") from None
+        if not np.issubdtype(depth.dtype, np.floating):
+            raise RequestError(422, f"'depth' .npy must be float metres, got {depth.dtype}")
+    else:
+        depth = _png_depth(data)
+    if depth.ndim != 2:
+        raise RequestError(422, f"'depth' must be a single-channel [H, W] map, got {depth.shape}")
+    if depth.shape != tuple(image_shape[:2]):
+        raise RequestError(
+            422, f"'depth' is {depth.shape[0]}x{depth.shape[1]} but the image is "
+            f"{image_shape[0]}x{image_shape[1]}: send the depth registered to the image",
+        )  # fmt: skip
+    return np.asarray(depth, np.float32)
+
+
+def _png_depth(data: bytes) -> np.ndarray:
+    import cv2
+
+    if data[:8] != b"\x89PNG\r\n\x1a\n":
+        raise RequestError(400, "'depth' must be a 16-bit PNG (millimetres) or a .npy (metres)")
+    depth = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if depth is None:
+        raise RequestError(400, "'depth' is not a readable PNG")
+    if depth.dtype != np.uint16:
+        raise RequestError(422, f"'depth' PNG must be 16-bit millimetres, got {depth.dtype}")
+    return depth.astype(np.float32) / 1000.0
+
+
+def parse_intrinsics(value: Any) -> tuple[float, float, float, float]:
+    """``(fx, fy, cx, cy)`` from JSON text or a JSON value: a dict or a 3x3 matrix."""
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except json.JSONDecodeError:
+            raise RequestError(400, "'intrinsics' is not JSON") from None
+    from sgdn.detect.inputs import parse_intrinsics as parse
+    from sgdn.pose import check_intrinsics
+
+    try:
+        return check_intrinsics(parse(value))
+    except (TypeError, ValueError) as error:
+        raise RequestError(422, f"'intrinsics': {error}") from None
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    if isinstance(value, bool):
+        raise RequestError(422, f"'{name}' must be a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise RequestError(422, f"'{name}' must be a number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise RequestError(422, f"'{name}' must be a finite number, got {value!r}")
+    return number
+
+
+def _integer(value: Any, name: str, low: int, high: int) -> int:
+    number = _number(value, name)
+    if number != int(number) or not low <= number <= high:
+        raise RequestError(422, f"'{name}' must be an integer in [{low}, {high}], got {value!r}")
+    return int(number)

@@ -1,0 +1,71 @@
+"""Running the service: one model per process, uvicorn in front (``sgdn serve``).
+
+``workers > 1`` starts that many processes (uvicorn's own process manager), each loading the
+model once; they share the port. SIGTERM / Ctrl-C stop accepting new connections and finish
+the requests in flight (up to ``graceful_seconds``) before the process exits.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+
+from sgdn.serve.app import ServeSettings, create_app
+
+ENVIRONMENT = "SGDN_SERVE"  # the worker processes' settings, as JSON
+
+
+@dataclass(frozen=True)
+class ServerSettings:
+    """Where the model comes from and where the service listens."""
+
+    checkpoint: str  # checkpoint of sgdn train / sgdn demo
+    host: str = "127.0.0.1"
+    port: int = 8000
+    device: str = "cpu"
+    workers: int = 1  # processes, each with its own copy of the model
+    graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
+    service: ServeSettings = field(default_factory=ServeSettings)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.port <= 65535:
+            raise ValueError(f"port must be in [0, 65535], got {self.port}")
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if self.service.max_batch < 1 or not self.service.max_wait_ms >= 0:
+            raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
+        if not self.service.max_body_mb > 0:
+            raise ValueError(f"max body must be > 0 MB, got {self.service.max_body_mb}")
+
+
+def build_app(settings: ServerSettings):
+    """Load the model and make the application (the model loads before the port opens)."""
+    from sgdn.detect.detector import GraspDetector
+
+    detector = GraspDetector.from_checkpoint(settings.checkpoint, device=settings.device)
+    return create_app(detector, settings.service)
+
+
+def app_from_environment():
+    """The application of a worker process (``workers > 1``), from :data:`ENVIRONMENT`."""
+    data = json.loads(os.environ[ENVIRONMENT])
+    data["service"] = ServeSettings(**data["service"])
+    return build_app(ServerSettings(**data))
+
+
+def serve(settings: ServerSettings) -> None:
+    """Run until SIGTERM / Ctrl-C (module docstring)."""
+    import uvicorn
+
+    options = {
+        "host": settings.host, "port": settings.port, "log_level": "info",
+        "timeout_graceful_shutdown": settings.graceful_seconds,
+    }  # fmt: skip
+    if settings.workers == 1:
+        uvicorn.run(build_app(settings), **options)
+        return
+    os.environ[ENVIRONMENT] = json.dumps(asdict(settings))
+    uvicorn.run(
+        "sgdn.serve.server:app_from_environment", factory=True, workers=settings.workers, **options
+    )
