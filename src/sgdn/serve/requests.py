@@ -2,7 +2,8 @@
 
 Fields (multipart form parts, or the keys of a JSON body with base64 strings for files):
 
-* ``image`` (required): PNG or JPEG bytes, 8-bit grey, RGB or RGBA (used as RGB);
+* ``image`` (required): PNG or JPEG bytes, 8-bit grey, RGB or RGBA (used as RGB, as OpenCV
+  decodes it);
 * ``depth``: a 16-bit single-channel PNG in millimetres, or a ``.npy`` float array in metres,
   the size of the image (zero and non-finite values are missing depth);
 * ``intrinsics``: JSON ``{"fx", "fy", "cx", "cy"}`` or a 3x3 matrix, in the image's pixels;
@@ -74,24 +75,23 @@ def from_base64(value: Any, name: str) -> bytes:
 
 
 def decode_image(data: bytes) -> np.ndarray:
-    """``uint8 [H, W, 3]`` RGB from PNG/JPEG bytes; 400 when they are not a complete image,
-    422 when the image is not 8-bit."""
-    from PIL import Image
-
-    try:
-        with Image.open(io.BytesIO(data)) as img:
-            mode = img.mode
-            img.verify()
-    except Exception as error:  # PIL raises many types for bad bytes; the message says which
-        raise RequestError(400, f"'image' is not a readable PNG or JPEG ({error})") from None
-    if mode not in ("1", "L", "P", "RGB", "RGBA", "LA", "CMYK", "YCbCr"):
-        raise RequestError(422, f"'image' must be 8-bit grey, RGB or RGBA, got PIL mode {mode!r}")
+    """``uint8 [H, W, 3]`` RGB from PNG/JPEG bytes (one decode); 400 when they are not a
+    complete image, 422 when the image is not 8-bit."""
     import cv2
 
-    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise RequestError(400, "'image' could not be decoded (expected PNG or JPEG)")
-    return np.ascontiguousarray(bgr[:, :, ::-1])
+    if not (data[:8] == b"\x89PNG\r\n\x1a\n" or data[:3] == b"\xff\xd8\xff"):
+        raise RequestError(400, "'image' is neither PNG nor JPEG")
+    # as the local detector reads files (IMREAD_COLOR: EXIF orientation applied, grey and
+    # RGBA as RGB), keeping the bit depth so that 16-bit images are refused, not rescaled
+    flags = cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH
+    decoded = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    if decoded is None:
+        raise RequestError(400, "'image' is not a complete PNG or JPEG (truncated or corrupt)")
+    if decoded.dtype != np.uint8:
+        raise RequestError(
+            422, f"'image' must be 8-bit, got {decoded.dtype} (send depth as 'depth')"
+        )
+    return np.ascontiguousarray(decoded[:, :, ::-1])
 
 
 def decode_depth(data: bytes, image_shape) -> np.ndarray:

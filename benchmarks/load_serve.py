@@ -1,0 +1,254 @@
+"""Load test of the grasp service: ``python benchmarks/load_serve.py --checkpoint CKPT``.
+
+1. measures the in-process ``GraspDetector`` on the same images: latency at batch 1 and
+   throughput batched (the service's ``--max-batch`` and 32), the references of the goals;
+2. starts ``sgdn serve`` on a free port and, for each concurrency level (1 / 8 / 32 by default),
+   sends real images for ``--seconds``: a share of malformed requests (``--malformed``, expected
+   4xx) and of clients that give up mid-request (``--disconnect``) are interleaved;
+3. reports requests/s, p50 / p95 / p99 latency of the good requests, answers by status, lost
+   requests (good requests without a 200), and the server's resident memory before and after.
+
+Images: the Cornell samples (``../shared/data/cornell-samples``) when present, else synthetic
+scenes. Prints what it measured, on which machine and load; ``--json OUT`` writes it all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CORNELL = ROOT.parent / "shared" / "data" / "cornell-samples"
+
+
+def load_images(limit: int = 16) -> tuple[list[bytes], list[np.ndarray], str]:
+    """PNG payloads and their RGB arrays (real photos when available)."""
+    import cv2
+
+    paths = sorted(CORNELL.rglob("pcd*r.png"))[:limit]
+    if paths:
+        payloads = [p.read_bytes() for p in paths]
+        return payloads, [cv2.imread(str(p))[:, :, ::-1].copy() for p in paths], f"{len(paths)} Cornell photos"
+    from sgdn.data.synth import SynthConfig, SynthDataset
+
+    scenes = SynthDataset(limit, 99, SynthConfig(image_size=128))
+    arrays = [scenes[i].image for i in range(limit)]
+    payloads = [cv2.imencode(".png", a[:, :, ::-1])[1].tobytes() for a in arrays]
+    return payloads, arrays, f"{limit} synthetic 128 px scenes"
+
+
+def in_process(checkpoint: str, images: list[np.ndarray], max_batch: int, repeats: int = 20) -> dict:
+    """The in-process detector's batch-1 latency and batched throughput on the images."""
+    import torch
+
+    from sgdn.detect.detector import GraspDetector
+
+    detector = GraspDetector.from_checkpoint(checkpoint, device="cpu")
+    for image in images[:3]:
+        detector.detect(image)
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        detector.detect(images[i % len(images)])
+        times.append(time.perf_counter() - start)
+    result = {"latency_ms": {"p50": 1000 * float(np.percentile(times, 50)),
+                             "p95": 1000 * float(np.percentile(times, 95))},
+              "threads": torch.get_num_threads()}  # fmt: skip
+    for batch in sorted({max_batch, 32}):
+        chunk = [images[i % len(images)] for i in range(batch)]
+        detector.detect(chunk)
+        start = time.perf_counter()
+        rounds = max(2, 64 // batch)
+        for _ in range(rounds):
+            detector.detect(chunk)
+        result[f"batch_{batch}_images_per_s"] = rounds * batch / (time.perf_counter() - start)
+    return result
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def resident_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def start_server(checkpoint: str, max_batch: int, max_wait_ms: float):
+    import httpx
+
+    port = free_port()
+    command = [sys.executable, "-m", "sgdn", "serve", "--checkpoint", checkpoint, "--port",
+               str(port), "--max-batch", str(max_batch), "--max-wait-ms", str(max_wait_ms)]  # fmt: skip
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}"
+    for _ in range(600):
+        try:
+            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                return process, url
+        except httpx.HTTPError:
+            time.sleep(0.2)
+    process.kill()
+    raise RuntimeError("sgdn serve did not start")
+
+
+MALFORMED = [
+    {"files": {"image": ("a.png", b"not an image", "image/png")}},
+    {"files": {"image": ("a.png", b"\x89PNG\r\n\x1a\n" + b"\0" * 64, "image/png")}},
+    {"json": {"image": "%%% not base64"}},
+    {"content": b"plain text", "headers": {"content-type": "text/plain"}},
+    {"data": {"colour": "red"}},
+]
+
+
+async def one_level(url: str, payloads: list[bytes], concurrency: int, seconds: float,
+                    malformed: float, disconnect: float, seed: int) -> dict:  # fmt: skip
+    import httpx
+
+    rng = random.Random(seed)
+    latencies: list[float] = []
+    statuses: dict[str, int] = {}
+    counts = {"good_sent": 0, "good_ok": 0, "malformed_sent": 0, "malformed_4xx": 0,
+              "disconnects": 0, "transport_errors": 0}  # fmt: skip
+    deadline = time.perf_counter() + seconds
+    limits = httpx.Limits(max_connections=concurrency + 4, max_keepalive_connections=concurrency + 4)
+
+    async def worker(client: httpx.AsyncClient) -> None:
+        while time.perf_counter() < deadline:
+            draw = rng.random()
+            if draw < malformed:
+                kwargs = rng.choice(MALFORMED)
+                counts["malformed_sent"] += 1
+                response = await client.post(f"{url}/v1/detect", **kwargs)
+                statuses[str(response.status_code)] = statuses.get(str(response.status_code), 0) + 1
+                counts["malformed_4xx"] += 400 <= response.status_code < 500
+                continue
+            files = {"image": ("a.png", rng.choice(payloads), "image/png")}
+            if draw < malformed + disconnect:  # a client that gives up before the answer
+                counts["disconnects"] += 1
+                try:
+                    await asyncio.wait_for(client.post(f"{url}/v1/detect", files=files), 0.005)
+                except (TimeoutError, httpx.HTTPError):
+                    pass
+                continue
+            counts["good_sent"] += 1
+            start = time.perf_counter()
+            try:
+                response = await client.post(f"{url}/v1/detect", files=files)
+            except httpx.HTTPError:
+                counts["transport_errors"] += 1
+                continue
+            statuses[str(response.status_code)] = statuses.get(str(response.status_code), 0) + 1
+            if response.status_code == 200:
+                counts["good_ok"] += 1
+                latencies.append(time.perf_counter() - start)
+
+    async with httpx.AsyncClient(timeout=120, limits=limits) as client:
+        started = time.perf_counter()
+        await asyncio.gather(*(worker(client) for _ in range(concurrency)))
+        elapsed = time.perf_counter() - started
+    ms = 1000 * np.array(latencies) if latencies else np.array([np.nan])
+    return {
+        "concurrency": concurrency,
+        "seconds": elapsed,
+        "requests_per_s": counts["good_ok"] / elapsed,
+        "latency_ms": {q: float(np.percentile(ms, int(q[1:]))) for q in ("p50", "p95", "p99")},
+        "statuses": statuses,
+        "lost": counts["good_sent"] - counts["good_ok"],
+        "server_errors_5xx": sum(n for s, n in statuses.items() if s.startswith("5")),
+        **counts,
+    }
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+    return {"cpu": cpu, "cores": os.cpu_count(), "load_average": os.getloadavg()}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", required=True)
+    parser.add_argument("--seconds", type=float, default=40.0, help="per concurrency level (40)")
+    parser.add_argument("--concurrency", default="1,8,32")
+    parser.add_argument("--malformed", type=float, default=0.10, help="share of bad requests")
+    parser.add_argument("--disconnect", type=float, default=0.02, help="share of clients giving up")
+    parser.add_argument("--max-batch", type=int, default=8)
+    parser.add_argument("--max-wait-ms", type=float, default=5.0)
+    parser.add_argument("--json", dest="json_out")
+    args = parser.parse_args(argv)
+    levels = [int(c) for c in args.concurrency.split(",")]
+    payloads, arrays, kind = load_images()
+    print(f"machine: {machine()}; images: {kind}")
+    reference = in_process(args.checkpoint, arrays, args.max_batch)
+    print(f"in process: batch 1 p50 {reference['latency_ms']['p50']:.1f} ms, p95 "
+          f"{reference['latency_ms']['p95']:.1f} ms; " + ", ".join(
+              f"{k} {v:.1f}" for k, v in reference.items() if k.endswith("per_s")))  # fmt: skip
+    process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms)
+    try:
+        memory_before = resident_mb(process.pid)
+        asyncio.run(one_level(url, payloads, 2, 3.0, 0.0, 0.0, 0))  # warm up
+        memory_warm = resident_mb(process.pid)
+        levels_out = []
+        for index, level in enumerate(levels):
+            result = asyncio.run(one_level(url, payloads, level, args.seconds, args.malformed,
+                                           args.disconnect, index + 1))  # fmt: skip
+            result["server_memory_mb"] = resident_mb(process.pid)
+            levels_out.append(result)
+            print(f"concurrency {level:>3}: {result['requests_per_s']:6.1f} req/s, p50 "
+                  f"{result['latency_ms']['p50']:7.1f} ms, p95 {result['latency_ms']['p95']:7.1f}, "
+                  f"p99 {result['latency_ms']['p99']:7.1f}; statuses {result['statuses']}; lost "
+                  f"{result['lost']}; 5xx {result['server_errors_5xx']}; memory "
+                  f"{result['server_memory_mb']:.0f} MB")  # fmt: skip
+        memory_after = resident_mb(process.pid)
+        alive = process.poll() is None
+    finally:
+        process.send_signal(signal.SIGTERM)
+        process.wait(timeout=60)
+    growth = (memory_after - memory_warm) / memory_warm
+    top = max(levels)
+    summary = {
+        "throughput_vs_in_process": next(r["requests_per_s"] for r in levels_out if r["concurrency"] == top)
+        / reference[f"batch_{args.max_batch}_images_per_s"],
+        "p95_vs_in_process_at_concurrency_1": next(
+            (r["latency_ms"]["p95"] for r in levels_out if r["concurrency"] == 1), float("nan"))
+        / reference["latency_ms"]["p95"],
+        "memory_growth": growth,
+        "server_alive": alive,
+        "total_5xx": sum(r["server_errors_5xx"] for r in levels_out),
+        "total_lost": sum(r["lost"] for r in levels_out),
+    }  # fmt: skip
+    print(f"memory: {memory_before:.0f} MB at start, {memory_warm:.0f} MB warm, {memory_after:.0f} MB "
+          f"after ({100 * growth:+.1f} %); server alive: {alive}")  # fmt: skip
+    print(f"throughput at concurrency {top} / in-process batch {args.max_batch}: "
+          f"{summary['throughput_vs_in_process']:.2f}; p95 at concurrency 1 / in-process p95: "
+          f"{summary['p95_vs_in_process_at_concurrency_1']:.2f}; 5xx {summary['total_5xx']}, "
+          f"lost {summary['total_lost']}")  # fmt: skip
+    report = {"machine": machine(), "images": kind, "settings": vars(args), "in_process": reference,
+              "levels": levels_out, "memory_mb": {"start": memory_before, "warm": memory_warm,
+              "after": memory_after}, "summary": summary}  # fmt: skip
+    if args.json_out:
+        Path(args.json_out).write_text(json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
