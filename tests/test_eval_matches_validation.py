@@ -33,6 +33,7 @@ def _train_then_eval(tmp_path, data: str, *overrides: str) -> tuple[float, dict,
     out, predictions = tmp_path / "eval.json", tmp_path / "pred.json"
     args = ["eval", "--checkpoint", str(checkpoint), "--data", data, "--split", "image-wise"]
     args += ["--json", str(out), "--predictions-out", str(predictions), "--batch-size", "4"]
+    args += ["--dtype", "fp32"]  # validation runs the network in fp32
     assert main(args) == 0
     config = load_checkpoint(checkpoint)["config"]
     return validation, json.loads(out.read_text()), json.loads(predictions.read_text()), config

@@ -129,6 +129,7 @@ def run_demo(settings: DemoSettings, log=print) -> dict:
     symmetric = evaluate_predictions(predictions, truth, MetricSettings(angle_mode="symmetric"))
     result.update(
         images_per_s=timing["images_per_s"],
+        dtype=detector.dtype,
         data=f"synth:{len(test)}:{settings.seed * 1000 + 3}:{SCENE_SIZE}",
         num_dropped_predictions=0,
         num_dropped_ground_truth=0,
@@ -164,7 +165,7 @@ def format_demo_table(result: dict) -> str:
         ("accuracy (direction-aware)", f"{100 * result['accuracy']:.1f} %"),
         ("accuracy (symmetric, mod pi)", f"{100 * result['accuracy_symmetric']:.1f} %"),
         ("test scenes", str(result["num_images"])),
-        ("images/s (end to end)", f"{result['images_per_s']:.1f}"),
+        ("images/s (end to end)", f"{result['images_per_s']:.1f} ({result['dtype']})"),
         ("training time", f"{result['train_seconds']:.0f} s ({result['epochs']} epochs)"),
         ("total time", f"{result['total_seconds']:.0f} s"),
     ]

@@ -4,6 +4,9 @@ Shared by training (:mod:`sgdn.train`) and inference (:mod:`sgdn.detect`):
 
 * :func:`resolve_device`: ``"auto"`` means CUDA when available (the local rank's GPU under
   ``torchrun``), else the CPU; asking for CUDA without one is a clear error;
+* :func:`resolve_dtype`: the inference precision, ``"auto"`` being bf16 where the hardware
+  computes it natively (a GPU that supports it; a CPU with AMX or AVX-512 BF16, read from the
+  CPU's own flags by :func:`cpu_capabilities`) and fp32 elsewhere;
 * :func:`autocast`: mixed precision for a dtype (``None`` = float32, no autocast);
 * :func:`synchronize`: wait for queued device work, so timings measure the work;
 * :class:`Runtime` and :func:`make_runtime`: one training process's device, precision and rank;
@@ -26,7 +29,49 @@ PRECISIONS: dict[str, torch.dtype | None] = {
     "bf16": torch.bfloat16,
     "fp16": torch.float16,
 }
-"""Inference precisions by name; ``None`` runs float32 without autocast."""
+"""Inference precisions of a PyTorch model by name; ``None`` runs float32 without autocast."""
+DTYPES = ("auto", "fp32", "bf16", "fp16", "int8")
+"""What ``--dtype`` accepts; int8 runs a quantised ONNX model (``sgdn export --quantize int8``)."""
+BF16_FLAGS = ("amx_bf16", "avx512_bf16")  # CPU flags of native bf16 arithmetic
+INT8_FLAGS = ("amx_int8", "avx512_vnni", "avx_vnni")  # CPU flags of fast int8 dot products
+
+
+def cpu_capabilities() -> dict:
+    """The CPU's name, its bf16 / int8 / AVX-512 flags (Linux ``/proc/cpuinfo``) and what
+    PyTorch dispatches to; what speed reports print beside their numbers."""
+    import platform
+
+    name, flags = platform.processor() or platform.machine(), set()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as handle:
+            for line in handle:
+                if line.startswith("model name") and name in ("", platform.machine()):
+                    name = line.split(":", 1)[1].strip()
+                elif line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    break
+    except OSError:  # not Linux: no flags, so no native bf16 claimed
+        pass
+    wanted = (*BF16_FLAGS, *INT8_FLAGS, "avx512f", "avx2")
+    return {
+        "name": name,
+        "flags": sorted(f for f in wanted if f in flags),
+        "torch_capability": torch.backends.cpu.get_cpu_capability(),
+        "native_bf16": any(f in flags for f in BF16_FLAGS),
+        "native_int8": any(f in flags for f in INT8_FLAGS),
+    }
+
+
+def resolve_dtype(name: str, device: torch.device) -> str:
+    """The precision ``name`` stands for on ``device`` (``"auto"``: bf16 where native, else
+    fp32); an unknown name is an error listing :data:`DTYPES`."""
+    if name not in DTYPES:
+        raise ValueError(f"dtype must be one of {list(DTYPES)}, got {name!r}")
+    if name != "auto":
+        return name
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    return "bf16" if cpu_capabilities()["native_bf16"] else "fp32"
 
 
 def resolve_device(name: str = "auto") -> torch.device:

@@ -14,8 +14,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument("--config", help="experiment YAML: random weights of its model")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 (default cpu)")
     parser.add_argument("--batch-sizes", default="1,8,32", help="comma separated (default 1,8,32)")
-    parser.add_argument("--dtype", choices=["fp32", "bf16", "fp16"], default="fp32")
-    parser.add_argument("--channels-last", action="store_true", help="channels-last memory format")
+    parser.add_argument(
+        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8", "all"], default="auto",
+        help="precision (auto: bf16 where native, else fp32); all: every one this device "
+        "supports, side by side (int8 needs --calibration, or an int8 .onnx checkpoint)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--calibration", metavar="SPEC", help="dataset whose images calibrate an int8 model"
+    )
+    parser.add_argument(
+        "--channels-last", action="store_true", default=None, help="channels-last memory format"
+    )
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--iterations", type=int, default=10)
@@ -34,22 +43,68 @@ def _ints(text: str, sep: str, what: str) -> list[int]:
     return values
 
 
-def make_detector(args: argparse.Namespace):
+def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
+    """``{dtype: GraspDetector}`` for ``--dtype`` (every supported one for ``all``)."""
     import torch
 
     from sgdn.detect.detector import GraspDetector
+    from sgdn.runtime import cpu_capabilities
 
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError(f"--device {args.device}: no CUDA device is available here")
-    options = {"precision": args.dtype, "channels_last": args.channels_last}
-    if args.checkpoint:
-        return GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **options)
-    from sgdn.config import load_config
+    if args.config:
+        from sgdn.config import load_config
 
-    return GraspDetector.from_config(load_config(args.config), device=args.device, **options)
+        def build(dtype):
+            return GraspDetector.from_config(
+                load_config(args.config), device=args.device, dtype=dtype,
+                channels_last=args.channels_last,
+            )  # fmt: skip
+    else:
+
+        def build(dtype):
+            return GraspDetector.from_checkpoint(
+                args.checkpoint, device=args.device, dtype=dtype, channels_last=args.channels_last
+            )
+
+    if args.dtype != "all":
+        if args.dtype == "int8" and not str(args.checkpoint).endswith(".onnx"):
+            return {"int8": _int8_detector(args, tmp)}
+        return {args.dtype: build(args.dtype)}
+    if str(args.checkpoint or "").endswith(".onnx"):
+        return {"file": build("auto")}
+    gpu = args.device.startswith("cuda")
+    native_bf16 = torch.cuda.is_bf16_supported() if gpu else cpu_capabilities()["native_bf16"]
+    detectors = {"fp32": build("fp32")}
+    if native_bf16:
+        detectors["bf16"] = build("bf16")
+    if not gpu and args.checkpoint and args.calibration:
+        detectors["int8"] = _int8_detector(args, tmp)
+    elif not gpu:
+        print("int8: skipped (give --calibration SPEC to quantise, or an int8 .onnx checkpoint)")
+    return detectors
+
+
+def _int8_detector(args: argparse.Namespace, tmp: str):
+    from pathlib import Path
+
+    from sgdn.data import open_dataset
+    from sgdn.detect.detector import GraspDetector
+    from sgdn.detect.export import export_checkpoint
+
+    if not args.checkpoint or not args.calibration:
+        raise ValueError("--dtype int8 needs --checkpoint and --calibration SPEC (its images)")
+    path = Path(tmp) / "int8.onnx"
+    calibration = open_dataset(args.calibration)
+    export_checkpoint(
+        args.checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration
+    )
+    return GraspDetector.from_checkpoint(path)
 
 
 def run(args: argparse.Namespace) -> int:
+    import tempfile
+
     import torch
 
     from sgdn.detect.bench import benchmark, describe_environment, environment, format_results
@@ -68,12 +123,18 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--iterations must be >= 1 and --warmup >= 0")
     if args.json_out:
         check_writable(args.json_out)  # before the work, not after it
-    detector = make_detector(args)
-    env = environment(detector)
-    print(describe_environment(env))
-    results = benchmark(
-        detector, batch_sizes, (height, width), args.warmup, args.iterations, args.top_k
-    )
+    with tempfile.TemporaryDirectory() as tmp:
+        detectors = make_detectors(args, tmp)
+        env = environment(next(iter(detectors.values())))
+        print(describe_environment(env))
+        results = []
+        for detector in detectors.values():
+            rows = benchmark(
+                detector, batch_sizes, (height, width), args.warmup, args.iterations, args.top_k
+            )
+            results += [
+                {**row, "dtype": detector.dtype, "backend": detector.backend} for row in rows
+            ]
     print(format_results(results))
     if args.json_out:
         atomic_write_json(args.json_out, {**env, "image_size": [height, width], "results": results})

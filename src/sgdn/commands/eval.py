@@ -37,6 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
+    parser.add_argument(
+        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8"], default="auto",
+        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
+        "an int8 .onnx from sgdn export --quantize int8)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
     for path in (args.json_out, args.predictions_out):
         if path:
             check_writable(path)  # before the work, not after it
-    kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
+    kwargs = {"dtype": args.dtype}
+    if args.threshold is not None:
+        kwargs["confidence_threshold"] = args.threshold
     if args.crop is not None:
         kwargs["crop"] = args.crop
     detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
@@ -68,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
         num_dropped_predictions=0,
         num_dropped_ground_truth=dataset.num_dropped_rectangles,
         device=str(detector.device),
+        dtype=detector.dtype,
+        backend=detector.backend,
     )
     print(format_table([result]))
     print(format_result(result))

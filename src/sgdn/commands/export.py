@@ -1,4 +1,4 @@
-"""``sgdn export``: a checkpoint as ONNX or TorchScript for deployment (see sgdn.detect.export)."""
+"""``sgdn export``: a checkpoint as ONNX (fp32 or int8) or TorchScript (:mod:`sgdn.detect.export`)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import argparse
 
 NAME = "export"
 HELP = (
-    "Export a checkpoint to ONNX or TorchScript (inputs images; outputs confidence, angle, width)."
+    "Export a checkpoint to ONNX (fp32 or int8) or TorchScript (images in; confidence, angle, "
+    "width out)."
 )
 
 
@@ -19,26 +20,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--legacy-onnx", action="store_true", help="use the TorchScript-based ONNX exporter"
     )
     parser.add_argument("--no-check", action="store_true", help="skip the onnxruntime check")
+    parser.add_argument(
+        "--quantize", choices=["int8"], default=None,
+        help="int8 static quantisation with ONNX Runtime (needs --calibration)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--calibration", metavar="SPEC", help="dataset FORMAT:PATH whose images calibrate int8"
+    )
+    parser.add_argument(
+        "--calibration-images", type=int, default=200, help="images used to calibrate (200)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    from sgdn.checkpoint import load_model
-    from sgdn.detect.export import check_onnx, export_onnx, export_torchscript
-    from sgdn.io import check_writable
+    from sgdn.data import open_dataset
+    from sgdn.detect.export import export_checkpoint
 
-    check_writable(args.out)  # before the export, not after it
-    model, cfg = load_model(args.checkpoint, device="cpu")
-    size = cfg.model.input_size
-    if args.format == "onnx":
-        path = export_onnx(model, size, args.out, opset=args.opset, dynamo=not args.legacy_onnx)
-        if not args.no_check:
-            diff = check_onnx(path, model, size)
-            print(f"onnxruntime check at batch 3: max |difference| {diff:.2e}")
-    else:
-        path = export_torchscript(model, size, args.out)
+    if args.calibration_images < 1:
+        raise ValueError(f"--calibration-images must be >= 1, got {args.calibration_images}")
+    calibration = open_dataset(args.calibration) if args.calibration else None
+    report = export_checkpoint(
+        args.checkpoint, args.format, args.out, args.opset, not args.legacy_onnx,
+        not args.no_check, args.quantize, calibration, args.calibration_images,
+    )  # fmt: skip
+    if "max_abs_difference_fp32" in report:
+        print(
+            f"onnxruntime check at batch 3: max |difference| {report['max_abs_difference_fp32']:.2e}"
+        )
+    if args.quantize:
+        print(f"int8: calibrated on {report['calibration_images']} images of {args.calibration}")
+    size = report["input_size"]
     print(
-        f"wrote {path} ({args.format}): input images [B, 3, {size}, {size}] float RGB in [0, 1]; "
-        f"outputs confidence [B, 2, {size}, {size}], angle [B, {cfg.model.num_angle_bins}, "
-        f"{size}, {size}], width [B, 1, {size}, {size}] (pixels / 150)"
+        f"wrote {report['path']} ({args.format}, {report['dtype']}): input images "
+        f"[B, 3, {size}, {size}] float RGB in [0, 1]; outputs confidence, angle (k classes), "
+        f"width (pixels / 150) at {size} x {size}"
     )
     return 0

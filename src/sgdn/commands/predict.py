@@ -36,6 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
     parser.add_argument("--no-overlay", action="store_true", help="skip the PNG overlays")
     parser.add_argument(
+        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8"], default="auto",
+        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
+        "an int8 .onnx from sgdn export --quantize int8)",
+    )  # fmt: skip
+    parser.add_argument(
         "--gripper-base-m", type=float, default=None,
         help="the gripper's base d in metres: with depth, grasps take it instead of the "
         "model's pixels",
@@ -65,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
     camera = read_camera_file(args.intrinsics) if args.intrinsics else None
     if args.depth and camera is None:
         raise ValueError("--depth needs --intrinsics FILE to compute 7D poses")
-    kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
+    kwargs = {"dtype": args.dtype}
+    if args.threshold is not None:
+        kwargs["confidence_threshold"] = args.threshold
     if args.gripper_base_m is not None:
         from sgdn.pose import GripperSize
 
@@ -84,7 +91,9 @@ def _video(args: argparse.Namespace, source) -> int:
     from sgdn.detect.detector import GraspDetector
     from sgdn.detect.video import predict_video
 
-    kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
+    kwargs = {"dtype": args.dtype}
+    if args.threshold is not None:
+        kwargs["confidence_threshold"] = args.threshold
     detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
     predict_video(detector, source, args.out, args.top_k, args.max_frames)
     return 0

@@ -20,6 +20,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--workers", type=int, default=1, help="processes, one model each (1)")
     parser.add_argument(
+        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8"], default="auto",
+        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
+        "an int8 .onnx from sgdn export --quantize int8)",
+    )  # fmt: skip
+    parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
     )
 
@@ -31,7 +36,13 @@ def run(args: argparse.Namespace) -> int:
     service = ServeSettings(args.max_batch, args.max_wait_ms, args.max_body_mb)
     serve(
         ServerSettings(
-            args.checkpoint, args.host, args.port, args.device, args.workers, service=service
-        )
+            args.checkpoint,
+            args.host,
+            args.port,
+            args.device,
+            args.workers,
+            args.dtype,
+            service=service,
+        )  # fmt: skip
     )
     return 0

@@ -24,7 +24,7 @@ import torch
 
 from sgdn.decoding import peak_points
 from sgdn.detect.detector import GraspDetector
-from sgdn.runtime import synchronize
+from sgdn.runtime import cpu_capabilities, synchronize
 
 
 def time_calls(fn: Callable[[], object], device, warmup: int, iterations: int, batch: int) -> dict:
@@ -107,7 +107,9 @@ def environment(detector: GraspDetector) -> dict:
     return {
         "device": str(device),
         "device_name": name or platform.machine(),
-        "dtype": detector.precision,
+        "dtype": detector.dtype,
+        "backend": detector.backend,
+        "cpu": cpu_capabilities(),
         "channels_last": detector.channels_last,
         "threads": torch.get_num_threads(),
         "torch_version": torch.__version__,
@@ -116,7 +118,7 @@ def environment(detector: GraspDetector) -> dict:
         "model": {
             "backbone": cfg.model.backbone if cfg else None,
             "num_angle_bins": cfg.model.num_angle_bins if cfg else None,
-            "parameters": count_parameters(detector.model),
+            "parameters": count_parameters(detector.model) if detector.backend == "torch" else None,
         },
     }
 
@@ -124,7 +126,9 @@ def environment(detector: GraspDetector) -> dict:
 def describe_environment(env: dict) -> str:
     """The line ``sgdn bench`` prints before its table."""
     model = env["model"]
+    cpu = env["cpu"]
     return (
+        f"CPU {cpu['name']} (flags {', '.join(cpu['flags']) or 'none'}; torch {cpu['torch_capability']}); "
         f"device {env['device']} ({env['device_name']}), dtype {env['dtype']}, threads "
         f"{env['threads']}, torch {env['torch_version']}, {model['backbone']} "
         f"k={model['num_angle_bins']} at {env['input_size']}px"
@@ -132,16 +136,16 @@ def describe_environment(env: dict) -> str:
 
 
 def format_results(results: list[dict]) -> str:
-    """The table ``sgdn bench`` prints: one row per batch size (milliseconds, images/s, the
-    share of peak picking in the network's time, peak memory)."""
+    """The table ``sgdn bench`` prints: one row per precision and batch size (milliseconds,
+    images/s, the share of peak picking in the network's time, peak memory)."""
     rows = [
-        f"{'batch':>5} {'net p50 ms':>10} {'net p95 ms':>10} {'net img/s':>10} "
+        f"{'dtype':>5} {'batch':>5} {'net p50 ms':>10} {'net p95 ms':>10} {'net img/s':>10} "
         f"{'e2e p50 ms':>10} {'e2e p95 ms':>10} {'e2e img/s':>10} {'peaks %':>8} {'mem MiB':>8}"
     ]
     for r in results:
         n, e = r["network"], r["end_to_end"]
         rows.append(
-            f"{r['batch_size']:>5} {n['p50_ms']:>10.1f} {n['p95_ms']:>10.1f} "
+            f"{r.get('dtype', ''):>5} {r['batch_size']:>5} {n['p50_ms']:>10.1f} {n['p95_ms']:>10.1f} "
             f"{n['images_per_s']:>10.1f} {e['p50_ms']:>10.1f} {e['p95_ms']:>10.1f} "
             f"{e['images_per_s']:>10.1f} {100 * r['peaks']['share_of_network']:>7.1f}% "
             f"{r['peak_memory_mb']:>8.0f}"

@@ -28,9 +28,10 @@ from sgdn.data.crops import eval_affine
 from sgdn.data.warp import warp_image
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
+from sgdn.detect.onnx_runtime import CONFIG_KEY, OnnxNetwork
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
-from sgdn.runtime import PRECISIONS, autocast, resolve_device
+from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
 
 # --- results --------------------------------------------------------------------------------
 
@@ -129,8 +130,11 @@ class GraspDetector:
     ``S x S`` window of ``S / scale`` original pixels). ``decoder`` (a
     :class:`~sgdn.decoding.GraspDecoder`: confidence threshold, peak distance, triangle base in
     original pixels) turns the maps into grasps; ``confidence_threshold``, ``min_distance`` and
-    ``base_px`` build one when it is not given. ``precision`` (``fp32``, ``bf16``, ``fp16``)
-    runs the network under autocast; ``channels_last`` sets the memory format. ``gripper``
+    ``base_px`` build one when it is not given. ``dtype`` is the precision
+    (:data:`sgdn.runtime.DTYPES`; ``"auto"``: bf16 where the hardware computes it natively, else
+    fp32): on a CPU bf16 runs bf16 weights in channels-last, on a GPU autocast; an ONNX model
+    (:class:`~sgdn.detect.onnx_runtime.OnnxNetwork`) runs in the precision of its file (fp32 or int8).
+    ``channels_last`` sets the memory format (default: with bf16 weights). ``gripper``
     (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
     base at their depth, and refuses poses that need more than its stroke (see there which
     ``d`` wins).
@@ -148,13 +152,14 @@ class GraspDetector:
         device: str | torch.device = "cpu",
         decoder: GraspDecoder | None = None,
         config: Any = None,
-        precision: str = "fp32",
-        channels_last: bool = False,
+        dtype: str = "auto",
+        channels_last: bool | None = None,
         gripper: GripperSize | None = None,
         **decoder_settings: Any,
     ):
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
+        self.backend = "onnxruntime" if isinstance(model, OnnxNetwork) else "torch"
         self.input_size = int(input_size)
         self.crop = crop
         self.scale = float(scale)
@@ -162,13 +167,41 @@ class GraspDetector:
             raise ValueError(f"pass a decoder or {sorted(decoder_settings)}, not both")
         self.decoder = decoder or GraspDecoder(**decoder_settings)
         self.config = config
-        if precision not in PRECISIONS:
-            raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
-        self.precision = precision
-        self.channels_last = bool(channels_last)
+        self.dtype = self._check_dtype(dtype)
+        # bf16 on a CPU: bf16 weights and channels-last (oneDNN's fast path); on a GPU autocast
+        self._weights_dtype = None
+        if self.backend == "torch" and self.device.type == "cpu" and self.dtype != "fp32":
+            self._weights_dtype = PRECISIONS[self.dtype]
+            self.model = self.model.to(self._weights_dtype)
+        if channels_last is None:
+            channels_last = self._weights_dtype is not None
+        self.channels_last = bool(channels_last) and self.backend == "torch"
         if self.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.gripper = gripper
+
+    def _check_dtype(self, dtype: str) -> str:
+        """The precision to run: ``dtype`` resolved (``"auto"``), checked against the backend."""
+        if self.backend == "onnxruntime":  # the file decides: fp32, or int8 when quantised
+            stored = self.model.dtype
+            if dtype not in ("auto", stored):
+                raise ValueError(
+                    f"{self.model.path} is a {stored} ONNX model; it cannot run {dtype}"
+                )
+            return stored
+        dtype = resolve_dtype(dtype, self.device)
+        if dtype == "int8":
+            raise ValueError(
+                "int8 runs a quantised ONNX model: sgdn export --checkpoint CKPT --format onnx "
+                "--quantize int8 --calibration SPEC --out model.onnx, then use model.onnx as the "
+                "checkpoint"
+            )
+        return dtype
+
+    @property
+    def precision(self) -> str:
+        """The precision the network runs in (``fp32``, ``bf16``, ``fp16`` or ``int8``)."""
+        return self.dtype
 
     @classmethod
     def from_config(
@@ -181,7 +214,7 @@ class GraspDetector:
         """The detector of an experiment config: its model (random weights when ``model`` is
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
-        them: ``crop``, ``scale``, ``precision``, ``channels_last``, ``gripper``,
+        them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``,
         ``confidence_threshold``, ``min_distance``, ``base_px``.
         """
         decoder_keys = ("confidence_threshold", "min_distance", "base_px")
@@ -204,11 +237,33 @@ class GraspDetector:
     def from_checkpoint(
         cls, path: str | Path, device: str | torch.device = "cpu", **overrides: Any
     ) -> GraspDetector:
-        """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only) and build
-        :meth:`from_config` of its stored config (``overrides`` as there)."""
+        """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only), or an ONNX
+        file written by ``sgdn export`` (run by ONNX Runtime on the CPU, fp32 or int8), and
+        build :meth:`from_config` of its stored config (``overrides`` as there)."""
+        if Path(path).suffix.lower() == ".onnx":
+            cpu = torch.device("cpu") if str(device) == "auto" else resolve_device(str(device))
+            return cls._from_onnx(Path(path), cpu, overrides)
         device = resolve_device(str(device))
         model, cfg = load_model(path, device=device)
         return cls.from_config(cfg, model, device=device, **overrides)
+
+    @classmethod
+    def _from_onnx(cls, path: Path, device: torch.device, overrides: dict) -> GraspDetector:
+        import json
+
+        from sgdn.config import config_from_dict
+
+        if device.type != "cpu":
+            raise ValueError(
+                f"{path}: ONNX models run on the CPU here (ONNX Runtime), not {device}"
+            )
+        if not path.is_file():
+            raise FileNotFoundError(f"ONNX model {path} does not exist")
+        network = OnnxNetwork(path)
+        if CONFIG_KEY not in network.metadata:
+            raise ValueError(f"{path}: no sgdn config in its metadata (export it with sgdn export)")
+        cfg = config_from_dict(json.loads(network.metadata[CONFIG_KEY]))
+        return cls.from_config(cfg, network, device=device, **overrides)
 
     @property
     def confidence_threshold(self) -> float:
@@ -248,7 +303,11 @@ class GraspDetector:
         """The model's ``GraspOutputs`` for an input batch (autocast for bf16 / fp16)."""
         if self.channels_last:
             batch = batch.contiguous(memory_format=torch.channels_last)
-        with autocast(self.device, PRECISIONS[self.precision]):
+        if self._weights_dtype is not None:
+            return self.model(batch.to(self._weights_dtype))
+        if self.backend == "onnxruntime":
+            return self.model(batch)
+        with autocast(self.device, PRECISIONS[self.dtype]):
             return self.model(batch)
 
     def decode(self, outputs: Any, top_k: int = 1) -> list[list[GraspDecoding]]:

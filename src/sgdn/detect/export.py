@@ -5,6 +5,12 @@ The exported graph is the network alone: input ``images`` float32 ``[B, 3, S, S]
 logits, ``angle`` ``[B, k, S, S]`` logits and ``width`` ``[B, 1, S, S]`` (pixels / 150), the
 fields of :class:`sgdn.model.GraspOutputs`. ``B`` is dynamic; ``S`` is the checkpoint's
 ``model.input_size``. Decode the outputs as :mod:`sgdn.decoding` does.
+
+ONNX files carry the experiment config (metadata ``sgdn_config``, JSON) so that
+:meth:`sgdn.detect.detector.GraspDetector.from_checkpoint` runs them with ONNX Runtime and the
+same crop, decoding and gripper base as the checkpoint. :func:`quantize_int8` makes an int8
+model by ONNX Runtime's static quantisation (QDQ, per-channel weights) calibrated on images of
+a dataset seen through the model's evaluation crop.
 """
 
 from __future__ import annotations
@@ -12,11 +18,11 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
-INPUT_NAMES = ["images"]
-OUTPUT_NAMES = ["confidence", "angle", "width"]
+from sgdn.detect.onnx_runtime import CONFIG_KEY, INPUT_NAMES, OUTPUT_NAMES, QUANTIZED_KEY
 
 
 class TupleOutputs(nn.Module):
@@ -97,3 +103,125 @@ def check_onnx(path, model, input_size: int, atol: float = 1e-4) -> float:
     if diff > atol:
         raise ValueError(f"{path}: onnxruntime differs from PyTorch by {diff:.3g} (> {atol})")
     return diff
+
+
+def write_metadata(path: str | Path, metadata: dict[str, str]) -> Path:
+    """Add ``metadata`` (string keys and values) to an ONNX file's ``metadata_props``."""
+    import onnx
+
+    from sgdn.io import atomic_write
+
+    model = onnx.load(str(path))
+    existing = {p.key: p for p in model.metadata_props}
+    for key, value in metadata.items():
+        entry = existing.get(key) or model.metadata_props.add()
+        entry.key, entry.value = key, str(value)
+    return atomic_write(path, lambda f: f.write(model.SerializeToString()))
+
+
+def read_metadata(path: str | Path) -> dict[str, str]:
+    """The ``metadata_props`` of an ONNX file (without loading its weights into a session)."""
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return dict(session.get_modelmeta().custom_metadata_map)
+
+
+def quantize_int8(source: str | Path, out: str | Path, calibration, num_images: int = 200) -> Path:
+    """An int8 copy of the float ONNX model ``source`` at ``out``, calibrated on ``calibration``
+    (an iterable of float32 ``[1, 3, S, S]`` network inputs, the first ``num_images`` used)."""
+    import tempfile
+
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quantize_static,
+    )
+    from onnxruntime.quantization.shape_inference import quant_pre_process
+
+    class Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            self.batches = iter(calibration)
+            self.count = 0
+
+        def get_next(self):
+            if self.count >= num_images:
+                return None
+            batch = next(self.batches, None)
+            if batch is None:
+                return None
+            self.count += 1
+            return {INPUT_NAMES[0]: np.ascontiguousarray(batch, np.float32)}
+
+    out = Path(out)
+    with tempfile.TemporaryDirectory() as tmp:
+        prepared = Path(tmp) / "prepared.onnx"
+        quant_pre_process(str(source), str(prepared))
+        partial = Path(tmp) / "int8.onnx"
+        quantize_static(
+            str(prepared), str(partial), Reader(), quant_format=QuantFormat.QDQ,
+            per_channel=True, activation_type=QuantType.QInt8, weight_type=QuantType.QInt8,
+        )  # fmt: skip
+        metadata = read_metadata(source)
+        write_metadata(partial, {**metadata, QUANTIZED_KEY: "int8"})
+        out.parent.mkdir(parents=True, exist_ok=True)
+        partial.replace(out)
+    return out
+
+
+def calibration_inputs(cfg, model, dataset, count: int = 200, seed: int = 0):
+    """Up to ``count`` network inputs ``float32 [1, 3, S, S]`` of ``dataset``'s images (a seeded
+    sample), through the model's evaluation crop, as the detector will feed them."""
+    from sgdn.detect.detector import GraspDetector
+
+    detector = GraspDetector.from_config(cfg, model, device="cpu", dtype="fp32")
+    order = np.random.default_rng(seed).permutation(len(dataset))[:count]
+    for index in order:
+        batch, _ = detector.preprocess([dataset[int(index)].image])
+        yield batch.numpy()
+
+
+def export_checkpoint(
+    checkpoint: str | Path,
+    fmt: str,
+    out: str | Path,
+    opset: int = 18,
+    dynamo: bool = True,
+    check: bool = True,
+    quantize: str | None = None,
+    calibration=None,
+    num_calibration: int = 200,
+) -> dict:
+    """Export a checkpoint (``fmt`` ``"onnx"`` or ``"torchscript"``) with its config in the ONNX
+    metadata; ``quantize="int8"`` quantises the ONNX model on ``num_calibration`` images of the
+    dataset ``calibration``. Returns what was written and checked."""
+    import json
+
+    from sgdn.checkpoint import load_model
+    from sgdn.config import config_to_dict
+    from sgdn.io import check_writable
+
+    if quantize not in (None, "int8"):
+        raise ValueError(f"--quantize must be int8, got {quantize!r}")
+    if quantize and (fmt != "onnx" or calibration is None):
+        raise ValueError("--quantize int8 needs --format onnx and --calibration SPEC (its images)")
+    check_writable(out)  # before the export, not after it
+    model, cfg = load_model(checkpoint, device="cpu")
+    size = cfg.model.input_size
+    report = {"path": str(out), "format": fmt, "input_size": size, "dtype": quantize or "fp32"}
+    if fmt == "torchscript":
+        export_torchscript(model, size, out)
+        return report
+    target = Path(out)
+    float_path = target if not quantize else target.with_name(f".{target.stem}.fp32.onnx")
+    export_onnx(model, size, float_path, opset=opset, dynamo=dynamo)
+    write_metadata(float_path, {CONFIG_KEY: json.dumps(config_to_dict(cfg))})
+    if check:
+        report["max_abs_difference_fp32"] = check_onnx(float_path, model, size)
+    if quantize:
+        inputs = calibration_inputs(cfg, model, calibration, num_calibration)
+        quantize_int8(float_path, target, inputs, num_calibration)
+        float_path.unlink()
+        report["calibration_images"] = min(num_calibration, len(calibration))
+    return report

@@ -60,7 +60,8 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "confidence_threshold": detector.confidence_threshold,
         "config_digest": digest,
         "device": str(detector.device),
-        "precision": detector.precision,
+        "dtype": detector.dtype,
+        "backend": detector.backend,
         "max_batch": settings.max_batch,
         "max_wait_ms": settings.max_wait_ms,
     }

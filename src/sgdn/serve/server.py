@@ -25,6 +25,7 @@ class ServerSettings:
     port: int = 8000
     device: str = "cpu"
     workers: int = 1  # processes, each with its own copy of the model
+    dtype: str = "auto"  # precision (sgdn.runtime.DTYPES)
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     service: ServeSettings = field(default_factory=ServeSettings)
 
@@ -43,7 +44,9 @@ def build_app(settings: ServerSettings):
     """Load the model and make the application (the model loads before the port opens)."""
     from sgdn.detect.detector import GraspDetector
 
-    detector = GraspDetector.from_checkpoint(settings.checkpoint, device=settings.device)
+    detector = GraspDetector.from_checkpoint(
+        settings.checkpoint, device=settings.device, dtype=settings.dtype
+    )
     return create_app(detector, settings.service)
 
 
