@@ -26,6 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--channels-last", action="store_true", default=None, help="channels-last memory format"
     )
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument(
+        "--compile", action="store_true",
+        help="torch.compile the network (the first call's time is reported separately)",
+    )  # fmt: skip
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--image-size", default="480x640", help="end-to-end image HxW")
@@ -58,14 +62,15 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
         def build(dtype):
             return GraspDetector.from_config(
                 load_config(args.config), device=args.device, dtype=dtype,
-                channels_last=args.channels_last,
+                channels_last=args.channels_last, compile=args.compile,
             )  # fmt: skip
     else:
 
         def build(dtype):
             return GraspDetector.from_checkpoint(
-                args.checkpoint, device=args.device, dtype=dtype, channels_last=args.channels_last
-            )
+                args.checkpoint, device=args.device, dtype=dtype,
+                channels_last=args.channels_last, compile=args.compile,
+            )  # fmt: skip
 
     if args.dtype != "all":
         if args.dtype == "int8" and not str(args.checkpoint).endswith(".onnx"):

@@ -27,6 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
     )
+    parser.add_argument(
+        "--compile", action="store_true",
+        help="torch.compile the network before serving (minutes at start, faster after)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,15 +38,9 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.serve.server import ServerSettings, serve
 
     service = ServeSettings(args.max_batch, args.max_wait_ms, args.max_body_mb)
-    serve(
-        ServerSettings(
-            args.checkpoint,
-            args.host,
-            args.port,
-            args.device,
-            args.workers,
-            args.dtype,
-            service=service,
-        )  # fmt: skip
-    )
+    settings = ServerSettings(
+        checkpoint=args.checkpoint, host=args.host, port=args.port, device=args.device,
+        workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,
+    )  # fmt: skip
+    serve(settings)
     return 0

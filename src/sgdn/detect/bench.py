@@ -73,6 +73,10 @@ def benchmark(
             torch.cuda.reset_peak_memory_stats(device)
         images = list(rng.integers(0, 256, (batch, *image_size, 3), dtype=np.uint8))
         inputs, _ = detector.preprocess(images)  # the exact tensor end to end feeds the network
+        first = time.perf_counter()
+        detector.network(inputs)  # with torch.compile: the compilation for this shape
+        synchronize(device)
+        first_call_s = time.perf_counter() - first
         network = time_calls(
             lambda x=inputs: detector.network(x), device, warmup, iterations, batch
         )
@@ -92,6 +96,7 @@ def benchmark(
                 "peaks": {**peaks, "top_k": top_k,
                           "share_of_network": peaks["mean_ms"] / network["mean_ms"]},
                 "peak_memory_mb": peak_memory_mb(device),
+                "first_call_s": first_call_s,
             }
         )  # fmt: skip
     return results
@@ -111,6 +116,7 @@ def environment(detector: GraspDetector) -> dict:
         "backend": detector.backend,
         "cpu": cpu_capabilities(),
         "channels_last": detector.channels_last,
+        "compiled": detector.compiled,
         "threads": torch.get_num_threads(),
         "torch_version": torch.__version__,
         "sgdn_version": __version__,

@@ -134,7 +134,10 @@ class GraspDetector:
     (:data:`sgdn.runtime.DTYPES`; ``"auto"``: bf16 where the hardware computes it natively, else
     fp32): on a CPU bf16 runs bf16 weights in channels-last, on a GPU autocast; an ONNX model
     (:class:`~sgdn.detect.onnx_runtime.OnnxNetwork`) runs in the precision of its file (fp32 or int8).
-    ``channels_last`` sets the memory format (default: with bf16 weights). ``gripper``
+    ``channels_last`` sets the memory format (default: with bf16 weights). ``compile`` runs the
+    network through ``torch.compile`` (inductor): faster per call, but the first call compiles
+    for minutes on a CPU, so it pays off only in a long-running process (``sgdn serve
+    --compile``), never in a one-shot command. ``gripper``
     (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
     base at their depth, and refuses poses that need more than its stroke (see there which
     ``d`` wins).
@@ -155,6 +158,7 @@ class GraspDetector:
         dtype: str = "auto",
         channels_last: bool | None = None,
         gripper: GripperSize | None = None,
+        compile: bool = False,
         **decoder_settings: Any,
     ):
         self.device = torch.device(device)
@@ -179,6 +183,9 @@ class GraspDetector:
         if self.channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
         self.gripper = gripper
+        self.compiled = bool(compile) and self.backend == "torch"
+        if self.compiled:  # inductor: compiles on the first call (a minute or more on a CPU)
+            self.model = torch.compile(self.model)
 
     def _check_dtype(self, dtype: str) -> str:
         """The precision to run: ``dtype`` resolved (``"auto"``), checked against the backend."""

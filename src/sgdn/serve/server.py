@@ -26,6 +26,7 @@ class ServerSettings:
     device: str = "cpu"
     workers: int = 1  # processes, each with its own copy of the model
     dtype: str = "auto"  # precision (sgdn.runtime.DTYPES)
+    compile: bool = False  # torch.compile, then a warm-up call before the port opens
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     service: ServeSettings = field(default_factory=ServeSettings)
 
@@ -45,8 +46,15 @@ def build_app(settings: ServerSettings):
     from sgdn.detect.detector import GraspDetector
 
     detector = GraspDetector.from_checkpoint(
-        settings.checkpoint, device=settings.device, dtype=settings.dtype
-    )
+        settings.checkpoint, device=settings.device, dtype=settings.dtype,
+        compile=settings.compile,
+    )  # fmt: skip
+    if settings.compile:  # compile now, not on a client's first request
+        import numpy as np
+
+        size = detector.input_size
+        for batch in sorted({1, settings.service.max_batch}):
+            detector.detect([np.zeros((size, size, 3), np.uint8)] * batch)
     return create_app(detector, settings.service)
 
 
