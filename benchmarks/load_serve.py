@@ -20,9 +20,6 @@ import json
 import os
 import random
 import signal
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -48,13 +45,13 @@ def load_images(limit: int = 16) -> tuple[list[bytes], list[np.ndarray], str]:
     return payloads, arrays, f"{limit} synthetic 128 px scenes"
 
 
-def in_process(checkpoint: str, images: list[np.ndarray], max_batch: int, repeats: int = 20) -> dict:
+def in_process(checkpoint: str, images: list[np.ndarray], max_batch: int, dtype: str, repeats: int = 20) -> dict:
     """The in-process detector's batch-1 latency and batched throughput on the images."""
     import torch
 
     from sgdn.detect.detector import GraspDetector
 
-    detector = GraspDetector.from_checkpoint(checkpoint, device="cpu")
+    detector = GraspDetector.from_checkpoint(checkpoint, device="cpu", dtype=dtype)
     for image in images[:3]:
         detector.detect(image)
     times = []
@@ -64,7 +61,7 @@ def in_process(checkpoint: str, images: list[np.ndarray], max_batch: int, repeat
         times.append(time.perf_counter() - start)
     result = {"latency_ms": {"p50": 1000 * float(np.percentile(times, 50)),
                              "p95": 1000 * float(np.percentile(times, 95))},
-              "threads": torch.get_num_threads()}  # fmt: skip
+              "threads": torch.get_num_threads(), "dtype": detector.dtype}  # fmt: skip
     for batch in sorted({max_batch, 32}):
         chunk = [images[i % len(images)] for i in range(batch)]
         detector.detect(chunk)
@@ -76,12 +73,6 @@ def in_process(checkpoint: str, images: list[np.ndarray], max_batch: int, repeat
     return result
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 def resident_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -89,22 +80,11 @@ def resident_mb(pid: int) -> float:
     return float("nan")
 
 
-def start_server(checkpoint: str, max_batch: int, max_wait_ms: float):
-    import httpx
+def start_server(checkpoint: str, max_batch: int, max_wait_ms: float, dtype: str):
+    from sgdn.serve.process import start_server as start
 
-    port = free_port()
-    command = [sys.executable, "-m", "sgdn", "serve", "--checkpoint", checkpoint, "--port",
-               str(port), "--max-batch", str(max_batch), "--max-wait-ms", str(max_wait_ms)]  # fmt: skip
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    url = f"http://127.0.0.1:{port}"
-    for _ in range(600):
-        try:
-            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
-                return process, url
-        except httpx.HTTPError:
-            time.sleep(0.2)
-    process.kill()
-    raise RuntimeError("sgdn serve did not start")
+    flags = ["--max-batch", str(max_batch), "--max-wait-ms", str(max_wait_ms), "--dtype", dtype]
+    return start(checkpoint, *flags, timeout=300, quiet=True)
 
 
 MALFORMED = [
@@ -193,16 +173,17 @@ def main(argv=None) -> int:
     parser.add_argument("--disconnect", type=float, default=0.02, help="share of clients giving up")
     parser.add_argument("--max-batch", type=int, default=8)
     parser.add_argument("--max-wait-ms", type=float, default=5.0)
+    parser.add_argument("--dtype", default="auto", help="the service's and the reference's precision")
     parser.add_argument("--json", dest="json_out")
     args = parser.parse_args(argv)
     levels = [int(c) for c in args.concurrency.split(",")]
     payloads, arrays, kind = load_images()
     print(f"machine: {machine()}; images: {kind}")
-    reference = in_process(args.checkpoint, arrays, args.max_batch)
+    reference = in_process(args.checkpoint, arrays, args.max_batch, args.dtype)
     print(f"in process: batch 1 p50 {reference['latency_ms']['p50']:.1f} ms, p95 "
           f"{reference['latency_ms']['p95']:.1f} ms; " + ", ".join(
               f"{k} {v:.1f}" for k, v in reference.items() if k.endswith("per_s")))  # fmt: skip
-    process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms)
+    process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms, args.dtype)
     try:
         memory_before = resident_mb(process.pid)
         asyncio.run(one_level(url, payloads, 2, 3.0, 0.0, 0.0, 0))  # warm up

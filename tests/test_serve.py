@@ -7,9 +7,6 @@ import base64
 import io
 import json
 import signal
-import socket
-import subprocess
-import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -21,42 +18,18 @@ import pytest
 from conftest import write_tiny_checkpoint
 from sgdn.client import GraspClient, ServiceError
 from sgdn.detect.detector import GraspDetector
+from sgdn.serve import process as serve_process
 
 H, W = 72, 96
 INTRINSICS = (300.0, 300.0, 48.0, 36.0)
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+def start_server(checkpoint, *flags):
+    return serve_process.start_server(checkpoint, *flags)
 
 
-def start_server(checkpoint, *flags) -> tuple[subprocess.Popen, str]:
-    port = free_port()
-    command = [sys.executable, "-m", "sgdn", "serve", "--checkpoint", str(checkpoint),
-               "--port", str(port), *flags]  # fmt: skip
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if process.poll() is not None:
-            raise RuntimeError(f"sgdn serve exited: {process.stdout.read().decode()}")
-        try:
-            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
-                return process, url
-        except httpx.HTTPError:
-            time.sleep(0.2)
-    process.kill()
-    raise RuntimeError("sgdn serve did not start within 120 s")
-
-
-def stop(process: subprocess.Popen) -> None:
-    process.send_signal(signal.SIGTERM)
-    try:
-        process.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        process.kill()
+def stop(process) -> None:
+    serve_process.stop_server(process, timeout=30)
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sgdn.commands._metric_options import add_metric_arguments, metric_settings_from_args
+from sgdn.commands._options import (
+    add_dtype_argument,
+    add_metric_arguments,
+    metric_settings_from_args,
+)
 
 NAME = "eval"
 HELP = "Evaluate a checkpoint on a dataset split with the rectangle metric (accuracy, k, fps)."
@@ -37,11 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
-    parser.add_argument(
-        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8"], default="auto",
-        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
-        "an int8 .onnx from sgdn export --quantize int8)",
-    )  # fmt: skip
+    add_dtype_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sgdn.commands._metric_options import add_metric_arguments, metric_settings_from_args
+from sgdn.commands._options import add_metric_arguments, metric_settings_from_args
 
 NAME = "eval-predictions"
 HELP = "Score a PRED.json of triangle grasps against a dataset with the rectangle metric."

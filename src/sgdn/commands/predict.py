@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 
+from sgdn.commands._options import add_dtype_argument
+
 NAME = "predict"
 HELP = "Detect grasps in images; write per-image JSON (grasps, 7D poses) and overlay PNGs."
 
@@ -35,11 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--top-down", action="store_true", help="approach along the table normal")
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
     parser.add_argument("--no-overlay", action="store_true", help="skip the PNG overlays")
-    parser.add_argument(
-        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8"], default="auto",
-        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
-        "an int8 .onnx from sgdn export --quantize int8)",
-    )  # fmt: skip
+    add_dtype_argument(parser)
     parser.add_argument(
         "--gripper-base-m", type=float, default=None,
         help="the gripper's base d in metres: with depth, grasps take it instead of the "

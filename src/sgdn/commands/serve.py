@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from sgdn.commands._options import add_dtype_argument
+
 NAME = "serve"
 HELP = "Serve grasp detection over HTTP: POST /v1/detect, GET /v1/model, /healthz, /docs."
 
@@ -19,11 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="how long a request waits for others to batch with (5 ms)",
     )  # fmt: skip
     parser.add_argument("--workers", type=int, default=1, help="processes, one model each (1)")
-    parser.add_argument(
-        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8"], default="auto",
-        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
-        "an int8 .onnx from sgdn export --quantize int8)",
-    )  # fmt: skip
+    add_dtype_argument(parser)
     parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
     )

@@ -1,4 +1,4 @@
-"""The rectangle metric's flags, shared by the commands that score grasps (not a command)."""
+"""Flags shared by several commands (not a command): the rectangle metric's, the precision."""
 
 from __future__ import annotations
 
@@ -41,3 +41,12 @@ def metric_settings_from_args(args: argparse.Namespace):
         jaw=args.jaw,
         top_k=args.top_k,
     )
+
+
+def add_dtype_argument(parser: argparse.ArgumentParser, extra: tuple[str, ...] = ()) -> None:
+    """``--dtype``: the inference precision (:data:`sgdn.runtime.DTYPES`)."""
+    parser.add_argument(
+        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8", *extra], default="auto",
+        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
+        "an int8 .onnx from sgdn export --quantize int8)",
+    )  # fmt: skip
