@@ -374,15 +374,44 @@ def _render(cfg: SynthConfig, rng, objects, walls, occupancy):
     return np.clip(img, 0, 255).astype(np.uint8), depth
 
 
+Part = _Part
+"""One part of an object (public name): ``kind`` ``"bar"`` (a rotated rectangle: centre
+``(x, y)``, axis ``angle`` counter-clockwise on screen, ``length`` along it, ``thickness``
+across) or ``"disc"`` (centre, ``radius``), in pixels; ``graspable`` False for a mug's handle."""
+
+
+def layout_scene(cfg: SynthConfig, rng: np.random.Generator):
+    """Where a scene's walls and objects go, in pixels (``x`` = column, ``y`` = row).
+
+    Returns ``(walls, objects, occupancy)``: walls as ``(x0, y0, x1, y1)`` boxes along the
+    border, objects as ``(id, kind, parts)`` with :data:`Part` lists in image coordinates, and
+    the ``int32 [H, W]`` occupancy map (0 free, object ids, ``OBSTACLE`` for walls). Draws from
+    ``rng`` exactly as :func:`generate_scene` does, so other renderers (``sgdn.sim``) can build
+    the same layouts.
+    """
+    size = cfg.image_size
+    occupancy = np.zeros((size, size), np.int32)
+    walls = _walls(cfg, rng, occupancy)
+    objects = _place_objects(cfg, rng, occupancy)
+    return walls, objects, occupancy
+
+
+def table_image(cfg: SynthConfig, rng: np.random.Generator) -> np.ndarray:
+    """The textured, unevenly lit table as ``float32 [H, W, 3]`` RGB in 0-255 (no objects)."""
+    return _table(cfg, rng)
+
+
+def object_colour(table_mean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """An RGB object colour (``float32 (3,)``, 0-255) that stands out from the table's mean."""
+    return _object_colour(table_mean, rng)
+
+
 def generate_scene(
     seed: int, cfg: SynthConfig = SynthConfig(), image_id: str | None = None
 ) -> Sample:
     """One synthetic scene (module docstring): a ``Sample`` with directional rectangles."""
     rng = np.random.default_rng(int(seed))
-    size = cfg.image_size
-    occupancy = np.zeros((size, size), np.int32)
-    walls = _walls(cfg, rng, occupancy)
-    objects = _place_objects(cfg, rng, occupancy)
+    walls, objects, occupancy = layout_scene(cfg, rng)
     label, rects = _label_scene(cfg, objects, occupancy)
     image, depth = _render(cfg, rng, objects, walls, occupancy)
     mask = np.where(occupancy > 0, occupancy, 0).astype(np.int32)

@@ -1,0 +1,127 @@
+"""The geometric labeller as a grasp oracle, and the test for one-directional scenes.
+
+The oracle sees the true object mask and the depth (:func:`sgdn.data.labeller.label_from_mask`
+with the simulated gripper in pixels at the table), keeps the labelled grasps that stay
+feasible with the gripper's pre-grasp margin, and ranks them by the distance of the grasp
+centre to the centre of its object's mask (the least torque when lifting).
+
+A layout is **one-way** when the synthetic generator's own labels for it (the labels the demo
+model learns from) hold grasps and every one of them is one-directional: the single finger
+and the two-finger base cannot be swapped anywhere, so a policy that ignores the grasp's
+direction fails on it (:func:`layout_is_one_way`).
+
+Pixels: ``x`` = column, ``y`` = row; ``theta`` radians counter-clockwise on screen towards
+the single finger; widths in pixels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from sgdn.data.labeller import (
+    GripperConfig,
+    feasible_grasps,
+    label_from_mask,
+    occupancy_from,
+)
+from sgdn.data.synth import SynthConfig, generate_scene
+from sgdn.geometry import TriangleGrasp
+from sgdn.sim.scene import synth_config
+from sgdn.sim.settings import SimSettings
+
+
+@dataclass(frozen=True)
+class OracleGrasps:
+    """Feasible grasps ``(N, 4)`` ``[x, y, theta, opening]`` best first, their object ids
+    ``(N,)``, and whether each is also feasible turned by ``pi``."""
+
+    grasps: np.ndarray
+    object_ids: np.ndarray
+    reversible: np.ndarray
+
+    @property
+    def one_way(self) -> bool:
+        return len(self.grasps) > 0 and not bool(self.reversible.any())
+
+    def best(self, base_px: float) -> TriangleGrasp | None:
+        if len(self.grasps) == 0:
+            return None
+        x, y, theta, opening = self.grasps[0]
+        return TriangleGrasp(x, y, theta, opening, base=base_px)
+
+
+def gripper_pixels(settings: SimSettings) -> GripperConfig:
+    """The simulated gripper in pixels at the table, as the labeller models it: a parallel
+    gripper's jaw is a base of ``jaw_width_m`` (both of its sides are then checked, see
+    :func:`oracle_grasps`). The clearance (opening beyond the object) is the synthetic labels'
+    at this image size, so the oracle and the demo model open alike."""
+    ppm = settings.pixels_per_metre
+    grip = settings.gripper
+    synth = SynthConfig(image_size=settings.camera.image_size).gripper_px()
+    base = grip.base_m if grip.kind == "three-finger" else grip.jaw_width_m
+    return replace(
+        synth,
+        base_px=base * ppm,
+        finger_radius_px=grip.finger_radius_m * ppm,
+        max_opening_px=grip.stroke_m * ppm,
+    )
+
+
+def oracle_grasps(mask: np.ndarray, depth: np.ndarray, settings: SimSettings) -> OracleGrasps:
+    """The oracle's feasible grasps on the true ``mask`` (object ids) and ``depth`` (metres)."""
+    gripper = gripper_pixels(settings)
+    _, rects = label_from_mask(mask, depth, gripper)
+    if len(rects) == 0:
+        return OracleGrasps(np.zeros((0, 4)), np.zeros(0, np.int64), np.zeros(0, bool))
+    occupancy = occupancy_from(mask, depth)
+    centres, thetas = rects[:, :2], rects[:, 2]
+    openings = rects[:, 3] + 2 * settings.gripper.pregrasp_margin_m * settings.pixels_per_metre
+    cols = np.clip(np.rint(centres[:, 0]).astype(int), 0, mask.shape[1] - 1)
+    rows = np.clip(np.rint(centres[:, 1]).astype(int), 0, mask.shape[0] - 1)
+    ids = occupancy[rows, cols]
+    keep = np.zeros(len(rects), bool)
+    flip = np.zeros(len(rects), bool)
+    for target in np.unique(ids[ids > 0]):
+        mine = ids == target
+        for out, turn in ((keep, 0.0), (flip, math.pi)):
+            out[mine] = feasible_grasps(
+                occupancy, int(target), centres[mine], thetas[mine] + turn, openings[mine], gripper
+            )
+    if settings.gripper.kind == "parallel":  # both jaws are base-like: either way round
+        keep &= flip
+    order = _rank(centres[keep], ids[keep], mask)
+    grasps = np.column_stack([centres, np.mod(thetas, 2 * math.pi), rects[:, 3]])[keep][order]
+    return OracleGrasps(grasps, ids[keep][order], flip[keep][order])
+
+
+def _rank(centres: np.ndarray, ids: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Order by distance from each grasp centre to its object's mask centroid (stable)."""
+    distance = np.zeros(len(centres))
+    for target in np.unique(ids):
+        rows, cols = np.nonzero(mask == target)
+        centroid = np.array([cols.mean(), rows.mean()]) if rows.size else np.zeros(2)
+        mine = ids == target
+        distance[mine] = np.linalg.norm(centres[mine] - centroid, axis=1)
+    return np.argsort(distance, kind="stable")
+
+
+def reversible_rectangles(rectangles: np.ndarray, tolerance: float = 1e-3) -> np.ndarray:
+    """Whether each directional rectangle ``[x, y, theta, ...]`` has a partner with the same
+    centre and ``theta + pi`` (within ``tolerance`` pixels and radians)."""
+    rects = np.asarray(rectangles, np.float64).reshape(len(rectangles), -1)
+    if len(rects) == 0:
+        return np.zeros(0, bool)
+    same_centre = (
+        np.hypot(*(rects[:, None, :2] - rects[None, :, :2]).transpose(2, 0, 1)) < tolerance
+    )
+    turned = np.abs(np.mod(rects[:, None, 2] - rects[None, :, 2], 2 * math.pi) - math.pi)
+    return np.any(same_centre & (turned < tolerance), axis=1)
+
+
+def layout_is_one_way(seed: int, settings: SimSettings) -> bool:
+    """Whether the generator's labels of layout ``seed`` are all one-directional (module doc)."""
+    rectangles = generate_scene(seed, synth_config(settings)).rectangles
+    return len(rectangles) > 0 and not reversible_rectangles(rectangles).any()

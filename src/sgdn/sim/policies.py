@@ -1,0 +1,175 @@
+"""Grasp policies: an observation in, one grasp and its 7D pose out (or an explicit none).
+
+Every policy sees the top camera's RGB and metric depth (:class:`~sgdn.sim.observe.Observation`);
+only the oracle also sees the true object mask. Poses come from :func:`sgdn.pose.grasp_to_pose`
+in the world frame with the table's normal as the approach (``top_down``), as a robot with a
+calibrated camera over a known table would compute them.
+
+* ``model``: the detector's best grasp (``GraspDetector.detect``: image -> triangle -> pose);
+* ``flipped``: the model's grasp turned by ``pi`` (single finger and base swapped);
+* ``symmetric``: the model's grasp or its flip, chosen at random (a detector that cannot tell
+  the two apart);
+* ``oracle``: the geometric labeller's best grasp on the true mask (:mod:`sgdn.sim.oracle`);
+* ``random``: a random centre on a raised depth pixel, random direction and opening.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from sgdn.data.labeller import occupancy_from
+from sgdn.geometry import TriangleGrasp
+from sgdn.pose import GripperPose, grasp_to_pose
+from sgdn.sim.observe import Observation
+from sgdn.sim.oracle import gripper_pixels, oracle_grasps
+from sgdn.sim.settings import POLICIES, SimSettings
+
+MODEL_POLICIES = POLICIES[:3]  # the ones that run the trained detector
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A policy's answer: the grasp (image pixels) and its pose, or both None and ``note``."""
+
+    grasp: TriangleGrasp | None
+    pose: GripperPose | None
+    note: str = ""
+
+
+class Policy(Protocol):
+    name: str
+    uses_truth: bool  # True only for the oracle: it is handed the true mask
+
+    def propose(self, observation: Observation, rng: np.random.Generator) -> Proposal: ...
+
+
+def _pose(grasp: TriangleGrasp, observation: Observation) -> Proposal:
+    try:
+        pose = grasp_to_pose(
+            grasp,
+            observation.depth,
+            observation.intrinsics,
+            camera_to_world=observation.camera_to_world,
+            top_down=True,
+        )
+    except ValueError as error:  # no valid depth near the grasp: the robot cannot go there
+        return Proposal(None, None, f"no pose for the grasp: {error}")
+    return Proposal(grasp, pose)
+
+
+class ModelPolicy:
+    """The trained detector, optionally turned (``turn``: ``none``, ``flip``, ``random``).
+
+    Give ``detector`` (a :class:`sgdn.detect.detector.GraspDetector`) or ``checkpoint`` (a
+    path, loaded on the CPU on first use: worker processes load their own copy).
+    """
+
+    uses_truth = False
+
+    def __init__(self, detector=None, checkpoint: str | Path | None = None, turn: str = "none"):
+        if (detector is None) == (checkpoint is None):
+            raise ValueError("a model policy needs exactly one of detector= or checkpoint=")
+        if turn not in ("none", "flip", "random"):
+            raise ValueError(f"turn must be 'none', 'flip' or 'random', got {turn!r}")
+        if checkpoint is not None and not Path(checkpoint).is_file():
+            raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")
+        self.checkpoint = None if checkpoint is None else str(checkpoint)
+        self._detector = detector
+        self.turn = turn
+        self.name = {"none": "model", "flip": "flipped", "random": "symmetric"}[turn]
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        if self.checkpoint is not None:  # a worker reloads the file rather than unpickling
+            state["_detector"] = None
+        return state
+
+    @property
+    def detector(self):
+        if self._detector is None:
+            from sgdn.detect.detector import GraspDetector
+
+            self._detector = GraspDetector.from_checkpoint(self.checkpoint, device="cpu")
+        return self._detector
+
+    def propose(self, observation: Observation, rng: np.random.Generator) -> Proposal:
+        detection = self.detector.detect(
+            observation.rgb,
+            depth=observation.depth,
+            intrinsics=observation.intrinsics,
+            top_k=1,
+            camera_to_world=observation.camera_to_world,
+            top_down=True,
+        )
+        grasp = detection.best
+        if grasp is None:
+            return Proposal(None, None, "the model found no pixel above its confidence threshold")
+        flip = self.turn == "flip" or (self.turn == "random" and bool(rng.integers(2)))
+        if flip:  # the same pose computation as the detector's, for the turned triangle
+            return _pose(grasp.flipped(), observation)
+        pose = detection.poses[0]
+        if pose is None:
+            return Proposal(None, None, f"no pose for the grasp: {detection.pose_errors[0]}")
+        return Proposal(grasp, pose)
+
+
+class OraclePolicy:
+    """The geometric labeller's best grasp on the true mask and depth."""
+
+    name = "oracle"
+    uses_truth = True
+
+    def __init__(self, settings: SimSettings) -> None:
+        self.settings = settings
+
+    def propose(self, observation: Observation, rng: np.random.Generator) -> Proposal:
+        if observation.mask is None:
+            raise ValueError("the oracle needs the observation's true mask")
+        found = oracle_grasps(observation.mask, observation.depth, self.settings)
+        grasp = found.best(gripper_pixels(self.settings).base_px)
+        if grasp is None:
+            return Proposal(None, None, "the labeller found no feasible grasp")
+        return _pose(grasp, observation)
+
+
+class RandomPolicy:
+    """A random grasp on something raised above the table (from depth alone)."""
+
+    name = "random"
+    uses_truth = False
+
+    def __init__(self, settings: SimSettings) -> None:
+        self.settings = settings
+
+    def propose(self, observation: Observation, rng: np.random.Generator) -> Proposal:
+        rows, cols = np.nonzero(occupancy_from(None, observation.depth) > 0)
+        if rows.size == 0:
+            return Proposal(None, None, "nothing stands out of the table in the depth map")
+        pick = int(rng.integers(rows.size))
+        gripper = gripper_pixels(self.settings)
+        width = float(rng.uniform(4 * gripper.finger_radius_px, gripper.max_opening_px / 2))
+        theta = float(rng.uniform(0, 2 * math.pi))
+        grasp = TriangleGrasp(float(cols[pick]), float(rows[pick]), theta, width, gripper.base_px)
+        return _pose(grasp, observation)
+
+
+def make_policy(
+    name: str, settings: SimSettings, checkpoint: str | Path | None = None, detector=None
+) -> Policy:
+    """The policy called ``name`` (one of :data:`POLICIES`); model policies need a
+    ``checkpoint`` path or a ``detector``."""
+    if name in MODEL_POLICIES:
+        if checkpoint is None and detector is None:
+            raise ValueError(f"policy {name!r} needs a trained model: pass --checkpoint CKPT")
+        turn = {"model": "none", "flipped": "flip", "symmetric": "random"}[name]
+        return ModelPolicy(detector=detector, checkpoint=checkpoint, turn=turn)
+    if name == "oracle":
+        return OraclePolicy(settings)
+    if name == "random":
+        return RandomPolicy(settings)
+    raise ValueError(f"unknown policy {name!r}; known: {', '.join(POLICIES)}")
