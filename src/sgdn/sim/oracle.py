@@ -2,8 +2,10 @@
 
 The oracle sees the true object mask and the depth (:func:`sgdn.data.labeller.label_from_mask`
 with the simulated gripper in pixels at the table), keeps the labelled grasps that stay
-feasible with the gripper's pre-grasp margin, and ranks them by the distance of the grasp
-centre to the centre of its object's mask (the least torque when lifting).
+feasible with the gripper's pre-grasp margin, and ranks them: first those where both base
+fingers meet the object as they close (three contacts; a thin object can slip between the two
+base fingers otherwise), then by the distance of the grasp centre to the centre of its
+object's mask (the least torque when lifting).
 
 A layout is **one-way** when the synthetic generator's own labels for it (the labels the demo
 model learns from) hold grasps and every one of them is one-directional: the single finger
@@ -92,20 +94,40 @@ def oracle_grasps(mask: np.ndarray, depth: np.ndarray, settings: SimSettings) ->
             )
     if settings.gripper.kind == "parallel":  # both jaws are base-like: either way round
         keep &= flip
-    order = _rank(centres[keep], ids[keep], mask)
+    meets = _base_meets(occupancy, ids, centres, thetas, openings, gripper.base_px)
+    order = _rank(centres[keep], ids[keep], meets[keep], mask)
     grasps = np.column_stack([centres, np.mod(thetas, 2 * math.pi), rects[:, 3]])[keep][order]
     return OracleGrasps(grasps, ids[keep][order], flip[keep][order])
 
 
-def _rank(centres: np.ndarray, ids: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Order by distance from each grasp centre to its object's mask centroid (stable)."""
+def _base_meets(occupancy, ids, centres, thetas, openings, base_px: float) -> np.ndarray:
+    """Whether both base fingers, closing along ``theta`` over the whole opening, meet the
+    grasp's own object (``ids``) in ``occupancy`` (``[row, col]``; outside counts as free)."""
+    u = np.stack([np.cos(thetas), -np.sin(thetas)], axis=1)
+    n = np.stack([u[:, 1], -u[:, 0]], axis=1)
+    base_mid = centres - u * (openings / 2)[:, None]
+    travel = np.linspace(0.0, 1.0, 48)[None, :, None] * openings[:, None, None]
+    meets = np.ones(len(centres), bool)
+    height, width = occupancy.shape
+    for side in (1.0, -1.0):
+        path = (base_mid + side * n * base_px / 2)[:, None, :] + u[:, None, :] * travel
+        cols, rows = np.rint(path[..., 0]).astype(int), np.rint(path[..., 1]).astype(int)
+        inside = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
+        seen = np.where(inside, occupancy[rows.clip(0, height - 1), cols.clip(0, width - 1)], 0)
+        meets &= np.any(seen == ids[:, None], axis=1)
+    return meets
+
+
+def _rank(centres: np.ndarray, ids: np.ndarray, meets: np.ndarray, mask: np.ndarray):
+    """Indices best first: three-contact grasps first, then by the distance from the grasp
+    centre to its object's mask centroid (stable)."""
     distance = np.zeros(len(centres))
     for target in np.unique(ids):
         rows, cols = np.nonzero(mask == target)
         centroid = np.array([cols.mean(), rows.mean()]) if rows.size else np.zeros(2)
         mine = ids == target
         distance[mine] = np.linalg.norm(centres[mine] - centroid, axis=1)
-    return np.argsort(distance, kind="stable")
+    return np.lexsort((distance, ~meets))
 
 
 def reversible_rectangles(rectangles: np.ndarray, tolerance: float = 1e-3) -> np.ndarray:

@@ -77,21 +77,19 @@ class OffscreenCamera:
         catmask = mujoco.mjtCatBit.mjCAT_ALL.value
         mujoco.mjv_updateScene(self.model, data, option, None, cam, catmask, self._scene)
 
-    def rgb_depth(self, data, camera: str, hidden_groups=()) -> tuple[np.ndarray, np.ndarray]:
-        """Colour and metric depth of one render (module doc)."""
+    def rgb(self, data, camera: str, hidden_groups=()) -> np.ndarray:
+        """Colour (module doc), anti-aliased."""
         _gl_context(self.width, self.height)
         self._update(data, camera, tuple(hidden_groups))
         mujoco.mjr_render(self._rect, self._scene, self._context)
         rgb = np.empty((self.height, self.width, 3), np.uint8)
-        raw = np.empty((self.height, self.width), np.float32)
-        mujoco.mjr_readPixels(rgb, raw, self._rect, self._context)
-        return np.flipud(rgb).copy(), np.flipud(self._metric_depth(raw)).copy()
+        mujoco.mjr_readPixels(rgb, None, self._rect, self._context)
+        return np.flipud(rgb).copy()
 
-    def rgb(self, data, camera: str, hidden_groups=()) -> np.ndarray:
-        return self.rgb_depth(data, camera, hidden_groups)[0]
-
-    def segmentation(self, data, camera: str, hidden_groups=()) -> np.ndarray:
-        """Geom id seen at each pixel, -1 for none (module doc)."""
+    def depth_and_segmentation(self, data, camera: str, hidden_groups=()):
+        """Metric depth and the geom id seen at each pixel (-1 for none), from one render
+        with flat id colours (so edge pixels are not blended into a depth between two
+        surfaces)."""
         _gl_context(self.width, self.height)
         self._update(data, camera, tuple(hidden_groups))
         flags = self._scene.flags
@@ -101,13 +99,15 @@ class OffscreenCamera:
         flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = False
         flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
         colour = np.empty((self.height, self.width, 3), np.uint8)
-        mujoco.mjr_readPixels(colour, None, self._rect, self._context)
+        raw = np.empty((self.height, self.width), np.float32)
+        mujoco.mjr_readPixels(colour, raw, self._rect, self._context)
         code = colour.astype(np.int64) @ np.array([1, 1 << 8, 1 << 16])
         lookup = np.full(self._scene.ngeom + 1, -1, np.int32)
         for geom in self._scene.geoms[: self._scene.ngeom]:
             if geom.segid >= 0 and geom.objtype == mujoco.mjtObj.mjOBJ_GEOM:
                 lookup[geom.segid + 1] = geom.objid
-        return np.flipud(lookup[np.clip(code, 0, self._scene.ngeom)]).copy()
+        geoms = lookup[np.clip(code, 0, self._scene.ngeom)]
+        return np.flipud(self._metric_depth(raw)).copy(), np.flipud(geoms).copy()
 
     def _metric_depth(self, raw: np.ndarray) -> np.ndarray:
         """Reversed-Z depth buffer values to metres (MuJoCo's perspective projection)."""

@@ -7,7 +7,7 @@ feasible grasp in it. Camera noise and
 the policy's own randomness come from generators spawned from the scene seed, so a trial's
 result does not depend on which process runs it or in which order.
 
-Parallel trials run in worker processes (``fork`` where the platform has it, else
+Parallel trials run in worker processes (``forkserver`` where the platform has it, else
 ``spawn``); a model policy given as a checkpoint path loads its own copy in each worker, one
 PyTorch thread each. Spread over many machines, the same per-index trial function maps onto an
 existing engine unchanged, e.g. Ray: ``ray.get([ray.remote(run_trial).remote(i, ...) for i in
@@ -35,6 +35,7 @@ from sgdn.sim.trial import TrialOutcome, execute_grasp
 from sgdn.sim.world import World
 
 _WORKER: dict = {}  # per process: policy, settings, video folder and count
+WORKER_PRELOAD = ("sgdn.sim.runner", "sgdn.detect.detector")  # imported once, before forking
 
 
 def prepare_scene(trial_seed: int, settings: SimSettings) -> tuple[World, Observation, int, int]:
@@ -142,15 +143,24 @@ def _as_policy(policy, settings: SimSettings, checkpoint) -> Policy:
     )
 
 
+def _worker_context():
+    """``forkserver`` (a clean server process forks the workers: no OpenGL context or thread
+    of this process is copied into them, which hung forked workers) with the simulator and
+    the detector preloaded, else ``spawn``."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(WORKER_PRELOAD))
+    return context
+
+
 def _map(jobs, workers: int, init_args, progress) -> list[dict]:
     records = []
     if workers <= 1:
         _set_worker(*init_args)
         iterator = map(_work, jobs)
     else:
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-        pool = context.Pool(workers, initializer=_init_worker, initargs=init_args)
+        pool = _worker_context().Pool(workers, initializer=_init_worker, initargs=init_args)
         iterator = pool.imap_unordered(_work, jobs)
     try:
         for record in iterator:
@@ -179,7 +189,8 @@ def run_trials(
 
     ``policy``: a name (``model``, ``flipped``, ``symmetric`` with ``checkpoint``; ``oracle``,
     ``random``), a :class:`~sgdn.sim.policies.Policy`, or a ``GraspDetector``. ``workers > 1``
-    runs trials in that many processes (create no OpenGL context in this process before).
+    runs trials in that many processes (a script that calls this needs the usual
+    ``if __name__ == "__main__":`` guard: workers re-import it).
     ``video_dir`` gets videos of the first ``num_videos`` trials and ``contact_sheet.png``.
     The result has ``success_rate``, ``ci95``, ``num_trials``, ``per_reason``, ``per_kind``,
     ``per_trial`` and ``settings``.

@@ -164,6 +164,29 @@ def _table_png(texture: np.ndarray) -> bytes:
     return data.tobytes()
 
 
+def _layout_bodies(settings, cfg, layout, occupancy, rng, table_mean):
+    """Bodies (MJCF) and :class:`SceneObject` records of the layout's objects and clutter."""
+    mapper = _Mapper(settings)
+    bodies, objects = [], []
+    for mask_id, kind, parts in layout:
+        props = _object_props(settings, rng, table_mean)
+        bodies.append(_body_xml(f"object{mask_id}", parts, mapper, props))
+        objects.append(SceneObject(f"object{mask_id}", kind, mask_id, *_physical(props)))
+    count = int(rng.integers(0, settings.scene.max_clutter + 1))
+    if settings.scene.kind != "all":
+        count = 0
+    for index, part in enumerate(_clutter_parts(cfg, occupancy, rng, count)):
+        props = _object_props(settings, rng, table_mean)
+        props.update(height=float(rng.uniform(0.01, 0.025)), mass=float(rng.uniform(0.01, 0.03)))
+        bodies.append(_body_xml(f"clutter{index}", [part], mapper, props))
+        objects.append(SceneObject(f"clutter{index}", CLUTTER_KIND, 0, *_physical(props)))
+    return bodies, objects
+
+
+def _physical(props: dict) -> tuple[float, float, float]:
+    return props["height"], props["mass"], props["friction"]
+
+
 def build_scene(seed: int, settings: SimSettings) -> Scene:
     """The scene of ``seed`` (deterministic): layout, texture, bodies, camera, gripper."""
     rng = np.random.default_rng(int(seed))
@@ -171,38 +194,35 @@ def build_scene(seed: int, settings: SimSettings) -> Scene:
     walls, layout, occupancy = layout_scene(cfg, rng)
     texture = table_image(cfg, rng)
     table_mean = texture.reshape(-1, 3).mean(axis=0)
-    mapper = _Mapper(settings)
-    bodies, objects = [], []
-    for mask_id, kind, parts in layout:
-        props = _object_props(settings, rng, table_mean)
-        name = f"object{mask_id}"
-        bodies.append(_body_xml(name, parts, mapper, props))
-        objects.append(
-            SceneObject(name, kind, mask_id, props["height"], props["mass"], props["friction"])
-        )
-    clutter_count = int(rng.integers(0, settings.scene.max_clutter + 1))
-    if settings.scene.kind != "all":
-        clutter_count = 0
-    for index, part in enumerate(_clutter_parts(cfg, occupancy, rng, clutter_count)):
-        props = _object_props(settings, rng, table_mean)
-        props.update(height=float(rng.uniform(0.01, 0.025)), mass=float(rng.uniform(0.01, 0.03)))
-        name = f"clutter{index}"
-        bodies.append(_body_xml(name, [part], mapper, props))
-        objects.append(
-            SceneObject(name, CLUTTER_KIND, 0, props["height"], props["mass"], props["friction"])
-        )
+    bodies, objects = _layout_bodies(settings, cfg, layout, occupancy, rng, table_mean)
     wall_colour = rng.uniform(150, 230, 3)
-    wall_height = settings.scene.wall_height_m
-    statics = [_wall_xml(i, box, mapper, wall_height, wall_colour) for i, box in enumerate(walls)]
+    height, mapper = settings.scene.wall_height_m, _Mapper(settings)
+    statics = [_wall_xml(i, box, mapper, height, wall_colour) for i, box in enumerate(walls)]
     light = rng.uniform(-0.08, 0.08, 2)  # the shadow falls a few pixels aside, as generated
-    xml = scene_xml(settings, "".join(statics) + "".join(bodies), light)
+    scene = assemble_scene(settings, "".join(statics + bodies), objects, texture, light)
+    return replace(scene, seed=int(seed), num_walls=len(walls))
+
+
+def assemble_scene(
+    settings: SimSettings,
+    content: str,
+    objects: list[SceneObject],
+    texture: np.ndarray | None = None,
+    light_tilt=(0.0, 0.0),
+) -> Scene:
+    """A scene from MJCF ``content`` (walls and bodies named as ``objects``) on a table with
+    ``texture`` (``float [H, W, 3]`` RGB 0-255; plain grey when None): :func:`build_scene`'s
+    last step, and the way to hand-make a scene."""
+    if texture is None:
+        size = settings.camera.image_size
+        texture = np.full((size, size, 3), 128.0, np.float32)
     return Scene(
-        seed=int(seed),
+        seed=0,
         kind=settings.scene.kind,
-        xml=xml,
+        xml=scene_xml(settings, content, light_tilt),
         assets={TABLE_TEXTURE: _table_png(texture)},
         objects=tuple(objects),
-        num_walls=len(walls),
+        num_walls=0,
     )
 
 

@@ -86,6 +86,24 @@ def plan_wrist(pose: GripperPose, settings: SimSettings) -> WristPlan:
     return WristPlan(rotation, wrist, wrist - approach * settings.trial.approach_m, opening)
 
 
+def place_gripper(world: World, plan: WristPlan) -> None:
+    """Put the palm and the wrist target at ``plan.start``, fingers open to the plan's opening
+    and held there by their servos."""
+    data = world.data
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, plan.rotation.reshape(-1))
+    data.qpos[world.palm_qpos : world.palm_qpos + 3] = plan.start
+    data.qpos[world.palm_qpos + 3 : world.palm_qpos + 7] = quat
+    data.qvel[world.palm_dof : world.palm_dof + 6] = 0.0
+    data.mocap_pos[world.wrist_mocap] = plan.start
+    data.mocap_quat[world.wrist_mocap] = quat
+    q = joint_position(world.settings.gripper, plan.opening_m)
+    for address, servo in zip(world.slide_qpos, world.servos, strict=True):
+        data.qpos[address] = q
+        data.ctrl[servo] = q
+    mujoco.mj_forward(world.model, data)
+
+
 class _Run:
     """The motion of one trial on a :class:`World`, with an optional per-step observer."""
 
@@ -103,21 +121,6 @@ class _Run:
                 )
             if self.observer is not None and self.steps % self.every == 0:
                 self.observer(self.world)
-
-    def place(self, plan: WristPlan) -> None:
-        world, data = self.world, self.world.data
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, plan.rotation.reshape(-1))
-        data.qpos[world.palm_qpos : world.palm_qpos + 3] = plan.start
-        data.qpos[world.palm_qpos + 3 : world.palm_qpos + 7] = quat
-        data.qvel[world.palm_dof : world.palm_dof + 6] = 0.0
-        data.mocap_pos[world.wrist_mocap] = plan.start
-        data.mocap_quat[world.wrist_mocap] = quat
-        q = joint_position(world.settings.gripper, plan.opening_m)
-        for address, servo in zip(world.slide_qpos, world.servos, strict=True):
-            data.qpos[address] = q
-            data.ctrl[servo] = q
-        mujoco.mj_forward(world.model, data)
 
     def move(self, start: np.ndarray, end: np.ndarray, speed: float) -> list:
         """Move the wrist target in a straight line; the contacts seen on the way."""
@@ -157,7 +160,7 @@ def execute_grasp(
         return TrialOutcome(False, NO_GRASP, "the policy proposed no grasp")
     settings, run = world.settings, _Run(world, observer, every)
     plan = plan_wrist(pose, settings)
-    run.place(plan)
+    place_gripper(world, plan)
     touched = run.move(plan.start, plan.grasp, settings.trial.approach_speed_m_s)
     if touched:
         what = _describe(world, touched[0][1])

@@ -110,8 +110,8 @@ class World:
             size = self.settings.camera.image_size
             self._top = OffscreenCamera(self.model, size, size)
         hidden = (GRIPPER_GROUP,)
-        rgb, depth = self._top.rgb_depth(self.data, TOP_CAMERA, hidden)
-        geoms = self._top.segmentation(self.data, TOP_CAMERA, hidden)
+        rgb = self._top.rgb(self.data, TOP_CAMERA, hidden)
+        depth, geoms = self._top.depth_and_segmentation(self.data, TOP_CAMERA, hidden)
         return CameraImages(rgb, depth, self._mask(geoms))
 
     def _mask(self, geoms: np.ndarray) -> np.ndarray:

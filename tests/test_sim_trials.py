@@ -1,0 +1,96 @@
+"""sgdn.sim trials end to end: the oracle succeeds, runs are deterministic (also across worker
+processes), the detector path runs, reports count correctly, the command writes its files."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from sgdn.cli import main
+from sgdn.sim.oracle import layout_is_one_way, reversible_rectangles
+from sgdn.sim.report import wilson_interval
+from sgdn.sim.runner import prepare_scene, run_trials
+from sgdn.sim.settings import SimSettings
+from sgdn.sim.trial import REASONS
+
+SINGLE = SimSettings().with_overrides(scene={"kind": "single"})
+ALL = SimSettings()
+
+
+def without_timing(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in ("wall_seconds", "workers")}
+
+
+def test_oracle_lifts_a_single_object():
+    summary = run_trials("oracle", 1, seed=0, settings=SINGLE)
+    trial = summary["per_trial"][0]
+    assert trial["outcome"] == "success", trial["detail"]
+    assert trial["rise_m"] >= SINGLE.trial.success_lift_m
+    assert summary["success_rate"] == 1.0 and summary["max_object_speed"] < 2.0
+    assert trial["pose"]["frame"] == "world" and trial["grasp"]["width"] > 0
+
+
+def test_trials_are_deterministic_for_a_seed_in_and_across_processes():
+    first = run_trials("random", 3, seed=5, settings=ALL)
+    again = run_trials("random", 3, seed=5, settings=ALL, workers=2)
+    assert without_timing(first) == without_timing(again)
+    other = run_trials("random", 3, seed=6, settings=ALL)
+    assert [t["seed"] for t in other["per_trial"]] != [t["seed"] for t in first["per_trial"]]
+
+
+def test_model_policies_run_the_detector_path(tmp_path):
+    from conftest import write_tiny_checkpoint
+
+    checkpoint = write_tiny_checkpoint(tmp_path / "tiny.pt", num_angle_bins=12, seed=0)
+    for policy in ("model", "symmetric"):
+        summary = run_trials(policy, 2, seed=1, settings=SINGLE, checkpoint=checkpoint)
+        assert summary["policy"] == policy and summary["num_trials"] == 2
+        for trial in summary["per_trial"]:
+            assert trial["outcome"] == "success" or trial["reason"] in REASONS
+            assert (trial["grasp"] is None) == (trial["reason"] == "no grasp detected")
+
+
+def test_one_way_scenes_hold_only_one_directional_labels():
+    settings = SimSettings().with_overrides(scene={"kind": "one-way"})
+    world, observation, seed, attempts = prepare_scene(1234, settings)
+    world.close()
+    assert layout_is_one_way(seed, settings) and attempts >= 1
+    assert observation.mask is not None and observation.mask.max() >= 1
+    rects = np.array([[10, 10, 0.5, 20, 16], [10, 10, 0.5 + math.pi, 20, 16], [30, 5, 1.0, 9, 16]])
+    assert reversible_rectangles(rects).tolist() == [True, True, False]
+
+
+def test_wilson_interval_and_bad_requests():
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.27753), abs=1e-4)
+    assert wilson_interval(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-4)
+    assert wilson_interval(10, 10)[1] == 1.0
+    with pytest.raises(ValueError, match="unknown policy 'nope'; known: model"):
+        run_trials("nope", 1)
+    with pytest.raises(ValueError, match="--checkpoint"):
+        run_trials("flipped", 1)
+    with pytest.raises(ValueError, match="num >= 1"):
+        run_trials("oracle", 0)
+
+
+def test_sim_command_writes_report_video_and_contact_sheet(tmp_path, capsys):
+    out, video = tmp_path / "sim.json", tmp_path / "video"
+    args = ["sim", "--policy", "oracle", "--num", "1", "--scenes", "single"]
+    assert main([*args, "--json", str(out), "--video", str(video)]) == 0
+    printed = capsys.readouterr().out
+    assert "success rate" in printed and "95 % interval" in printed and "by object kind" in printed
+    report = json.loads(out.read_text())
+    assert {"success_rate", "num_trials", "per_trial", "settings"} <= set(report)
+    assert set(report["per_trial"][0]) >= {
+        "seed",
+        "object_kind",
+        "grasp",
+        "pose",
+        "outcome",
+        "reason",
+    }
+    assert report["settings"]["gripper"]["base_m"] == 0.05
+    assert (video / "contact_sheet.png").is_file()
+    assert [p.suffix for p in video.glob("trial_*")] in ([".mp4"], [".gif"])
