@@ -6,11 +6,11 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
 import pytest
 
 from sgdn.cli import main
-from sgdn.sim.oracle import layout_is_one_way, reversible_rectangles
+from sgdn.data.sample import GraspLabel
+from sgdn.sim.oracle import layout_is_one_way, reversible_pixels
 from sgdn.sim.report import wilson_interval
 from sgdn.sim.runner import prepare_scene, run_trials
 from sgdn.sim.settings import SimSettings
@@ -59,8 +59,12 @@ def test_one_way_scenes_hold_only_one_directional_labels():
     world.close()
     assert layout_is_one_way(seed, settings) and attempts >= 1
     assert observation.mask is not None and observation.mask.max() >= 1
-    rects = np.array([[10, 10, 0.5, 20, 16], [10, 10, 0.5 + math.pi, 20, 16], [30, 5, 1.0, 9, 16]])
-    assert reversible_rectangles(rects).tolist() == [True, True, False]
+    label = GraspLabel.empty(2, 3)
+    label.confidence[:] = 1
+    label.angles[0] = 0.5
+    label.angles[1, 0, 0] = 0.5 + math.pi  # (0, 0): both ways; (0, 1): any angle
+    label.any_angle[0, 1] = True
+    assert reversible_pixels(label).tolist() == [[True, True, False], [False, False, False]]
 
 
 def test_wilson_interval_and_bad_requests():

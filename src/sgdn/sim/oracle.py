@@ -29,6 +29,7 @@ from sgdn.data.labeller import (
     label_from_mask,
     occupancy_from,
 )
+from sgdn.data.sample import GraspLabel
 from sgdn.data.synth import SynthConfig, generate_scene
 from sgdn.geometry import TriangleGrasp
 from sgdn.sim.scene import synth_config
@@ -130,20 +131,16 @@ def _rank(centres: np.ndarray, ids: np.ndarray, meets: np.ndarray, mask: np.ndar
     return np.lexsort((distance, ~meets))
 
 
-def reversible_rectangles(rectangles: np.ndarray, tolerance: float = 1e-3) -> np.ndarray:
-    """Whether each directional rectangle ``[x, y, theta, ...]`` has a partner with the same
-    centre and ``theta + pi`` (within ``tolerance`` pixels and radians)."""
-    rects = np.asarray(rectangles, np.float64).reshape(len(rectangles), -1)
-    if len(rects) == 0:
-        return np.zeros(0, bool)
-    same_centre = (
-        np.hypot(*(rects[:, None, :2] - rects[None, :, :2]).transpose(2, 0, 1)) < tolerance
-    )
-    turned = np.abs(np.mod(rects[:, None, 2] - rects[None, :, 2], 2 * math.pi) - math.pi)
-    return np.any(same_centre & (turned < tolerance), axis=1)
+def reversible_pixels(label: GraspLabel, tolerance: float = 0.05) -> np.ndarray:
+    """``bool [H, W]``: grasp pixels of a label that allow some direction and its turn by
+    ``pi`` (two label angles ``tolerance`` radians from opposite, or any angle)."""
+    angles = label.angles
+    turned = np.abs(np.mod(angles[:, None] - angles[None, :], 2 * math.pi) - math.pi) < tolerance
+    return (turned.any(axis=(0, 1)) | label.any_angle) & (label.confidence > 0)
 
 
 def layout_is_one_way(seed: int, settings: SimSettings) -> bool:
-    """Whether the generator's labels of layout ``seed`` are all one-directional (module doc)."""
-    rectangles = generate_scene(seed, synth_config(settings)).rectangles
-    return len(rectangles) > 0 and not reversible_rectangles(rectangles).any()
+    """Whether the generator's label of layout ``seed`` has grasp pixels and none of them
+    allows both a direction and its opposite (module doc)."""
+    label = generate_scene(seed, synth_config(settings)).label
+    return bool(label.confidence.any()) and not reversible_pixels(label).any()

@@ -216,3 +216,18 @@ def run_trials(
         "settings": settings.as_dict(),
     }
     return summarize(records, meta)
+
+
+def demo_metrics(detector, num: int = 30, seed: int = 0) -> dict:
+    """A short trial run of a trained detector for ``sgdn demo``'s ``metrics.json``: ``num``
+    trials on "all" scenes with the three-finger gripper, in this process (about 0.3 s a
+    trial on a 2-core CPU). Keys: ``sim_success_rate``, ``sim_ci95``, ``sim_num_trials``,
+    ``sim_seconds``, ``sim_per_reason``."""
+    summary = run_trials(detector, num, seed=seed, settings=SimSettings(), workers=1)
+    return {
+        "sim_success_rate": summary["success_rate"],
+        "sim_ci95": summary["ci95"],
+        "sim_num_trials": summary["num_trials"],
+        "sim_seconds": summary["wall_seconds"],
+        "sim_per_reason": summary["per_reason"],
+    }

@@ -67,8 +67,8 @@ def synth_config(settings: SimSettings) -> SynthConfig:
     kind = settings.scene.kind
     if kind == "single":
         return replace(cfg, min_objects=1, max_objects=1)
-    if kind == "one-way":  # objects against walls and each other; the runner keeps the
-        return replace(cfg, min_objects=1, max_objects=2, wall_prob=1.0, near_prob=1.0)  # one-way
+    if kind == "one-way":  # an object pushed against a wall; the runner keeps the
+        return replace(cfg, min_objects=1, max_objects=1, wall_prob=1.0, near_prob=1.0)  # one-way
     return cfg
 
 

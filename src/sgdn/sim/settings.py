@@ -51,7 +51,7 @@ class GripperSettings:
     jaw_width_m: float = 0.02  # parallel jaws only: pad width along the base axis
     max_force_n: float = 15.0  # closing force limit per side: holds 0.4 kg at friction 0.6
     closing_speed_m_s: float = 0.15  # finger speed before contact (force / joint damping)
-    pregrasp_margin_m: float = 0.004  # each side opens this much wider than the grasp asks
+    pregrasp_margin_m: float = 0.008  # each side opens wider than asked: absorbs width errors
     grasp_depth_m: float = 0.025  # fingertips go this far below the grasp point's surface
     table_clearance_m: float = 0.004  # ... but stop this far above the table
 
@@ -111,7 +111,7 @@ class SceneSettings:
     wall_height_m: float = 0.12  # walls are taller than any object, as in the synthetic depth
     tray: bool = True  # walls just outside the view: the labels count the image border blocked
     max_clutter: int = 2  # small loose pieces per "all" scene (obstacles, not targets)
-    one_way_attempts: int = 200  # layouts tried per one-way trial (about 1 in 16 is one-way)
+    one_way_attempts: int = 200  # layouts tried per one-way trial (about 1 in 15 is one-way)
 
     def __post_init__(self) -> None:
         if self.kind not in SCENE_KINDS:
