@@ -12,9 +12,9 @@ from sgdn.cli import main
 from sgdn.data.sample import GraspLabel
 from sgdn.sim.oracle import layout_is_one_way, reversible_pixels
 from sgdn.sim.report import wilson_interval
-from sgdn.sim.runner import prepare_scene, run_trials
+from sgdn.sim.runner import demo_metrics, prepare_scene, run_trials
 from sgdn.sim.settings import SimSettings
-from sgdn.sim.trial import REASONS
+from sgdn.sim.trial import FLY_OFF_SPEED, REASONS
 
 SINGLE = SimSettings().with_overrides(scene={"kind": "single"})
 ALL = SimSettings()
@@ -37,6 +37,7 @@ def test_trials_are_deterministic_for_a_seed_in_and_across_processes():
     first = run_trials("random", 3, seed=5, settings=ALL)
     again = run_trials("random", 3, seed=5, settings=ALL, workers=2)
     assert without_timing(first) == without_timing(again)
+    assert first["max_object_speed"] < FLY_OFF_SPEED  # nothing thrown by the solver
     other = run_trials("random", 3, seed=6, settings=ALL)
     assert [t["seed"] for t in other["per_trial"]] != [t["seed"] for t in first["per_trial"]]
 
@@ -51,6 +52,11 @@ def test_model_policies_run_the_detector_path(tmp_path):
         for trial in summary["per_trial"]:
             assert trial["outcome"] == "success" or trial["reason"] in REASONS
             assert (trial["grasp"] is None) == (trial["reason"] == "no grasp detected")
+    from sgdn.detect.detector import GraspDetector
+
+    metrics = demo_metrics(GraspDetector.from_checkpoint(checkpoint), num=1, seed=2)
+    assert set(metrics) >= {"sim_success_rate", "sim_ci95", "sim_num_trials", "sim_seconds"}
+    assert metrics["sim_num_trials"] == 1 and 0.0 <= metrics["sim_success_rate"] <= 1.0
 
 
 def test_one_way_scenes_hold_only_one_directional_labels():
