@@ -134,9 +134,12 @@ def _rank(centres: np.ndarray, ids: np.ndarray, meets: np.ndarray, mask: np.ndar
 def reversible_pixels(label: GraspLabel, tolerance: float = 0.05) -> np.ndarray:
     """``bool [H, W]``: grasp pixels of a label that allow some direction and its turn by
     ``pi`` (two label angles ``tolerance`` radians from opposite, or any angle)."""
-    angles = label.angles
+    grasp = label.confidence > 0
+    angles = label.angles[:, grasp]  # (slots, grasp pixels); NaN compares False
     turned = np.abs(np.mod(angles[:, None] - angles[None, :], 2 * math.pi) - math.pi) < tolerance
-    return (turned.any(axis=(0, 1)) | label.any_angle) & (label.confidence > 0)
+    out = np.zeros(grasp.shape, bool)
+    out[grasp] = turned.any(axis=(0, 1)) | label.any_angle[grasp]
+    return out
 
 
 def layout_is_one_way(seed: int, settings: SimSettings) -> bool:
