@@ -53,6 +53,7 @@ class DemoSettings:
     seed: int = 0
     config: Path | None = None  # default: the packaged configs/cpu_small.yaml
     overlays: int = 8  # test scenes drawn
+    sim_trials: int = 30  # simulated grasp trials of the trained model at the end (0: none)
     overrides: tuple[str, ...] = field(default_factory=tuple)  # section.field=value
 
     def __post_init__(self) -> None:
@@ -139,11 +140,27 @@ def run_demo(settings: DemoSettings, log=print) -> dict:
         num_train_scenes=len(train),
     )
     write_overlays(out / "overlays", detector, test, predictions, settings.overlays)
+    result.update(simulated_trials(detector, settings, log))
     if (out / "run" / "curves.png").is_file():
         shutil.copyfile(out / "run" / "curves.png", out / "curves.png")
     result["total_seconds"] = time.time() - started
     atomic_write_json(out / "metrics.json", result)
     return result
+
+
+def simulated_trials(detector, settings: DemoSettings, log=print) -> dict:
+    """A short MuJoCo trial run of the trained model (:func:`sgdn.sim.runner.demo_metrics`):
+    ``sim_success_rate`` and its interval, or a note when offscreen rendering is unavailable."""
+    if settings.sim_trials < 1:
+        return {}
+    from sgdn.sim.backend import RenderingUnavailable
+    from sgdn.sim.runner import demo_metrics
+
+    try:
+        return demo_metrics(detector, num=settings.sim_trials, seed=settings.seed)
+    except RenderingUnavailable as error:
+        log(f"simulated trials skipped: {error}")
+        return {"sim_skipped": str(error)}
 
 
 def write_overlays(folder, detector, test, predictions, count: int) -> None:
@@ -167,7 +184,22 @@ def format_demo_table(result: dict) -> str:
         ("test scenes", str(result["num_images"])),
         ("images/s (end to end)", f"{result['images_per_s']:.1f} ({result['dtype']})"),
         ("training time", f"{result['train_seconds']:.0f} s ({result['epochs']} epochs)"),
+        *_sim_rows(result),
         ("total time", f"{result['total_seconds']:.0f} s"),
     ]
     width = max(len(name) for name, _ in rows)
     return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def _sim_rows(result: dict) -> list[tuple[str, str]]:
+    if "sim_success_rate" not in result:
+        return []
+    low, high = result["sim_ci95"]
+    trials = result["sim_num_trials"]
+    return [
+        (
+            f"sim grasp success ({trials} trials)",
+            f"{100 * result['sim_success_rate']:.0f} % [{100 * low:.0f}-{100 * high:.0f}], "
+            f"{result['sim_seconds']:.0f} s",
+        )
+    ]

@@ -29,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--overlays", type=int, default=defaults.overlays, help="test scenes to draw"
     )
     parser.add_argument(
+        "--sim-trials", type=int, default=defaults.sim_trials,
+        help=f"simulated grasp trials at the end (default {defaults.sim_trials}; 0: none)",
+    )  # fmt: skip
+    parser.add_argument(
         "overrides", nargs="*", default=[], help="config overrides, e.g. train.lr=2e-3"
     )
 
@@ -46,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         config=Path(args.config) if args.config else None,
         overlays=args.overlays,
+        sim_trials=args.sim_trials,
         overrides=tuple(args.overrides),
     )
     result = run_demo(settings)
