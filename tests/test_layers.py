@@ -6,7 +6,7 @@ not even inside a function):
 0. conventions and plumbing: geometry, encoding, io, config, pose, predictions, runtime;
 1. data, model, and what training and inference share: metric, decoding, checkpoint;
 2. training and inference: train, detect;
-3. applications built on both: demo, sim, the service and its client;
+3. applications built on both: demo, sim, the service and its client, the labeller;
 4. commands (argument parsing only: no command imports another, nor the CLI);
 5. the CLI.
 
@@ -27,7 +27,7 @@ LAYERS = [
      "sgdn.predictions", "sgdn.runtime"],
     ["sgdn.data", "sgdn.model", "sgdn.metric", "sgdn.decoding", "sgdn.checkpoint"],
     ["sgdn.train", "sgdn.detect"],
-    ["sgdn.demo", "sgdn.sim", "sgdn.serve", "sgdn.client"],
+    ["sgdn.demo", "sgdn.sim", "sgdn.serve", "sgdn.client", "sgdn.label"],
     ["sgdn.commands"],
     ["sgdn.cli", "sgdn.__main__"],
 ]  # fmt: skip

@@ -180,11 +180,16 @@ def read_label_file(path: str | Path, shape: tuple[int, int]) -> GraspLabel:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"label file {path} does not exist")
+    return label_from_text(read_text_file(path, "label"), shape, path)
+
+
+def label_from_text(text: str, shape: tuple[int, int], source: str | Path = "label") -> GraspLabel:
+    """The label of ``shape = (H, W)`` that the text-format ``text`` describes (module
+    docstring); ``ValueError`` naming ``source`` and the line for a malformed line."""
     height, width = int(shape[0]), int(shape[1])
-    text = read_text_file(path, "label")
     records = _parse_label_text(text, height, width)
     if records is None:  # something is wrong: the line-by-line reader names the line
-        records = _parse_label_lines(path, text, height, width)
+        records = _parse_label_lines(Path(source), text, height, width)
     builder = LabelBuilder((height, width))
     builder.add_records(*records)
     return builder.finish()
@@ -291,12 +296,17 @@ def format_label_lines(label: GraspLabel) -> list[str]:
     return lines
 
 
+def format_label_text(label: GraspLabel) -> str:
+    """The whole text-format file of ``label`` (:func:`format_label_lines`, one per line)."""
+    lines = format_label_lines(label)
+    return "\n".join(lines) + ("\n" if lines else "")
+
+
 def write_label_file(path: str | Path, label: GraspLabel) -> Path:
     """Write ``label`` in the authors' per-pixel text format (atomically)."""
     from sgdn.io import atomic_write_text
 
-    lines = format_label_lines(label)
-    return atomic_write_text(path, "\n".join(lines) + ("\n" if lines else ""))
+    return atomic_write_text(path, format_label_text(label))
 
 
 # --------------------------------------------------------------------------------------------

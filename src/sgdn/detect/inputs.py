@@ -16,6 +16,46 @@ import numpy as np
 
 ImageInput = np.ndarray | str | Path
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+MAX_IMAGE_PIXELS = 50_000_000
+"""The largest image the service and the web app decode (50 MP: 150 MB as RGB); a larger one,
+however well it compresses, is refused before decoding with :func:`check_image_pixels`."""
+
+
+class ImageTooLarge(ValueError):
+    """An image over :data:`MAX_IMAGE_PIXELS` (the message says its size and the limit)."""
+
+
+def check_image_pixels(width: int, height: int, what: str = "the image") -> None:
+    """:class:`ImageTooLarge` saying the size and the limit when ``width x height`` exceeds
+    :data:`MAX_IMAGE_PIXELS`."""
+    if int(width) * int(height) > MAX_IMAGE_PIXELS:
+        raise ImageTooLarge(
+            f"{what} is {width} x {height} = {width * height / 1e6:.0f} MP, over the limit of "
+            f"{MAX_IMAGE_PIXELS / 1e6:.0f} MP: downscale it"
+        )
+
+
+def image_header_size(source: bytes | str | Path) -> tuple[int, int]:
+    """``(width, height)`` from an image file's header (bytes or a path), without decoding the
+    pixels; ``ValueError`` when it is no image format Pillow knows, :class:`ImageTooLarge` when
+    Pillow finds it too large to open."""
+    import io
+
+    from PIL import Image
+
+    try:
+        opened = Image.open(io.BytesIO(source) if isinstance(source, bytes) else source)
+    except Image.DecompressionBombError:  # Pillow refuses to open far larger images itself
+        raise ImageTooLarge(
+            f"the image is larger than {2 * Image.MAX_IMAGE_PIXELS / 1e6:.0f} MP, over the limit "
+            f"of {MAX_IMAGE_PIXELS / 1e6:.0f} MP: downscale it"
+        ) from None
+    except Exception as error:  # PIL raises many types for files that are no image
+        raise ValueError(f"not an image ({error})") from None
+    with opened as img:
+        return img.size
+
+
 DEPTH_SUFFIXES = (".npy", ".tiff", ".tif", ".png")
 
 

@@ -6,11 +6,15 @@
   "angles", "image_size", "affine", "pose_errors"}``: the grasp keys of PRED.json, in the
   image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`);
 * ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching;
-* ``GET /healthz``: ``{"status": "ok"}``; the OpenAPI page is ``/docs``.
+* ``GET /healthz``: ``{"status": "ok"}``; the OpenAPI page is ``/docs``;
+* ``GET /``: the web app (:mod:`sgdn.serve.webapp`): detections on your images; with a
+  labelling session (``sgdn label``) also ``/label`` and the ``/v1/label/...`` routes.
 
 Every bad request gets a 4xx ``{"error": message}`` saying what was expected; an unexpected
-failure of one request is a 500 for that request only. The service keeps no state between
-requests, so it can be restarted at any moment.
+failure of one request is a 500 for that request only. Without a model (``sgdn label`` with no
+checkpoint) ``/v1/detect`` and ``/v1/model`` answer 503. The detection service keeps no state
+between requests, so it can be restarted at any moment; a labelling session keeps its state in
+its output folder.
 """
 
 from __future__ import annotations
@@ -66,16 +70,28 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
     }
 
 
-def create_app(detector: GraspDetector, settings: ServeSettings = ServeSettings()) -> FastAPI:
-    """The service around one loaded detector (module docstring)."""
-    batcher = MicroBatcher(detector.detect_requests, settings.max_batch, settings.max_wait_ms)
-    info = model_info(detector, settings)
+def create_app(
+    detector: GraspDetector | None,
+    settings: ServeSettings = ServeSettings(),
+    labelling: Any = None,
+) -> FastAPI:
+    """The service around one loaded detector (or none), with the web app and, given a
+    :class:`sgdn.label.session.LabelSession`, its labelling routes (module docstring)."""
+    from sgdn.serve.webapp import add_webapp
+
+    batcher = None
+    info = None
+    if detector is not None:
+        batcher = MicroBatcher(detector.detect_requests, settings.max_batch, settings.max_wait_ms)
+        info = model_info(detector, settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        await batcher.start()
+        if batcher is not None:
+            await batcher.start()
         yield
-        await batcher.stop()  # after the requests in flight are answered
+        if batcher is not None:
+            await batcher.stop()  # after the requests in flight are answered
 
     app = FastAPI(
         title="sgdn grasp service",
@@ -99,10 +115,14 @@ def create_app(detector: GraspDetector, settings: ServeSettings = ServeSettings(
 
     @app.get("/v1/model")
     async def model() -> dict:
+        if batcher is None:
+            raise RequestError(503, NO_MODEL)
         return {**info, "batches": batcher.batches, "requests": batcher.requests}
 
     @app.post("/v1/detect")
     async def detect(request: Request) -> JSONResponse:
+        if batcher is None:
+            raise RequestError(503, NO_MODEL)
         started = time.perf_counter()
         fields = await read_fields(request)
         detect_request = await run_in_threadpool(parse_fields, fields)
@@ -118,7 +138,13 @@ def create_app(detector: GraspDetector, settings: ServeSettings = ServeSettings(
         }
         return JSONResponse(answer_json(answer, info, timing))
 
+    add_webapp(app, info, labelling)
     return app
+
+
+NO_MODEL = (
+    "no model is loaded: start sgdn serve --checkpoint CKPT, or sgdn label with --assist CKPT"
+)
 
 
 class BodyLimit:
@@ -213,9 +239,31 @@ def answer_json(answer: Answer, info: dict, timing: dict) -> dict[str, Any]:
     out = detection.as_dict()
     out["grasps"] = [{**g.as_dict(), "base": g.base} for g in detection.grasps]
     out["no_grasp"] = not detection.grasps
+    if detection.maps is not None:
+        out["maps"] = maps_json(detection.maps)
     out["model"] = info
     out["timing_ms"] = {
         **timing, "queue": answer.queue_ms, "batch": answer.batch_ms,
         "batch_size": answer.batch_size,
     }  # fmt: skip
     return out
+
+
+def maps_json(maps: dict) -> dict[str, Any]:
+    """The network's maps as the answer's ``maps``: ``{"height", "width", "confidence",
+    "angle", "width_px"}``, each map base64 of little-endian float32 ``[height, width]`` in
+    row-major order, at the network input (``affine`` maps the image's pixels to them):
+    grasp probability, most probable angle (radians), width (network-input pixels)."""
+    import base64
+
+    import numpy as np
+
+    def encode(array) -> str:
+        return base64.b64encode(np.ascontiguousarray(array, "<f4").tobytes()).decode("ascii")
+
+    height, width = maps["confidence"].shape
+    return {
+        "height": int(height), "width": int(width),
+        "confidence": encode(maps["confidence"]), "angle": encode(maps["angle"]),
+        "width_px": encode(maps["width"]),
+    }  # fmt: skip

@@ -8,10 +8,12 @@ Fields (multipart form parts, or the keys of a JSON body with base64 strings for
   the size of the image (zero and non-finite values are missing depth);
 * ``intrinsics``: JSON ``{"fx", "fy", "cx", "cy"}`` or a 3x3 matrix, in the image's pixels;
 * ``top_k``: grasps to return (1 to :data:`MAX_TOP_K`, default 1);
-* ``threshold``: grasp probability a grasp must exceed, in ``[0, 1)`` (default: the model's).
+* ``threshold``: grasp probability a grasp must exceed, in ``[0, 1)`` (default: the model's);
+* ``maps``: ``true`` to get the network's confidence, angle and width maps too (the web app's
+  heat overlay; default false).
 
 Status codes: 400 malformed (not an image, truncated, not base64 or JSON), 413 body too large
-(checked by the app), 415 neither multipart nor JSON, 422 well-formed but unusable (unknown
+(checked by the app) or image over :data:`~sgdn.detect.inputs.MAX_IMAGE_PIXELS`, 415 neither multipart nor JSON, 422 well-formed but unusable (unknown
 fields, depth of another size, non-finite intrinsics, out-of-range numbers).
 """
 
@@ -27,8 +29,9 @@ from typing import Any
 import numpy as np
 
 from sgdn.detect.detector import DetectRequest
+from sgdn.detect.inputs import ImageTooLarge, check_image_pixels, image_header_size
 
-FIELDS = ("image", "depth", "intrinsics", "top_k", "threshold")
+FIELDS = ("image", "depth", "intrinsics", "top_k", "threshold", "maps")
 MAX_TOP_K = 100
 
 
@@ -61,7 +64,8 @@ def parse_fields(fields: dict[str, Any]) -> DetectRequest:
         threshold = _number(fields["threshold"], "threshold")
         if not 0.0 <= threshold < 1.0:
             raise RequestError(422, f"'threshold' must be in [0, 1), got {threshold}")
-    return DetectRequest(rgb, depth, intrinsics, top_k, threshold)
+    maps = _boolean(fields.get("maps", False), "maps")
+    return DetectRequest(rgb, depth, intrinsics, top_k, threshold, return_maps=maps)
 
 
 def from_base64(value: Any, name: str) -> bytes:
@@ -81,6 +85,12 @@ def decode_image(data: bytes) -> np.ndarray:
 
     if not (data[:8] == b"\x89PNG\r\n\x1a\n" or data[:3] == b"\xff\xd8\xff"):
         raise RequestError(400, "'image' is neither PNG nor JPEG")
+    try:  # from the header, before decoding: a huge image may compress to a small body
+        check_image_pixels(*image_header_size(data), "'image'")
+    except ImageTooLarge as error:
+        raise RequestError(413, str(error)) from None
+    except ValueError as error:
+        raise RequestError(400, f"'image' is not a complete PNG or JPEG ({error})") from None
     # as the local detector reads files (IMREAD_COLOR: EXIF orientation applied, grey and
     # RGBA as RGB), keeping the bit depth so that 16-bit images are refused, not rescaled
     flags = cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH
@@ -158,6 +168,16 @@ def _number(value: Any, name: str) -> float:
     if not math.isfinite(number):
         raise RequestError(422, f"'{name}' must be a finite number, got {value!r}")
     return number
+
+
+def _boolean(value: Any, name: str) -> bool:
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "replace")
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.strip().lower() in ("true", "1", "false", "0"):
+        return value.strip().lower() in ("true", "1")
+    raise RequestError(422, f"'{name}' must be true or false, got {value!r}")
 
 
 def _integer(value: Any, name: str, low: int, high: int) -> int:

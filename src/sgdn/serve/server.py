@@ -11,6 +11,7 @@ import json
 import os
 from dataclasses import asdict, dataclass, field
 
+from sgdn.label.session import LabelSettings
 from sgdn.serve.app import ServeSettings, create_app
 
 ENVIRONMENT = "SGDN_SERVE"  # the worker processes' settings, as JSON
@@ -69,3 +70,38 @@ def serve(settings: ServerSettings) -> None:
     uvicorn.run(
         "sgdn.serve.server:app_from_environment", factory=True, workers=settings.workers, **options
     )
+
+
+def build_label_app(label: LabelSettings, service: ServeSettings | None = None):
+    """The web app of a labelling session (``sgdn label``) and the session: with a checkpoint
+    as ``label.assist`` the model also serves ``/v1/detect`` and the viewer."""
+    from sgdn.label.session import LabelSession
+
+    detector = None
+    if label.assist not in (None, "geometric"):
+        from sgdn.detect.detector import GraspDetector
+
+        detector = GraspDetector.from_checkpoint(label.assist, device=label.device)
+    session = LabelSession(label, detector)
+    return create_app(detector, service or ServeSettings(), labelling=session), session
+
+
+def serve_label(
+    label: LabelSettings, host: str = "127.0.0.1", port: int = 8000, open_browser: bool = True
+) -> None:
+    """Run the labelling app until Ctrl-C; every change is already saved when it stops."""
+    import threading
+    import webbrowser
+
+    import uvicorn
+
+    app, session = build_label_app(label)
+    url = f"http://{host}:{port}/label"
+    print(
+        f"sgdn label: {len(session.entries)} images of {label.images}, labels into "
+        f"{session.out}: open {url}",
+        flush=True,
+    )
+    if open_browser:
+        threading.Timer(1.5, webbrowser.open, [url]).start()
+    uvicorn.run(app, host=host, port=port, log_level="warning")

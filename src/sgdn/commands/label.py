@@ -1,0 +1,70 @@
+"""``sgdn label``: label three-finger grasps on a folder of images in the web app."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "label"
+HELP = "Label three-finger grasps on a folder of images in the browser (saves sgdn: labels)."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sgdn.data.labeller import GripperConfig
+
+    defaults = GripperConfig()
+    parser.add_argument("--images", required=True, help="folder of images to label (recursive)")
+    parser.add_argument(
+        "--out", required=True,
+        help="output folder: <id>Label.txt, <id>cpos.txt, <id>Grasps.json and the image, "
+        "loadable as sgdn:OUT",
+    )  # fmt: skip
+    parser.add_argument(
+        "--data", default=None,
+        help="dataset spec FORMAT:PATH whose labels pre-fill the images it has (region labels, "
+        "or Cornell / Jacquard rectangles as editable grasps)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--assist", default=None, metavar="CKPT|geometric",
+        help="pre-fill new images: 'geometric' (the geometric labeller on <id>mask.png / "
+        "<id>d.tiff beside the image or --data's masks and depth) or a checkpoint (the model's "
+        "detections). Model names come with the model registry",
+    )  # fmt: skip
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8000, help="port (8000)")
+    parser.add_argument("--device", default="cpu", help="where an --assist model runs (cpu)")
+    parser.add_argument(
+        "--base-px", type=float, default=None,
+        help="gripper base d in image pixels (default: --data's, else the --assist model's, "
+        f"else {defaults.base_px:g})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--max-opening-px", type=float, default=defaults.max_opening_px,
+        help=f"gripper stroke in image pixels for the geometric labeller ({defaults.max_opening_px:g})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--finger-radius-px", type=float, default=defaults.finger_radius_px,
+        help=f"fingertip radius in pixels for the geometric labeller ({defaults.finger_radius_px:g})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--no-browser", action="store_true", help="do not open the page in a browser"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from sgdn.label.session import LabelSettings
+    from sgdn.serve.server import serve_label
+
+    assist = args.assist
+    if assist is not None and assist != "geometric" and not Path(assist).is_file():
+        raise ValueError(
+            f"--assist {assist!r}: expected 'geometric' or a checkpoint file (model names are "
+            "not known yet: they come with the model registry)"
+        )
+    settings = LabelSettings(
+        images=Path(args.images), out=Path(args.out), data=args.data, assist=assist,
+        base_px=args.base_px, max_opening_px=args.max_opening_px,
+        finger_radius_px=args.finger_radius_px, device=args.device,
+    )  # fmt: skip
+    serve_label(settings, args.host, args.port, open_browser=not args.no_browser)
+    return 0
