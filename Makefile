@@ -1,13 +1,14 @@
 # Two commands do all set-up on a fresh machine with Python 3.11 and make:
 #   make demo   create .venv, install sgdn, run the demo on synthetic scenes
-#   make test   create .venv with the dev extras, lint, run the whole suite
+#   make test   create .venv with the dev extras (and Chromium for the browser tests), lint,
+#               run the whole suite
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 DEMO_OUT ?= demo_out
 
-.PHONY: demo test lint format install clean
+.PHONY: demo test lint format install browser clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,7 +30,10 @@ format: $(STAMP)
 	$(BIN)/ruff format src tests
 	$(BIN)/ruff check --fix src tests
 
-test: $(STAMP) lint
+browser:
+	@bash scripts/install-chromium.sh
+
+test: $(STAMP) lint browser
 	$(BIN)/python -m pytest -q; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 0; fi; exit $$rc
 
 clean:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import math
 import tempfile
 import threading
 import time
@@ -121,10 +122,16 @@ class ImageEntry:
         return self.out_dir / f"{self.image_id}.png"
 
     def labelled(self) -> bool:
-        """Saved with at least one grasp pixel."""
+        """A ``Label.txt`` with at least one grasp pixel (its first line is a label line: a
+        cheap look, so that another tool's file of that name does not count)."""
         try:
-            return self.label_path.stat().st_size > 0
-        except OSError:
+            with open(self.label_path, "rb") as handle:
+                first = handle.readline(4096).decode("utf-8").replace(",", " ").split()
+        except (OSError, UnicodeDecodeError):
+            return False
+        try:
+            return len(first) in (3, 4, 5) and all(math.isfinite(float(v)) for v in first)
+        except ValueError:
             return False
 
 
