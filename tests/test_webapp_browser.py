@@ -11,11 +11,9 @@ import json
 import math
 import os
 import shutil
-import struct
 import subprocess
 import sys
 import time
-import zlib
 from pathlib import Path
 
 import cv2
@@ -23,7 +21,7 @@ import httpx
 import numpy as np
 import pytest
 
-from conftest import write_tiny_checkpoint
+from conftest import huge_png_header, write_tiny_checkpoint
 from test_serve import free_port, stop
 
 pytestmark = pytest.mark.browser
@@ -117,18 +115,6 @@ def scene(seed: int) -> np.ndarray:
 def write_png(path: Path, rgb: np.ndarray) -> Path:
     cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1]))
     return path
-
-
-def huge_png_header(width: int = 30000, height: int = 30000) -> bytes:
-    """A PNG whose header says ``width x height`` (the pixels are not there)."""
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        body = kind + data
-        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    idat = zlib.compress(b"\x00" * (3 * 64 + 1))
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat)
 
 
 def screenshot(page, tmp_path: Path, name: str) -> Path:
