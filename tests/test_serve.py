@@ -33,22 +33,30 @@ def free_port() -> int:
 
 
 def start_server(checkpoint, *flags) -> tuple[subprocess.Popen, str]:
+    return wait_until_up(*launch("serve", "--checkpoint", str(checkpoint), *flags))
+
+
+def launch(*arguments: str) -> tuple[subprocess.Popen, str]:
+    """``sgdn ARGUMENTS --port P`` started on a free port (not waited for)."""
     port = free_port()
-    command = [sys.executable, "-m", "sgdn", "serve", "--checkpoint", str(checkpoint),
-               "--port", str(port), *flags]  # fmt: skip
+    command = [sys.executable, "-m", "sgdn", *arguments, "--port", str(port)]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
+    return process, f"http://127.0.0.1:{port}"
+
+
+def wait_until_up(process: subprocess.Popen, url: str) -> tuple[subprocess.Popen, str]:
+    """Wait until ``/healthz`` answers (120 s at most)."""
     deadline = time.time() + 120
     while time.time() < deadline:
         if process.poll() is not None:
-            raise RuntimeError(f"sgdn serve exited: {process.stdout.read().decode()}")
+            raise RuntimeError(f"sgdn exited: {process.stdout.read().decode()}")
         try:
             if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
                 return process, url
         except httpx.HTTPError:
             time.sleep(0.2)
     process.kill()
-    raise RuntimeError("sgdn serve did not start within 120 s")
+    raise RuntimeError(f"sgdn did not start within 120 s: {process.args}")
 
 
 def stop(process: subprocess.Popen) -> None:

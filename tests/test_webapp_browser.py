@@ -12,8 +12,6 @@ import math
 import os
 import shutil
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -22,7 +20,7 @@ import numpy as np
 import pytest
 
 from conftest import huge_png_header, write_tiny_checkpoint
-from test_serve import free_port, stop
+from test_serve import launch, stop, wait_until_up
 
 pytestmark = pytest.mark.browser
 
@@ -71,31 +69,8 @@ def page(browser):
 
 
 def start(*command: str) -> tuple[subprocess.Popen, str]:
-    """``sgdn COMMAND ... --port P`` in a subprocess, once ``/v1/app`` answers."""
+    """``sgdn COMMAND ... --port P`` in a subprocess, once it answers."""
     return wait_until_up(*launch(*command))
-
-
-def launch(*command: str) -> tuple[subprocess.Popen, str, str]:
-    port = free_port()
-    process = subprocess.Popen(
-        [sys.executable, "-m", "sgdn", *command, "--port", str(port)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-    )  # fmt: skip
-    return process, f"http://127.0.0.1:{port}", command[0]
-
-
-def wait_until_up(process: subprocess.Popen, url: str, *command: str):
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if process.poll() is not None:
-            raise RuntimeError(f"sgdn {command[0]} exited: {process.stdout.read().decode()}")
-        try:
-            if httpx.get(f"{url}/v1/app", timeout=1).status_code == 200:
-                return process, url
-        except httpx.HTTPError:
-            time.sleep(0.2)
-    process.kill()
-    raise RuntimeError(f"sgdn {command[0]} did not start within 120 s")
 
 
 def scene(seed: int) -> np.ndarray:
@@ -277,7 +252,7 @@ def label_servers(tmp_path_factory):
         if name == "bad":
             (out / "cLabel.txt").write_text(FOREIGN)  # another tool's file, in sgdn's place
         command = ("label", "--images", str(images), "--out", str(out), "--no-browser")
-        launched[name] = (launch(*command), images, out)
+        launched[name] = (launch(*command), images, out)  # both start at once
     servers = {}
     for name, (started, images, out) in launched.items():
         process, url = wait_until_up(*started)
