@@ -44,6 +44,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", required=True)
     parser.add_argument("--out", default="docs")
+    parser.add_argument("--threshold", type=float, default=None, help="the viewer's threshold")
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -72,6 +73,8 @@ def main() -> None:
             page = browser.new_page(viewport={"width": 1280, "height": 760})
             page.goto(f"{view_url}/")
             page.wait_for_selector("body[data-ready=true]")
+            if args.threshold is not None:
+                page.locator("#threshold").fill(str(args.threshold))
             page.locator("#file-input").set_input_files(str(next(iter(sorted(images.glob("*[0-9].png"))))))
             page.wait_for_selector("#grasp-list li")
             page.mouse.move(*page.evaluate("sgdn.toClient(64, 64)"))
