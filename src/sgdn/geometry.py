@@ -307,7 +307,7 @@ class TriangleGrasp:
             record["y"],
             record["theta"],
             record["width"],
-            base=record.get("base", DEFAULT_BASE_PX),
+            base=DEFAULT_BASE_PX if record.get("base") is None else record["base"],
             score=record.get("score"),
         )
 
