@@ -27,6 +27,10 @@ for dtype in fp32 bf16; do
     --batch-sizes 1,8,32 --json "$OUT/bench_${dtype}.json" > "$OUT/bench_${dtype}.txt" 2>&1
 done
 
+# torch.compile (inductor) on the GPU, bf16: the first call's compilation is reported apart.
+timeout 420 $PY -m sgdn bench --config $PAPER --device cuda --dtype bf16 --channels-last --compile \
+  --batch-sizes 1,32 --json "$OUT/bench_bf16_compiled.json" > "$OUT/bench_bf16_compiled.txt" 2>&1
+
 # Training: samples/s at batch 12 with and without bf16, and whether a step waits on data
 # (the real pipeline on synthetic 480 px scenes cropped to 320, 16 workers).
 for amp in off bf16; do
