@@ -5,6 +5,8 @@
 * ``end_to_end``: ``B`` uint8 RGB images of ``image_size`` on the host through
   :meth:`GraspDetector.detect` (crop/resize, host-to-device copy, network, best-grasp decode,
   mapping back to original pixels);
+* ``from_png``: the same images as PNG bytes, decoded (OpenCV, as files and the service are)
+  and then detected: the data side of inference included;
 * ``peaks``: multi-grasp peak picking on the device (:func:`sgdn.decoding.peak_points`,
   ``top_k`` peaks, synchronised) on the network's outputs, to compare with the network's time.
 
@@ -71,7 +73,7 @@ def benchmark(
     for batch in batch_sizes:
         if device.type == "cuda":
             torch.cuda.reset_peak_memory_stats(device)
-        images = list(rng.integers(0, 256, (batch, *image_size, 3), dtype=np.uint8))
+        images = [_scene(rng, image_size) for _ in range(batch)]
         inputs, _ = detector.preprocess(images)  # the exact tensor end to end feeds the network
         first = time.perf_counter()
         detector.network(inputs)  # with torch.compile: the compilation for this shape
@@ -83,6 +85,11 @@ def benchmark(
         end_to_end = time_calls(
             lambda x=images: detector.detect(x), device, warmup, iterations, batch
         )
+        encoded = [_png(image) for image in images]
+        from_png = time_calls(
+            lambda x=encoded: detector.detect([_decode(b) for b in x]),
+            device, warmup, iterations, batch,
+        )  # fmt: skip
         outputs = detector.network(inputs)
         peaks = time_calls(
             lambda o=outputs: peak_points(o, top_k, detector.min_distance, threshold=0.0),
@@ -93,6 +100,7 @@ def benchmark(
                 "batch_size": int(batch),
                 "network": network,
                 "end_to_end": end_to_end,
+                "from_png": from_png,
                 "peaks": {**peaks, "top_k": top_k,
                           "share_of_network": peaks["mean_ms"] / network["mean_ms"]},
                 "peak_memory_mb": peak_memory_mb(device),
@@ -100,6 +108,26 @@ def benchmark(
             }
         )  # fmt: skip
     return results
+
+
+def _scene(rng: np.random.Generator, size: tuple[int, int]) -> np.ndarray:
+    """A smooth random picture (noise would make PNG decoding unrealistically slow)."""
+    import cv2
+
+    coarse = rng.integers(0, 256, (max(2, size[0] // 16), max(2, size[1] // 16), 3), np.uint8)
+    return cv2.resize(coarse, (size[1], size[0]), interpolation=cv2.INTER_CUBIC)
+
+
+def _png(image: np.ndarray) -> bytes:
+    import cv2
+
+    return cv2.imencode(".png", np.ascontiguousarray(image[:, :, ::-1]))[1].tobytes()
+
+
+def _decode(data: bytes) -> np.ndarray:
+    import cv2
+
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
 
 
 def environment(detector: GraspDetector) -> dict:
@@ -146,14 +174,16 @@ def format_results(results: list[dict]) -> str:
     images/s, the share of peak picking in the network's time, peak memory)."""
     rows = [
         f"{'dtype':>5} {'batch':>5} {'net p50 ms':>10} {'net p95 ms':>10} {'net img/s':>10} "
-        f"{'e2e p50 ms':>10} {'e2e p95 ms':>10} {'e2e img/s':>10} {'peaks %':>8} {'mem MiB':>8}"
+        f"{'e2e p50 ms':>10} {'e2e p95 ms':>10} {'e2e img/s':>10} {'+png p50':>9} "
+        f"{'peaks %':>8} {'mem MiB':>8}"
     ]
     for r in results:
         n, e = r["network"], r["end_to_end"]
         rows.append(
             f"{r.get('dtype', ''):>5} {r['batch_size']:>5} {n['p50_ms']:>10.1f} {n['p95_ms']:>10.1f} "
             f"{n['images_per_s']:>10.1f} {e['p50_ms']:>10.1f} {e['p95_ms']:>10.1f} "
-            f"{e['images_per_s']:>10.1f} {100 * r['peaks']['share_of_network']:>7.1f}% "
+            f"{e['images_per_s']:>10.1f} {r['from_png']['p50_ms']:>9.1f} "
+            f"{100 * r['peaks']['share_of_network']:>7.1f}% "
             f"{r['peak_memory_mb']:>8.0f}"
         )
     return "\n".join(rows)
