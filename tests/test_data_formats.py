@@ -141,3 +141,17 @@ def test_object_wise_keeps_objects_together():
     assert not test_objects & {objects[ids.index(i)] for i in split.train}
     assert len(split.test) >= 3
     assert object_wise_split(ids, objects, 0.25, seed=4) == split
+
+
+def test_sgdn_image_size_follows_exif_orientation_as_opencv_decodes(tmp_path):
+    import cv2
+    from PIL import Image
+
+    from sgdn.data.sgdn_format import image_size
+
+    exif = Image.Exif()
+    exif[0x0112] = 6  # turned by 90 degrees
+    Image.fromarray(np.zeros((40, 60, 3), np.uint8)).save(tmp_path / "a.jpg", exif=exif.tobytes())
+    assert (
+        image_size(tmp_path / "a.jpg") == cv2.imread(str(tmp_path / "a.jpg")).shape[:2] == (60, 40)
+    )

@@ -48,13 +48,18 @@ def write_rectangles_file(path: str | Path, rectangles: np.ndarray) -> Path:
     return atomic_write_text(path, "\n".join(lines) + ("\n" if lines else ""))
 
 
+EXIF_ORIENTATION = 0x0112  # values 5-8 turn the picture by 90 degrees
+
+
 def image_size(path: Path) -> tuple[int, int]:
-    """``(height, width)`` from the image header, without decoding the pixels."""
+    """``(height, width)`` of the image as OpenCV decodes it (EXIF orientation applied), from
+    the header, without decoding the pixels."""
     from PIL import Image
 
     with Image.open(path) as img:
         width, height = img.size
-    return height, width
+        turned = img.getexif().get(EXIF_ORIENTATION, 1) in (5, 6, 7, 8)
+    return (width, height) if turned else (height, width)
 
 
 class SGDNLabelDataset:
