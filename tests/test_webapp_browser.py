@@ -191,8 +191,12 @@ def test_view_bad_input_gets_a_message_and_the_page_keeps_working(view_server, p
 
     bad = {"name": "notes.png", "mimeType": "image/png", "buffer": b"these are my notes\n"}
     page.locator("#file-input").set_input_files(bad)
-    page.wait_for_selector("#message:not([hidden])")
+    page.wait_for_function(
+        "document.getElementById('message-text').textContent.includes('notes.png is not an image')"
+    )
+    page.wait_for_timeout(500)  # a detection still running for good.png must not clear the message
     assert "notes.png is not an image" in page.locator("#message-text").text_content()
+    assert page.locator("#message").is_visible()
     assert page.locator("#view-svg g.grasp").count() > 0  # what was there stays
 
     huge = {"name": "huge.png", "mimeType": "image/png", "buffer": huge_png_header()}

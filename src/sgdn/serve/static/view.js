@@ -19,7 +19,7 @@ const HELP = [
 ];
 
 export function startViewer(app) {
-  const state = { file: null, name: "", blob: null, answer: null, maps: null, width: 0, height: 0, busy: false, again: false, camera: null };
+  const state = { file: null, name: "", blob: null, answer: null, maps: null, width: 0, height: 0, busy: false, again: false, camera: null, loads: 0 };
   const stage = new Stage($("view-viewport"), $("view-stage"));
   window.sgdn = { mode: "view", state, stage, toClient: (x, y) => stage.toClient(x, y) };
   $("help-body").replaceChildren(helpTable(HELP));
@@ -42,6 +42,7 @@ export function startViewer(app) {
 
   async function loadFile(file) {
     stopCamera();
+    state.loads += 1; // a detection still running for an earlier image must not clear this load's message
     clearMessage();
     const name = file.name || "image";
     const header = await headerSize(file);
@@ -85,6 +86,7 @@ export function startViewer(app) {
     if (!state.blob || !app.model) return;
     if (state.busy) { state.again = true; return; }
     state.busy = true;
+    const loads = state.loads;
     try {
       const form = new FormData();
       form.append("image", state.blob, state.name);
@@ -102,7 +104,7 @@ export function startViewer(app) {
       state.answer = answer;
       state.maps = decodeMaps(answer.maps);
       render();
-      if (!state.camera) clearMessage();
+      if (!state.camera && loads === state.loads) clearMessage();
     } catch (error) {
       showMessage(`${state.name}: ${error.message}`);
     } finally {
