@@ -73,7 +73,9 @@ def test_bad_inputs_say_what_was_expected(tmp_path):
     with pytest.raises(FileNotFoundError):
         detector.detect(tmp_path / "missing.png")
     with pytest.raises(ValueError, match="both depth and intrinsics"):
-        detector.detect(spot_image(), depth=np.ones((96, 128)))
+        detector.detect(spot_image(), intrinsics=(100.0, 100.0, 64.0, 48.0))
+    # depth alone guides the object crop and gives no pose
+    assert detector.detect(spot_image(), depth=np.ones((96, 128))).poses is None
 
 
 def test_poses_and_overlay(tmp_path):

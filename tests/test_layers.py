@@ -4,7 +4,8 @@ Layers, bottom to top (a module may import its own layer and the ones below, not
 not even inside a function):
 
 0. conventions and plumbing: geometry, encoding, io, config, pose, predictions, runtime;
-1. data, model, and what training and inference share: metric, decoding, checkpoint;
+1. data, model, and what training and inference share: metric, decoding, checkpoint, the
+   shipped models (pretrained);
 2. training and inference: train, detect;
 3. applications built on both: demo, sim;
 4. commands (argument parsing only: no command imports another, nor the CLI);
@@ -25,7 +26,8 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 LAYERS = [
     ["sgdn", "sgdn.geometry", "sgdn.encoding", "sgdn.io", "sgdn.config", "sgdn.pose",
      "sgdn.predictions", "sgdn.runtime"],
-    ["sgdn.data", "sgdn.model", "sgdn.metric", "sgdn.decoding", "sgdn.checkpoint"],
+    ["sgdn.data", "sgdn.model", "sgdn.metric", "sgdn.decoding", "sgdn.checkpoint",
+     "sgdn.pretrained"],
     ["sgdn.train", "sgdn.detect"],
     ["sgdn.demo", "sgdn.sim"],
     ["sgdn.commands"],

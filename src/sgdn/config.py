@@ -153,6 +153,12 @@ class AugmentConfig:
     center: str = "label"  # "label": mean of grasp pixels (paper); "image": image centre
     translate_px: float = 0.0  # random shift of the crop centre, so grasps are not always central
     scale: float = 1.0  # fixed resize before augmenting (e.g. 0.3125 for 1024 px Jacquard)
+    # None: ``scale`` alone. A number: images are first resized so their longer side is this
+    # many pixels, so one model sees Cornell (640 x 480) and Jacquard (1024 x 1024) objects at
+    # similar pixel sizes; ``scale`` applies after it (sgdn.data.crops.image_scale)
+    long_side: int | None = None
+    blur: float = 0.0  # max Gaussian blur sigma (network-input pixels), drawn for half the images
+    noise: float = 0.0  # max sensor-noise std (grey levels), drawn per image
 
     def __post_init__(self) -> None:
         if self.crop_size < 1:
@@ -167,6 +173,13 @@ class AugmentConfig:
         if self.color_jitter < 0 or self.scale <= 0:
             raise ValueError("color_jitter must be >= 0 and scale > 0")
         _check(self.translate_px >= 0, f"translate_px must be >= 0, got {self.translate_px}")
+        _check(
+            self.long_side is None or self.long_side >= 16,
+            f"long_side must be >= 16 pixels (or null), got {self.long_side}",
+        )
+        for name in ("blur", "noise"):
+            value = getattr(self, name)
+            _check(_finite(value) and value >= 0, f"{name} must be >= 0, got {value}")
 
 
 @dataclass
@@ -184,8 +197,25 @@ class DataConfig:
     # Triangle base d in original-image pixels for validation (the rectangle's jaw). None: the
     # dataset's own (synthetic scenes: 40 * image_size / 320) or the paper's 40 px.
     gripper_base_px: float | None = None
+    # A file of "<image id> <object id>" lines naming each image's object, for object-wise
+    # splits of data that carries no object ids (e.g. Cornell images without z.txt)
+    object_ids: str | None = None
+    # Extra training scenes (a dataset spec, e.g. synth:400:0:320:tabletop), added to the
+    # training split only: validation stays on the held-out part of data.spec
+    extra_train: str | None = None
+    # Region labels from parallel-jaw rectangles (sgdn.data.labels.RegionRule): the strip's
+    # thickness along the closing direction as a fraction of the opening, and its length as a
+    # fraction of the jaw
+    region_opening_fraction: float = 0.15
+    region_jaw_fraction: float = 1.0
+    # Training images decoded and resized once to the training scale, kept in this folder
+    # (keyed by file and scale); None: decode every sample
+    cache_dir: str | None = None
 
     def __post_init__(self) -> None:
+        for name in ("region_opening_fraction", "region_jaw_fraction"):
+            value = getattr(self, name)
+            _check(_finite(value) and 0 < value <= 1, f"data.{name} must be in (0, 1], got {value}")
         if self.split not in ("image-wise", "object-wise"):
             raise ValueError(f"data.split must be image-wise or object-wise, got {self.split!r}")
         _check(

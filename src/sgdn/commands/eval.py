@@ -18,7 +18,11 @@ HELP = "Evaluate a checkpoint on a dataset split with the rectangle metric (accu
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo")
+    source.add_argument(
+        "--model", metavar="NAME", help="a model shipped with sgdn (e.g. tabletop-small)"
+    )
     parser.add_argument("--data", required=True, help="dataset spec FORMAT:PATH")
     parser.add_argument(
         "--split",
@@ -55,14 +59,17 @@ def run(args: argparse.Namespace) -> int:
     kwargs = {} if args.threshold is None else {"confidence_threshold": args.threshold}
     if args.crop is not None:
         kwargs["crop"] = args.crop
-    detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
+    if args.model:
+        detector = GraspDetector.from_pretrained(args.model, device=args.device, **kwargs)
+    else:
+        detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
     dataset = open_dataset(args.data)
     ids = held_out_ids(dataset, detector.config.data, args.split)
     result, predictions = evaluate_detector(detector, dataset, ids, settings, args.batch_size)
     result.update(
         data=args.data,
         split=args.split,
-        checkpoint=str(args.checkpoint),
+        checkpoint=str(args.checkpoint) if args.checkpoint else f"model {args.model}",
         num_angle_bins=detector.num_angle_bins,
         crop=detector.crop,
         num_dropped_predictions=0,

@@ -17,7 +17,11 @@ HELP = "Detect grasps in images; write per-image JSON (grasps, 7D poses) and ove
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo")
+    source.add_argument(
+        "--model", metavar="NAME", help="a model shipped with sgdn (e.g. tabletop-small)"
+    )
     parser.add_argument("inputs", nargs="+", metavar="IMAGE|DIR", help="images or folders")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument(
@@ -57,7 +61,10 @@ def run(args: argparse.Namespace) -> int:
         kwargs["gripper"] = GripperSize(args.gripper_base_m, args.gripper_stroke_m)
     elif args.gripper_stroke_m is not None:
         raise ValueError("--gripper-stroke-m needs --gripper-base-m too")
-    detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
+    if args.model:
+        detector = GraspDetector.from_pretrained(args.model, device=args.device, **kwargs)
+    else:
+        detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
     _, skipped = predict_files(
         detector, images, args.out, depth_files, camera, args.top_k, args.top_down,
         overlays=not args.no_overlay,

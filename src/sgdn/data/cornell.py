@@ -115,12 +115,17 @@ class CornellDataset:
         """Positive rectangles of ``image_id`` without reading the image."""
         return self._ground_truth[image_id]
 
+    def source_file(self, index: int) -> str:
+        """The RGB file of image ``index`` (not decoded)."""
+        image_id = self.image_ids[index]
+        return str(self._pos_files[image_id].with_name(f"{image_id}r.png"))
+
     def __getitem__(self, index: int) -> Sample:
         import cv2
 
         image_id = self.image_ids[index]
         pos_path = self._pos_files[image_id]
-        rgb_path = pos_path.with_name(f"{image_id}r.png")
+        rgb_path = Path(self.source_file(index))
         bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise FileNotFoundError(f"cannot read Cornell image {rgb_path}")

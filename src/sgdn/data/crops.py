@@ -1,7 +1,9 @@
 """Where a crop goes: label-free evaluation crops, and the label-centred training crop.
 
 * evaluation (:func:`eval_affine`) uses the image centre (``"center"``), an object-centred crop
-  found from the image alone (``"object"``, :func:`object_center`), or, only when asked, the
+  found from the image (and its depth, where there is depth) alone (``"object"``,
+  :func:`object_center`: the table plane from depth, else the foreground against the dominant
+  support colour), or, only when asked, the
   label-centred crop of the field's public code (``"label"``, which leaks the label position
   into the test);
 * training crops are centred on the mean of the labelled grasp pixels (:func:`label_center`).
@@ -40,34 +42,156 @@ def label_center(sample: Sample) -> tuple[float, float] | None:
     return None
 
 
-def object_center(image: np.ndarray, min_fraction: float = 0.001) -> tuple[float, float]:
+def object_center(
+    image: np.ndarray, depth: np.ndarray | None = None, min_fraction: float = 0.0005
+) -> tuple[float, float]:
     """Object centre ``(x, y)`` estimated from the image alone (no label): label-free crops.
 
-    The background colour is the median of a 4-pixel frame around the image; pixels differing
-    from it by more than ``max(20, Otsu threshold)`` (largest channel difference, after a 5x5
-    blur) are foreground, and their centroid is the centre. With less than ``min_fraction`` of
-    foreground pixels the image centre is returned.
+    The object is what stands on the support (the table): with ``depth`` (metres, ``[H, W]``)
+    the pixels above the table plane (:func:`depth_foreground`), else the pixels that differ
+    from the dominant support colour inside the support region (:func:`colour_foreground`).
+    The centre is the area-weighted centroid of the foreground blobs that the support
+    surrounds. With less than ``min_fraction`` of the image found, the image centre.
     """
-    import cv2
-
     height, width = image.shape[:2]
-    img = image if image.ndim == 3 else image[..., None]
-    frame = np.concatenate(
-        [
-            img[:4].reshape(-1, img.shape[2]),
-            img[-4:].reshape(-1, img.shape[2]),
-            img[:, :4].reshape(-1, img.shape[2]),
-            img[:, -4:].reshape(-1, img.shape[2]),
-        ]
-    )
-    background = np.median(frame, axis=0)
-    diff = np.abs(img.astype(np.float32) - background.astype(np.float32)).max(axis=2)
-    diff = cv2.blur(np.clip(diff, 0, 255).astype(np.uint8), (5, 5))
-    otsu, _ = cv2.threshold(diff, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    rows, cols = np.nonzero(diff > max(20.0, otsu))
+    mask = None
+    if depth is not None and depth.shape[:2] == (height, width):
+        mask = depth_foreground(depth)
+    if mask is None or np.count_nonzero(mask) < min_fraction * height * width:
+        mask = colour_foreground(image)
+    rows, cols = np.nonzero(mask)
     if rows.size < min_fraction * height * width:
         return (width - 1) / 2.0, (height - 1) / 2.0
     return float(cols.mean()), float(rows.mean())
+
+
+_WORK_SIDE = 320  # the foreground is found on a copy of about this many pixels a side
+
+
+def _small(array: np.ndarray, interpolation: int) -> tuple[np.ndarray, float]:
+    """``array`` shrunk so its longer side is about :data:`_WORK_SIDE`, and the factor used."""
+    import cv2
+
+    factor = min(1.0, _WORK_SIDE / max(array.shape[:2]))
+    if factor == 1.0:
+        return array, 1.0
+    size = (max(1, round(array.shape[1] * factor)), max(1, round(array.shape[0] * factor)))
+    return cv2.resize(array, size, interpolation=interpolation), factor
+
+
+def _full_size(mask: np.ndarray, shape) -> np.ndarray:
+    import cv2
+
+    if mask.shape == tuple(shape[:2]):
+        return mask
+    return cv2.resize(mask.astype(np.uint8), (shape[1], shape[0]), cv2.INTER_NEAREST) > 0
+
+
+def dominant_colour(image: np.ndarray) -> np.ndarray:
+    """The support's colour: the median of the most populated cell of a 8 x 8 x 8 RGB grid."""
+    pixels = image.reshape(-1, image.shape[-1]).astype(np.int32)
+    cells = (pixels[:, 0] // 32) * 64 + (pixels[:, 1] // 32) * 8 + pixels[:, 2] // 32
+    mode = np.bincount(cells, minlength=512).argmax()
+    return np.median(pixels[cells == mode], axis=0)
+
+
+def colour_foreground(image: np.ndarray, tolerance: tuple[float, float] = (20.0, 40.0)) -> np.ndarray:
+    """``bool [H, W]``: objects on the support, from RGB alone.
+
+    The support is the largest connected region close to :func:`dominant_colour` (largest
+    channel difference after a small blur below Otsu's threshold of the differences, clipped
+    to ``tolerance`` grey levels); the foreground is what it surrounds inside its convex hull:
+    regions of other colours whose border is mostly support (so the dark floor around a
+    table, or a wall along an edge, is not taken for the object).
+    """
+    import cv2
+
+    img = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=2)
+    small, _ = _small(img[..., :3], cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (3, 3), 0)
+    colour = dominant_colour(small)
+    diff = np.abs(small.astype(np.float32) - colour.astype(np.float32)).max(axis=2)
+    otsu, _ = cv2.threshold(np.clip(diff, 0, 255).astype(np.uint8), 0, 255, cv2.THRESH_OTSU)
+    support = (diff < np.clip(otsu, *tolerance)).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(support, connectivity=4)
+    if count < 2:
+        return np.zeros(image.shape[:2], bool)
+    table = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    hull = np.zeros(table.shape, np.uint8)
+    points = cv2.findNonZero(table.astype(np.uint8))
+    cv2.fillConvexPoly(hull, cv2.convexHull(points), 1)
+    return _full_size(_surrounded(~table & (hull > 0), table), image.shape)
+
+
+def _surrounded(
+    candidates: np.ndarray, support: np.ndarray, main_only: bool = True, share: float = 0.6
+) -> np.ndarray:
+    """The object among ``candidates``: the connected regions that touch no image border and
+    whose 2-pixel outer ring is at least ``share`` ``support``. With ``main_only`` (colour
+    foreground, which is noisier), after an opening (thin strips such as the gap between a
+    table and a wall go), only the largest of them and the others within half its size of it
+    (an object in several parts, e.g. glasses)."""
+    import cv2
+
+    mask = candidates.astype(np.uint8)
+    if main_only:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    height, width = candidates.shape
+    kernel = np.ones((5, 5), np.uint8)
+    accepted = []
+    for k in range(1, count):
+        x, y, w, h, area = stats[k]
+        if area < 4 or x == 0 or y == 0 or x + w == width or y + h == height:
+            continue
+        y0, y1, x0, x1 = max(0, y - 3), min(height, y + h + 3), max(0, x - 3), min(width, x + w + 3)
+        blob = (labels[y0:y1, x0:x1] == k).astype(np.uint8)
+        ring = (cv2.dilate(blob, kernel) > 0) & (blob == 0)
+        if support[y0:y1, x0:x1][ring].mean() >= share:
+            accepted.append(k)
+    keep = np.zeros(count, bool)
+    if accepted and not main_only:
+        keep[accepted] = True
+    elif accepted:
+        main = max(accepted, key=lambda k: stats[k, cv2.CC_STAT_AREA])
+        x, y, w, h = stats[main, :4]
+        reach = 0.5 * max(w, h)
+        for k in accepted:
+            kx, ky, kw, kh = stats[k, :4]
+            gap_x = max(0, max(x, kx) - min(x + w, kx + kw))
+            gap_y = max(0, max(y, ky) - min(y + h, ky + kh))
+            keep[k] = max(gap_x, gap_y) <= reach
+    return keep[labels]
+
+
+def depth_foreground(depth: np.ndarray, height_m: float = 0.01) -> np.ndarray | None:
+    """``bool [H, W]``: pixels at least ``height_m`` closer to the camera than the table plane.
+
+    The plane ``depth = a x + b y + c`` is fitted to the valid depths (finite, > 0) by least
+    squares, refitted three times on the pixels within 1 cm of it (the table, not the objects
+    or a floor beyond its edge; start: the pixels near the median depth). None without enough
+    valid depth.
+    """
+    import cv2
+
+    small, _ = _small(np.asarray(depth, np.float32), cv2.INTER_NEAREST)
+    valid = np.isfinite(small) & (small > 0)
+    if np.count_nonzero(valid) < 0.1 * small.size:
+        return None
+    rows, cols = np.nonzero(valid)
+    values = small[valid].astype(np.float64)
+    design = np.stack([cols, rows, np.ones_like(cols)], axis=1).astype(np.float64)
+    inliers = np.abs(values - np.median(values)) < 0.02
+    for _ in range(4):
+        if np.count_nonzero(inliers) < 3:
+            return None
+        coef, *_ = np.linalg.lstsq(design[inliers], values[inliers], rcond=None)
+        inliers = np.abs(values - design @ coef) < 0.01
+    above = np.zeros(small.shape, bool)
+    above[rows, cols] = values < design @ coef - height_m
+    table = np.zeros(small.shape, bool)
+    table[rows, cols] = inliers
+    return _full_size(_surrounded(above, table | ~valid, main_only=False), depth.shape)
 
 
 def clamp_center(center, image_shape, size, scale) -> tuple[float, float]:
@@ -81,24 +205,38 @@ def clamp_center(center, image_shape, size, scale) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def image_scale(shape, scale: float = 1.0, long_side: int | None = None) -> float:
+    """The resize factor of an image of ``shape`` (``(H, W, ...)``): ``scale``, times
+    ``long_side / max(H, W)`` when ``long_side`` is given (so images of any size show objects
+    at about the pixels of a ``long_side`` image: 640 for Cornell's 640 x 480, which then turns
+    1024 px Jacquard scenes into 0.625 of their pixels)."""
+    if long_side is None:
+        return float(scale)
+    return float(scale) * float(long_side) / float(max(shape[:2]))
+
+
 def eval_affine(
     image: np.ndarray,
     size: int,
     crop: str = "center",
     scale: float = 1.0,
     sample: Sample | None = None,
+    depth: np.ndarray | None = None,
+    long_side: int | None = None,
 ) -> np.ndarray:
     """The evaluation affine (original pixel -> network-input pixel) for ``image``.
 
-    ``crop``: ``"center"`` (image centre), ``"object"`` (:func:`object_center`, image only) or
-    ``"label"`` (mean of the labelled pixels of ``sample``: only on explicit request, it uses
-    the ground truth). ``scale`` resizes before cropping (e.g. 0.3125 for 1024 px Jacquard
-    images into 320). No rotation, zoom or flip.
+    ``crop``: ``"center"`` (image centre), ``"object"`` (:func:`object_center` of the image,
+    and of ``depth`` where given: no label) or ``"label"`` (mean of the labelled pixels of
+    ``sample``: only on explicit request, it uses the ground truth). The image is resized by
+    :func:`image_scale` ``(image.shape, scale, long_side)`` before cropping (e.g. 0.3125 for
+    1024 px Jacquard images into 320). No rotation, zoom or flip.
     """
+    scale = image_scale(image.shape, scale, long_side)
     if crop == "center":
         center = ((image.shape[1] - 1) / 2.0, (image.shape[0] - 1) / 2.0)
     elif crop == "object":
-        center = clamp_center(object_center(image), image.shape, size, scale)
+        center = clamp_center(object_center(image, depth), image.shape, size, scale)
     elif crop == "label":
         if sample is None:
             raise ValueError("crop='label' needs the sample (its label or rectangles)")

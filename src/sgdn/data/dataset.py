@@ -27,6 +27,9 @@ class GraspDataset(Protocol):
     * ``dataset[i]`` -> :class:`~sgdn.data.sample.Sample`; ``ground_truth(image_id)`` without
       decoding the image where possible; ``object_id(image_id)`` for object-wise splits (None
       when unknown).
+
+    Datasets read from files also offer ``source_file(index)`` (the image file, without
+    decoding it), which the training cache keys on (:func:`source_file`).
     """
 
     name: str
@@ -84,3 +87,78 @@ class InMemoryDataset:
 
     def object_id(self, image_id: str) -> str | None:
         return self.samples[self._index[image_id]].object_id
+
+
+class Subset:
+    """The samples of ``dataset`` at ``indices``, in that order (a :class:`GraspDataset`)."""
+
+    def __init__(self, dataset: GraspDataset, indices: Sequence[int]) -> None:
+        self.dataset = dataset
+        self.indices = [int(i) for i in indices]
+        self.image_ids = [dataset.image_ids[i] for i in self.indices]
+        self.name = dataset.name
+        self.gripper_base_px = dataset.gripper_base_px
+        self.num_dropped_rectangles = dataset.num_dropped_rectangles
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, index: int) -> Sample:
+        return self.dataset[self.indices[index]]
+
+    def source_file(self, index: int) -> str | None:
+        return source_file(self.dataset, self.indices[index])
+
+    def ground_truth(self, image_id: str) -> GroundTruth:
+        return self.dataset.ground_truth(image_id)
+
+    def object_id(self, image_id: str) -> str | None:
+        return self.dataset.object_id(image_id)
+
+
+class ConcatDataset:
+    """Several datasets one after the other (a :class:`GraspDataset`; image ids must differ).
+
+    ``name`` joins their names with ``+``; ``gripper_base_px`` is the first dataset's (the
+    data a model is validated on comes first); dropped rectangles add up.
+    """
+
+    def __init__(self, datasets: Sequence[GraspDataset]) -> None:
+        if not datasets:
+            raise ValueError("ConcatDataset needs at least one dataset")
+        self.datasets = list(datasets)
+        self._where = [(d, i) for d in range(len(self.datasets)) for i in range(len(datasets[d]))]
+        self.image_ids = [ds.image_ids[i] for ds in self.datasets for i in range(len(ds))]
+        self._owner = {image_id: ds for ds in self.datasets for image_id in ds.image_ids}
+        if len(self._owner) != len(self.image_ids):
+            raise ValueError(
+                f"the datasets {[ds.name for ds in self.datasets]} share image ids: "
+                "they cannot be joined"
+            )
+        self.name = "+".join(ds.name for ds in self.datasets)
+        self.gripper_base_px = self.datasets[0].gripper_base_px
+        self.num_dropped_rectangles = sum(ds.num_dropped_rectangles for ds in self.datasets)
+
+    def __len__(self) -> int:
+        return len(self.image_ids)
+
+    def __getitem__(self, index: int) -> Sample:
+        which, inner = self._where[index]
+        return self.datasets[which][inner]
+
+    def source_file(self, index: int) -> str | None:
+        which, inner = self._where[index]
+        return source_file(self.datasets[which], inner)
+
+    def ground_truth(self, image_id: str) -> GroundTruth:
+        return self._owner[image_id].ground_truth(image_id)
+
+    def object_id(self, image_id: str) -> str | None:
+        return self._owner[image_id].object_id(image_id)
+
+
+def source_file(dataset: GraspDataset, index: int) -> str | None:
+    """The image file of ``dataset[index]`` without decoding it, for datasets read from files
+    (``dataset.source_file(index)``); None for scenes made in memory."""
+    reader = getattr(dataset, "source_file", None)
+    return None if reader is None else reader(index)

@@ -96,6 +96,10 @@ class JacquardDataset:
     def _file(self, image_id: str, suffix: str) -> Path:
         return self._grasp_files[image_id].with_name(f"{image_id}_{suffix}")
 
+    def source_file(self, index: int) -> str:
+        """The RGB file of scene ``index`` (not decoded)."""
+        return str(self._file(self.image_ids[index], "RGB.png"))
+
     def __getitem__(self, index: int) -> Sample:
         import cv2
 

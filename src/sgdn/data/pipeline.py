@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from sgdn.data.labels import label_from_rectangles, label_to_targets
+from sgdn.data.labels import RegionRule, label_from_rectangles, label_to_targets
 from sgdn.data.sample import Sample
 from sgdn.data.transforms import EvalTransform, TrainTransform
 
@@ -44,12 +44,13 @@ def _single_threaded_cv2_in_worker() -> None:
     _CV2_THREADS_SET_IN = os.getpid()
 
 
-def sample_with_label(sample: Sample) -> Sample:
-    """``sample`` with a triangle label; one from its rectangles when it has none."""
+def sample_with_label(sample: Sample, region: RegionRule = RegionRule()) -> Sample:
+    """``sample`` with a triangle label; one from its rectangles (by ``region``) when it has
+    none."""
     if sample.label is not None:
         return sample
     label = label_from_rectangles(
-        sample.rectangles, sample.image.shape[:2], directional=sample.directional
+        sample.rectangles, sample.image.shape[:2], directional=sample.directional, region=region
     )
     return replace(sample, label=label)
 
@@ -71,12 +72,20 @@ class GraspTargetDataset(torch.utils.data.Dataset):
 
     ``dataset``: any sgdn dataset (``len``, ``[i] -> Sample``); ``transform``: a train or eval
     transform of :mod:`sgdn.data.transforms` (``transform(sample, rng) -> Sample``);
-    ``indices``: the positions to use (a split), all by default.
+    ``indices``: the positions to use (a split), all by default; ``region``: how rectangles
+    become region labels.
     """
 
-    def __init__(self, dataset, transform: Transform, indices: Sequence[int] | None = None) -> None:
+    def __init__(
+        self,
+        dataset,
+        transform: Transform,
+        indices: Sequence[int] | None = None,
+        region: RegionRule = RegionRule(),
+    ) -> None:
         self.dataset = dataset
         self.transform = transform
+        self.region = region
         self.indices = list(range(len(dataset))) if indices is None else [int(i) for i in indices]
         for i in self.indices:
             if not 0 <= i < len(dataset):
@@ -88,10 +97,11 @@ class GraspTargetDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         _single_threaded_cv2_in_worker()
         index = self.indices[i]
-        sample = sample_with_label(self.dataset[index])
+        sample = sample_with_label(self.dataset[index], self.region)
         if isinstance(self.transform, TrainTransform | EvalTransform):
-            # the item carries no depth or mask, and these transforms do not look at them
-            sample = replace(sample, depth=None, mask=None)
+            # the item carries no depth or mask; only the object crop looks at the depth
+            keep_depth = isinstance(self.transform, EvalTransform) and self.transform.crop == "object"
+            sample = replace(sample, depth=sample.depth if keep_depth else None, mask=None)
         seed = int(torch.randint(0, 2**62, (1,)).item())
         out = self.transform(sample, np.random.default_rng(seed))
         return sample_to_tensors(out, index)

@@ -153,6 +153,10 @@ class SGDNLabelDataset:
         shape = image_size(self._images[image_id])
         return GroundTruth(np.zeros((0, 5)), directional=True, label=self._label(image_id, shape))
 
+    def source_file(self, index: int) -> str:
+        """The image file of ``index`` (not decoded)."""
+        return str(self._images[self.image_ids[index]])
+
     def __getitem__(self, index: int) -> Sample:
         import cv2
 

@@ -108,7 +108,20 @@ def parse_spec(spec: str) -> tuple[str, str]:
     return fmt, path
 
 
+def split_specs(spec: str) -> list[str]:
+    """The parts of ``A+B+...``: several dataset specs joined by ``+`` (each ``+`` followed by a
+    known ``FORMAT:``), e.g. ``cornell:/data/cornell+jacquard:/data/jacquard``."""
+    formats = "|".join(re.escape(f) for f in DATASET_FORMATS)
+    return re.split(rf"\+(?=(?:{formats}):)", spec)
+
+
 def open_dataset(spec: str, **kwargs):
-    """Open the dataset a ``FORMAT:PATH`` spec names."""
+    """Open the dataset a ``FORMAT:PATH`` spec names; ``SPEC+SPEC+...`` joins several
+    (:class:`sgdn.data.dataset.ConcatDataset`, their image ids must differ)."""
+    parts = split_specs(spec)
+    if len(parts) > 1:
+        from sgdn.data.dataset import ConcatDataset
+
+        return ConcatDataset([open_dataset(part, **kwargs) for part in parts])
     fmt, path = parse_spec(spec)
     return DATASET_FORMATS[fmt](path, **kwargs)

@@ -99,24 +99,56 @@ def object_wise_split(
 
 
 def make_split(
-    dataset, kind: str = "image-wise", test_fraction: float = 0.25, seed: int = 0, contiguous=False
+    dataset,
+    kind: str = "image-wise",
+    test_fraction: float = 0.25,
+    seed: int = 0,
+    contiguous=False,
+    object_ids: dict[str, str] | None = None,
 ) -> Split:
     """Split a :class:`~sgdn.data.dataset.GraspDataset` (``image_ids``; ``object_id(image_id)``,
-    None when unknown, for object-wise)."""
+    None when unknown, for object-wise). ``object_ids`` (image id -> object id, e.g. from
+    :func:`read_object_ids`) names the objects of the images it lists, before the dataset's."""
     if kind == "image-wise":
         return image_wise_split(dataset.image_ids, test_fraction, seed)
     if kind == "object-wise":
-        objects = [dataset.object_id(i) for i in dataset.image_ids]
+        known = object_ids or {}
+        objects = [known.get(i) or dataset.object_id(i) for i in dataset.image_ids]
         return object_wise_split(dataset.image_ids, objects, test_fraction, seed, contiguous)
     raise ValueError(f"split kind must be one of {SPLIT_KINDS}, got {kind!r}")
 
 
 def split_of(dataset, data_cfg, kind: str | None = None) -> Split:
     """The split an experiment's ``data`` section makes of ``dataset`` (:class:`sgdn.config.
-    DataConfig`: ``split``, ``test_fraction``, ``split_seed``); ``kind`` replaces its ``split``,
-    e.g. to score an image-wise model on its object-wise held-out images."""
+    DataConfig`: ``split``, ``test_fraction``, ``split_seed``, ``object_ids``); ``kind``
+    replaces its ``split``, e.g. to score an image-wise model on its object-wise held-out
+    images."""
     kind = data_cfg.split if kind is None else kind
-    return make_split(dataset, kind, data_cfg.test_fraction, data_cfg.split_seed)
+    objects = read_object_ids(data_cfg.object_ids) if data_cfg.object_ids else None
+    return make_split(
+        dataset, kind, data_cfg.test_fraction, data_cfg.split_seed, object_ids=objects
+    )
+
+
+def read_object_ids(path: str | Path) -> dict[str, str]:
+    """``{image_id: object_id}`` from a file of ``<image id> <object id>`` lines (blank lines and
+    ``#`` comments ignored; an image listed twice must name the same object)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"object-id list {path} does not exist")
+    out: dict[str, str] = {}
+    for line_no, line in enumerate(read_text_file(path, "object-id list").splitlines(), 1):
+        fields = line.split("#")[0].split()
+        if not fields:
+            continue
+        if len(fields) != 2:
+            raise ValueError(
+                f"{path}:{line_no}: expected '<image id> <object id>', got {line.strip()!r}"
+            )
+        image_id, object_id = fields
+        if out.setdefault(image_id, object_id) != object_id:
+            raise ValueError(f"{path}:{line_no}: {image_id} is listed with two objects")
+    return out
 
 
 def held_out_ids(dataset, data_cfg, kind: str) -> list[str]:

@@ -108,6 +108,7 @@ class GraspDetector:
         scale: float = 1.0,
         device: str | torch.device = "cpu",
         decoder: GraspDecoder | None = None,
+        long_side: int | None = None,
         config: Any = None,
         precision: str = "fp32",
         channels_last: bool = False,
@@ -119,6 +120,7 @@ class GraspDetector:
         self.input_size = int(input_size)
         self.crop = crop
         self.scale = float(scale)
+        self.long_side = long_side
         if decoder is not None and decoder_settings:
             raise ValueError(f"pass a decoder or {sorted(decoder_settings)}, not both")
         self.decoder = decoder or GraspDecoder(**decoder_settings)
@@ -155,7 +157,12 @@ class GraspDetector:
             from sgdn.model import build_model
 
             model = build_model(replace(cfg.model, pretrained=None, backbone_weights=None))
-        settings = {"crop": cfg.data.eval_crop, "scale": eval_scale(cfg), **overrides}
+        settings = {
+            "crop": cfg.data.eval_crop,
+            "scale": eval_scale(cfg),
+            "long_side": cfg.data.augment.long_side,
+            **overrides,
+        }
         return cls(
             model, cfg.model.input_size, device=resolve_device(str(device)), decoder=decoder,
             config=cfg, **settings,
@@ -170,6 +177,19 @@ class GraspDetector:
         device = resolve_device(str(device))
         model, cfg = load_model(path, device=device)
         return cls.from_config(cfg, model, device=device, **overrides)
+
+    @classmethod
+    def from_pretrained(
+        cls, name: str, device: str | torch.device = "cpu", **overrides: Any
+    ) -> GraspDetector:
+        """A model that ships with sgdn, by name (:func:`sgdn.pretrained.available`; its file
+        is checked against its sha256 first); ``overrides`` as in :meth:`from_config`.
+
+        >>> detector = GraspDetector.from_pretrained("tabletop-small")  # doctest: +SKIP
+        """
+        from sgdn.pretrained import model_path
+
+        return cls.from_checkpoint(model_path(name), device=device, **overrides)
 
     @property
     def confidence_threshold(self) -> float:
@@ -191,14 +211,22 @@ class GraspDetector:
 
     # -- stages ------------------------------------------------------------------------------
 
-    def preprocess(self, images: Sequence[np.ndarray]) -> tuple[torch.Tensor, list[np.ndarray]]:
+    def preprocess(
+        self, images: Sequence[np.ndarray], depths: Sequence[np.ndarray | None] | None = None
+    ) -> tuple[torch.Tensor, list[np.ndarray]]:
         """Crop/resize RGB uint8 images to a float batch ``[B, 3, S, S]`` in [0, 1] on the device,
-        and the affines (original -> input pixels)."""
+        and the affines (original -> input pixels). ``depths`` (metres, one per image or None)
+        help the ``"object"`` crop find the table plane."""
         affines, warped = [], []
-        for image in images:
+        depths = [None] * len(images) if depths is None else list(depths)
+        for image, depth in zip(images, depths, strict=True):
             affine = np.asarray(
-                eval_affine(image, self.input_size, self.crop, self.scale), np.float64
-            )
+                eval_affine(
+                    image, self.input_size, self.crop, self.scale, depth=depth,
+                    long_side=self.long_side,
+                ),
+                np.float64,
+            )  # fmt: skip
             affines.append(affine)
             warped.append(warp_image(image, affine, self.input_size))
         batch = torch.from_numpy(np.stack(warped)).to(self.device).permute(0, 3, 1, 2)
@@ -230,9 +258,10 @@ class GraspDetector:
     ) -> Detection | list[Detection]:
         """Detect grasps in one image (array or path) or a batch (list, or ``[B, H, W, 3]``).
 
-        Returns one :class:`Detection` for one image, a list for a batch. With ``depth``
-        (``float [H, W]`` metres, one per image) and ``intrinsics`` (``(fx, fy, cx, cy)`` of
-        the original image), every grasp also gets a 7D pose (:func:`sgdn.pose.grasp_to_pose`).
+        Returns one :class:`Detection` for one image, a list for a batch. ``depth`` (``float
+        [H, W]`` metres, one per image) helps the ``"object"`` crop find the table; with
+        ``intrinsics`` too (``(fx, fy, cx, cy)`` of the original image), every grasp also gets
+        a 7D pose (:func:`sgdn.pose.grasp_to_pose`).
         """
         single = isinstance(rgb, str | Path) or (isinstance(rgb, np.ndarray) and rgb.ndim == 3)
         if single:
@@ -247,11 +276,11 @@ class GraspDetector:
         images = [load_rgb(item) for item in items]
         if not images:
             return []
-        if (depth is None) != (intrinsics is None):
-            raise ValueError("7D poses need both depth and intrinsics (got only one of them)")
+        if intrinsics is not None and depth is None:
+            raise ValueError("7D poses need both depth and intrinsics (got only the intrinsics)")
         depths = self._depth_list(depth, len(images), single)
         intr = parse_intrinsics(intrinsics) if intrinsics is not None else None
-        batch, affines = self.preprocess(images)
+        batch, affines = self.preprocess(images, depths)
         outputs = self.network(batch)
         decoded = self.decode(outputs, top_k)
         results = []

@@ -42,9 +42,11 @@ def detect_dataset(
     seconds = 0.0
     for start in range(0, len(ids), batch_size):
         chunk = ids[start : start + batch_size]
-        images = [dataset[position[i]].image for i in chunk]
+        samples = [dataset[position[i]] for i in chunk]
+        images = [s.image for s in samples]
+        depths = [s.depth for s in samples] if detector.crop == "object" else None
         begin = time.perf_counter()
-        results = detector.detect(images, top_k=top_k)
+        results = detector.detect(images, depth=depths, top_k=top_k)
         seconds += time.perf_counter() - begin
         for image_id, result in zip(chunk, results, strict=True):
             predictions[image_id] = result.grasps

@@ -41,19 +41,51 @@ def target_datasets(
     cfg: ExperimentConfig, train_source, val_source, train_indices, val_indices
 ) -> tuple[Dataset, Dataset]:
     """Train (augmented) and validation (eval crop, never augmented) target datasets."""
+    from sgdn.data.labels import RegionRule
     from sgdn.data.pipeline import GraspTargetDataset
     from sgdn.data.transforms import build_eval_transform, build_train_transform
 
-    augment = cfg.data.augment
+    data = cfg.data
+    augment = data.augment
     if augment.crop_size != cfg.model.input_size:
         raise ValueError(
             f"data.augment.crop_size ({augment.crop_size}) must equal model.input_size "
             f"({cfg.model.input_size}): the crop is the network input"
         )
-    eval_transform = build_eval_transform(cfg.model.input_size, cfg.data.eval_crop, augment.scale)
-    train = GraspTargetDataset(train_source, build_train_transform(augment), train_indices)
-    val = GraspTargetDataset(val_source, eval_transform, val_indices)
+    region = RegionRule(
+        opening_fraction=data.region_opening_fraction, jaw_fraction=data.region_jaw_fraction
+    )
+    eval_transform = build_eval_transform(
+        cfg.model.input_size, data.eval_crop, augment.scale, augment.long_side
+    )
+    train_source, train_indices, augment = training_source(cfg, train_source, train_indices)
+    train = GraspTargetDataset(train_source, build_train_transform(augment), train_indices, region)
+    val = GraspTargetDataset(val_source, eval_transform, val_indices, region)
     return train, val
+
+
+def training_source(cfg: ExperimentConfig, source, indices):
+    """``(dataset, indices, augment)`` of the training split: ``data.extra_train`` scenes added
+    (:class:`sgdn.data.dataset.ConcatDataset`), and with ``data.cache_dir`` every image decoded
+    and resized once to the training scale (:class:`sgdn.data.cache.ResizedCache`; the
+    augmentation then zooms about the cached scale)."""
+    from dataclasses import replace
+
+    from sgdn.data.dataset import ConcatDataset, Subset
+
+    data = cfg.data
+    if data.extra_train:
+        from sgdn.data import open_dataset
+
+        base = source if indices is None else Subset(source, indices)
+        source, indices = ConcatDataset([base, open_dataset(data.extra_train)]), None
+    augment = data.augment
+    if data.cache_dir:
+        from sgdn.data.cache import ResizedCache
+
+        source = ResizedCache(source, data.cache_dir, augment.scale, augment.long_side)
+        augment = replace(augment, scale=1.0, long_side=None)
+    return source, indices, augment
 
 
 class EpochIndexSampler(torch.utils.data.Sampler):
