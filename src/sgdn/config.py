@@ -48,6 +48,9 @@ class ModelConfig:
     # "efficientnet-lite0": the installed package's weights (backbone efficientnet_lite0; offline)
     pretrained: str | None = None
     backbone_weights: str | None = None  # local state-dict file for the backbone (offline)
+    # Backbone stages that keep their (pretrained) weights and batch-norm statistics, from the
+    # input: 0 trains everything, 1 freezes the stem, n the stem and n - 1 stages after it
+    frozen_stages: int = 0
 
 
 @dataclass
@@ -104,6 +107,9 @@ class TrainConfig:
     amp: str = "auto"  # "auto" (bf16 on a supporting GPU), "bf16" or "off"; CPU is always off
     channels_last: bool = True  # memory format on GPU only
     max_minutes: float | None = None  # wall-clock budget: stop after the epoch that passes it
+    # torch's intra-op threads per process (None: torch's default, one per core). On a CPU
+    # shared with other work, 1 avoids threads waiting on each other (several times faster)
+    num_threads: int | None = None
     max_steps_per_epoch: int | None = None  # cap on batches per epoch (smoke runs, benchmarks)
     checkpoint_every: int = 1  # epochs between writes of last.pt
 
@@ -125,6 +131,11 @@ class TrainConfig:
             value = getattr(self, name)
             _check(value >= 1, f"train.{name} must be >= 1 (epochs), got {value}")
         _check(self.num_workers >= 0, f"train.num_workers must be >= 0, got {self.num_workers}")
+        threads = self.num_threads
+        _check(
+            threads is None or threads >= 1,
+            f"train.num_threads must be >= 1 (or null: torch's default), got {threads}",
+        )
         _check(
             _finite(self.confidence_threshold) and 0 <= self.confidence_threshold < 1,
             f"train.confidence_threshold must be in [0, 1), got {self.confidence_threshold}",
@@ -187,7 +198,7 @@ class DataConfig:
     """Which data, which split, and how images become network inputs."""
 
     spec: str | None = None  # FORMAT:PATH (see sgdn.data.open_dataset); None: passed in code
-    split: str = "image-wise"  # "image-wise" or "object-wise"
+    split: str = "image-wise"  # "image-wise", "object-wise" or "none" (all train, all validate)
     split_seed: int = 0
     test_fraction: float = 0.25  # paper: 75 % train, 25 % test
     # Online augmentation (crop centred on the labels, rotation, zoom); its crop_size is the
@@ -216,8 +227,10 @@ class DataConfig:
         for name in ("region_opening_fraction", "region_jaw_fraction"):
             value = getattr(self, name)
             _check(_finite(value) and 0 < value <= 1, f"data.{name} must be in (0, 1], got {value}")
-        if self.split not in ("image-wise", "object-wise"):
-            raise ValueError(f"data.split must be image-wise or object-wise, got {self.split!r}")
+        if self.split not in ("image-wise", "object-wise", "none"):
+            raise ValueError(
+                f"data.split must be image-wise, object-wise or none, got {self.split!r}"
+            )
         _check(
             _finite(self.test_fraction) and 0 < self.test_fraction < 1,
             f"data.test_fraction must be in (0, 1), got {self.test_fraction}",

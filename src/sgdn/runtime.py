@@ -87,11 +87,14 @@ def make_runtime(train: TrainConfig) -> Runtime:
 
     Under ``torchrun`` the process group is NCCL on GPU and gloo on CPU. bf16 autocast runs on
     a GPU that supports it (``train.amp`` ``"auto"`` or ``"bf16"``); the CPU trains in float32.
+    ``train.num_threads`` sets torch's intra-op threads for the process.
     """
     try:
         device = resolve_device(train.device)
     except ValueError as error:
         raise ValueError(f"train.device: {error}") from None
+    if train.num_threads is not None:
+        torch.set_num_threads(train.num_threads)
     amp_dtype = None
     if device.type == "cuda" and train.amp in ("auto", "bf16"):
         if torch.cuda.is_bf16_supported():

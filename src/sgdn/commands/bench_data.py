@@ -16,13 +16,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--repeat", type=int, default=3, help="passes per kind; the best is reported (3)"
     )
+    parser.add_argument(
+        "--data", default=None,
+        help="a real dataset (FORMAT:PATH): measure its training pipeline, decoding every file "
+        "and from the decode-and-resize cache",
+    )  # fmt: skip
+    parser.add_argument(
+        "--config", default="configs/tabletop_small.yaml",
+        help="experiment whose training pipeline --data is measured with",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
-    from sgdn.data.benchmark import benchmark_data
+    from sgdn.data.benchmark import benchmark_data, benchmark_real_data
     from sgdn.io import atomic_write_json
 
-    result = benchmark_data(args.num, args.size, args.bins, args.repeat)
+    if args.data:
+        from sgdn.config import load_config
+
+        result = benchmark_real_data(args.data, load_config(args.config), args.repeat)
+    else:
+        result = benchmark_data(args.num, args.size, args.bins, args.repeat)
     if args.json_out:
         atomic_write_json(args.json_out, result)
     return 0

@@ -25,6 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--wall-prob", type=float, default=None, help="chance of a wall")
     parser.add_argument("--near-prob", type=float, default=None, help="chance of tight placement")
+    parser.add_argument(
+        "--style", choices=["plain", "tabletop"], default="plain",
+        help="tabletop: domain-randomised to look like real tabletop photos (labels unchanged)",
+    )  # fmt: skip
 
 
 def config_from_args(args: argparse.Namespace):
@@ -33,8 +37,9 @@ def config_from_args(args: argparse.Namespace):
     from sgdn.data.synth import SynthConfig
 
     cfg = SynthConfig(
-        image_size=args.size, min_objects=args.min_objects, max_objects=args.max_objects
-    )
+        image_size=args.size, min_objects=args.min_objects, max_objects=args.max_objects,
+        style=args.style,
+    )  # fmt: skip
     if args.types:
         cfg = replace(
             cfg, object_types=tuple(t.strip() for t in args.types.split(",") if t.strip())

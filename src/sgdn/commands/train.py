@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="experiment YAML (configs/*.yaml)")
     parser.add_argument("--data", help="dataset spec FORMAT:PATH (sets data.spec)")
     parser.add_argument(
-        "--split", choices=["image-wise", "object-wise"], help="held-out split (data.split)"
+        "--split",
+        choices=["image-wise", "object-wise", "none"],
+        help="held-out split (data.split; none: train and validate on every image)",
     )
     parser.add_argument("--out", help="run directory (default runs/<name>-<date-time>)")
     parser.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR")

@@ -1,14 +1,17 @@
 # Real tabletop photos on a CPU: SGDN with the ImageNet EfficientNet-Lite0 backbone (offline
-# weights), 224 px object-centred crops, images brought to a 640 px longer side so Cornell
-# (640 x 480) and Jacquard (1024 x 1024) objects look alike, strong photometric and geometric
-# augmentation, decoded images cached at the training scale. Trains in minutes on 2 cores;
-# the recipe and its measured accuracy: README "Real photos".
+# weights; stem and first three stages frozen), 160 px object-centred crops, images brought to
+# a 640 px longer side so Cornell (640 x 480) and Jacquard (1024 x 1024) objects look alike
+# (then 0.55 of that: a 290 px window), strong photometric and geometric augmentation, and
+# training images decoded once into a cache at the training scale. Trains in minutes on 2
+# cores; the recipe and its measured accuracy: README "Real photos".
+#   sgdn train --config configs/tabletop_small.yaml --data cornell:PATH train.max_minutes=10
 name: tabletop_small
 model:
   backbone: efficientnet_lite0
   pretrained: efficientnet-lite0
+  frozen_stages: 4
   num_angle_bins: 36
-  input_size: 224
+  input_size: 160
   output_stride: 16
   aspp_rates: [6, 12, 18]
   aspp_channels: 96
@@ -20,24 +23,26 @@ loss:
   width_weight: 1.0
   positive_weight: 4.0
 train:
-  epochs: 60
-  batch_size: 8
-  lr: 5.0e-4
-  lr_milestones: [40, 52]
+  epochs: 30
+  batch_size: 4
+  lr: 1.0e-3
+  lr_milestones: [20, 26]
   lr_gamma: 0.3
   val_every: 5
+  confidence_threshold: 0.05  # report the best pixel unless it is clearly not a grasp
   num_workers: 2
+  num_threads: 1  # a shared 2-core CPU: one torch thread per process is several times faster
   device: cpu
   amp: "off"
 data:
-  split: image-wise
+  split: object-wise
   test_fraction: 0.25
   eval_crop: object
   cache_dir: ~/.cache/sgdn/resized
   augment:
-    crop_size: 224
+    crop_size: 160
     long_side: 640
-    scale: 0.75
+    scale: 0.55
     rotate: true
     zoom_range: [0.8, 1.25]
     center: label

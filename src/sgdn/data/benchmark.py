@@ -197,3 +197,60 @@ def benchmark_data(
         f"{result['samples_per_s_per_worker']:.1f}; bytes_per_sample: {result['bytes_per_sample']}"
     )
     return result
+
+
+def benchmark_real_data(spec: str, cfg, repeat: int = 2, log=print) -> dict:
+    """Training samples/s per worker on a real dataset (``spec``) with the training pipeline of
+    the experiment ``cfg`` (its augmentation, region rule and crop), decoding every file
+    (``decode``), and from the decode-and-resize cache of ``data.cache_dir`` (``cached``,
+    after one pass fills it; a temporary folder when the config names none)."""
+    import time
+    from dataclasses import replace
+
+    import cv2
+    import torch
+
+    from sgdn.data import open_dataset
+    from sgdn.data.cache import ResizedCache
+    from sgdn.data.labels import RegionRule
+    from sgdn.data.pipeline import GraspTargetDataset
+    from sgdn.data.transforms import build_train_transform
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    dataset = open_dataset(spec)
+    augment = cfg.data.augment
+    region = RegionRule(cfg.data.region_opening_fraction, jaw_fraction=cfg.data.region_jaw_fraction)
+    device = _device()
+    log(
+        f"bench-data on {device}: {len(dataset)} samples of {spec}, training pipeline of "
+        f"{cfg.name} ({augment.crop_size} px crops, scale {augment.scale:g}, long side "
+        f"{augment.long_side}), {repeat} passes, best reported; torch 1 thread, cv2 1 thread"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        cached = ResizedCache(dataset, cfg.data.cache_dir or tmp, augment.scale, augment.long_side)
+        kinds = {
+            "decode": GraspTargetDataset(dataset, build_train_transform(augment), region=region),
+            "cached": GraspTargetDataset(
+                cached, build_train_transform(replace(augment, scale=1.0, long_side=None)),
+                region=region,
+            ),
+        }  # fmt: skip
+        fill = time.perf_counter()
+        for i in range(len(dataset)):
+            cached[i]
+        fill = time.perf_counter() - fill
+        per_kind = {}
+        for kind, data in kinds.items():
+            rates = []
+            for _ in range(repeat):
+                start = time.perf_counter()
+                for i in range(len(data)):
+                    data[i]
+                rates.append(len(data) / (time.perf_counter() - start))
+            per_kind[kind] = _stats(rates)
+            log(
+                f"{kind:8s} {max(rates):7.1f} samples/s per worker (spread {per_kind[kind]['spread']:.1f})"
+            )
+    log(f"filling the cache took {fill:.1f} s ({len(dataset) / fill:.1f} samples/s, once)")
+    return {"data": spec, "device": device, "per_kind": per_kind, "cache_fill_s": fill}

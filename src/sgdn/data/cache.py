@@ -5,12 +5,14 @@ model trains on them at a fraction of their pixels, so decoding every file at ev
 training wait for data. The cache resizes each sample once by
 :func:`sgdn.data.crops.image_scale` (area interpolation for the image; rectangles and region
 labels through the same affine, :mod:`sgdn.data.warp`) and keeps it in a folder as ``.npz``
-(no pickle), named by a hash of the file's path, size and modification time and of the scale;
-a changed file or another scale gets a new entry. Workers and later runs share the folder.
+(compressed, no pickle), named by a hash of the sample's cache key (a file's path, size and
+modification time; a synthetic scene's seed and settings: :func:`sgdn.data.dataset.cache_key`)
+and of the scale; a changed file or another scale gets a new entry. Workers and later runs
+share the folder.
 
 Cached samples carry no depth or mask (the training item has none) and their ``affine`` maps
-the original image's pixels to the cached ones. Samples made in memory (no file) are resized on
-every access: they are cheap to make.
+the original image's pixels to the cached ones. Samples of datasets without a cache key are
+resized on every access.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from sgdn.data.crops import image_scale
-from sgdn.data.dataset import GraspDataset, source_file
+from sgdn.data.dataset import GraspDataset, cache_key
 from sgdn.data.sample import GraspLabel, GroundTruth, Sample
 from sgdn.data.warp import apply_affine
 
@@ -71,12 +73,11 @@ class ResizedCache:
         return self.dataset.object_id(image_id)
 
     def entry(self, index: int) -> Path | None:
-        """The cache file of sample ``index`` (None when it has no source file)."""
-        path = source_file(self.dataset, index)
-        if path is None:
+        """The cache file of sample ``index`` (None when its dataset gives it no key)."""
+        key = cache_key(self.dataset, index)
+        if key is None:
             return None
-        stat = os.stat(path)
-        key = f"{os.path.abspath(path)}|{stat.st_size}|{stat.st_mtime_ns}|{self.scale}|{self.long_side}"
+        key = f"{key}|{self.scale}|{self.long_side}"
         return self.folder / f"{hashlib.sha1(key.encode()).hexdigest()}.npz"
 
     def __getitem__(self, index: int) -> Sample:
@@ -106,7 +107,7 @@ def _store(path: Path, sample: Sample) -> None:
         arrays.update({f"label_{k}": getattr(sample.label, k) for k in _LABEL_FIELDS})
     partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
     with open(partial, "wb") as handle:
-        np.savez(handle, **arrays)
+        np.savez_compressed(handle, **arrays)
     os.replace(partial, path)  # atomic: workers may write the same entry at once
 
 

@@ -115,6 +115,12 @@ class CornellDataset:
         """Positive rectangles of ``image_id`` without reading the image."""
         return self._ground_truth[image_id]
 
+    def cache_key(self, index: int) -> str:
+        """The image file's path, size and time (:func:`sgdn.data.dataset.file_key`)."""
+        from sgdn.data.dataset import file_key
+
+        return file_key(self.source_file(index))
+
     def source_file(self, index: int) -> str:
         """The RGB file of image ``index`` (not decoded)."""
         image_id = self.image_ids[index]

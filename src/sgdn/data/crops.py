@@ -88,14 +88,23 @@ def _full_size(mask: np.ndarray, shape) -> np.ndarray:
 
 
 def dominant_colour(image: np.ndarray) -> np.ndarray:
-    """The support's colour: the median of the most populated cell of a 8 x 8 x 8 RGB grid."""
+    """The support's colour: the median of the most populated cell of an 8 x 8 x 8 RGB grid
+    (of two grids, the second shifted by half a cell, so a colour on a cell edge, or a
+    lighting ramp across one, is not split in two)."""
     pixels = image.reshape(-1, image.shape[-1]).astype(np.int32)
-    cells = (pixels[:, 0] // 32) * 64 + (pixels[:, 1] // 32) * 8 + pixels[:, 2] // 32
-    mode = np.bincount(cells, minlength=512).argmax()
-    return np.median(pixels[cells == mode], axis=0)
+    best, chosen = -1, None
+    for shift in (0, 16):
+        q = (pixels + shift) // 32
+        cells = q[:, 0] * 81 + q[:, 1] * 9 + q[:, 2]
+        counts = np.bincount(cells, minlength=729)
+        if counts.max() > best:
+            best, chosen = counts.max(), cells == counts.argmax()
+    return np.median(pixels[chosen], axis=0)
 
 
-def colour_foreground(image: np.ndarray, tolerance: tuple[float, float] = (20.0, 40.0)) -> np.ndarray:
+def colour_foreground(
+    image: np.ndarray, tolerance: tuple[float, float] = (20.0, 40.0)
+) -> np.ndarray:
     """``bool [H, W]``: objects on the support, from RGB alone.
 
     The support is the largest connected region close to :func:`dominant_colour` (largest

@@ -7,7 +7,9 @@ training, splits, evaluation and the writers use these names and never probe for
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from sgdn.data.sample import GroundTruth, Sample
@@ -28,8 +30,9 @@ class GraspDataset(Protocol):
       decoding the image where possible; ``object_id(image_id)`` for object-wise splits (None
       when unknown).
 
-    Datasets read from files also offer ``source_file(index)`` (the image file, without
-    decoding it), which the training cache keys on (:func:`source_file`).
+    Datasets may also offer ``cache_key(index)``: a string that changes whenever sample
+    ``index`` would (its file's path, size and time; a synthetic scene's seed and settings),
+    which the training cache keys on (:func:`cache_key`).
     """
 
     name: str
@@ -106,8 +109,8 @@ class Subset:
     def __getitem__(self, index: int) -> Sample:
         return self.dataset[self.indices[index]]
 
-    def source_file(self, index: int) -> str | None:
-        return source_file(self.dataset, self.indices[index])
+    def cache_key(self, index: int) -> str | None:
+        return cache_key(self.dataset, self.indices[index])
 
     def ground_truth(self, image_id: str) -> GroundTruth:
         return self.dataset.ground_truth(image_id)
@@ -146,9 +149,9 @@ class ConcatDataset:
         which, inner = self._where[index]
         return self.datasets[which][inner]
 
-    def source_file(self, index: int) -> str | None:
+    def cache_key(self, index: int) -> str | None:
         which, inner = self._where[index]
-        return source_file(self.datasets[which], inner)
+        return cache_key(self.datasets[which], inner)
 
     def ground_truth(self, image_id: str) -> GroundTruth:
         return self._owner[image_id].ground_truth(image_id)
@@ -157,8 +160,14 @@ class ConcatDataset:
         return self._owner[image_id].object_id(image_id)
 
 
-def source_file(dataset: GraspDataset, index: int) -> str | None:
-    """The image file of ``dataset[index]`` without decoding it, for datasets read from files
-    (``dataset.source_file(index)``); None for scenes made in memory."""
-    reader = getattr(dataset, "source_file", None)
+def cache_key(dataset: GraspDataset, index: int) -> str | None:
+    """``dataset.cache_key(index)`` (see :class:`GraspDataset`), or None when the dataset
+    offers none (its samples are then never cached)."""
+    reader = getattr(dataset, "cache_key", None)
     return None if reader is None else reader(index)
+
+
+def file_key(path: str | Path) -> str:
+    """A cache key of a file: its absolute path, size and modification time."""
+    stat = os.stat(path)
+    return f"{os.path.abspath(path)}|{stat.st_size}|{stat.st_mtime_ns}"

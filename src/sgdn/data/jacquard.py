@@ -96,6 +96,12 @@ class JacquardDataset:
     def _file(self, image_id: str, suffix: str) -> Path:
         return self._grasp_files[image_id].with_name(f"{image_id}_{suffix}")
 
+    def cache_key(self, index: int) -> str:
+        """The image file's path, size and time (:func:`sgdn.data.dataset.file_key`)."""
+        from sgdn.data.dataset import file_key
+
+        return file_key(self.source_file(index))
+
     def source_file(self, index: int) -> str:
         """The RGB file of scene ``index`` (not decoded)."""
         return str(self._file(self.image_ids[index], "RGB.png"))

@@ -44,7 +44,10 @@ def _single_threaded_cv2_in_worker() -> None:
     _CV2_THREADS_SET_IN = os.getpid()
 
 
-def sample_with_label(sample: Sample, region: RegionRule = RegionRule()) -> Sample:
+DEFAULT_REGION = RegionRule()
+
+
+def sample_with_label(sample: Sample, region: RegionRule = DEFAULT_REGION) -> Sample:
     """``sample`` with a triangle label; one from its rectangles (by ``region``) when it has
     none."""
     if sample.label is not None:
@@ -81,7 +84,7 @@ class GraspTargetDataset(torch.utils.data.Dataset):
         dataset,
         transform: Transform,
         indices: Sequence[int] | None = None,
-        region: RegionRule = RegionRule(),
+        region: RegionRule = DEFAULT_REGION,
     ) -> None:
         self.dataset = dataset
         self.transform = transform
@@ -100,7 +103,9 @@ class GraspTargetDataset(torch.utils.data.Dataset):
         sample = sample_with_label(self.dataset[index], self.region)
         if isinstance(self.transform, TrainTransform | EvalTransform):
             # the item carries no depth or mask; only the object crop looks at the depth
-            keep_depth = isinstance(self.transform, EvalTransform) and self.transform.crop == "object"
+            keep_depth = (
+                isinstance(self.transform, EvalTransform) and self.transform.crop == "object"
+            )
             sample = replace(sample, depth=sample.depth if keep_depth else None, mask=None)
         seed = int(torch.randint(0, 2**62, (1,)).item())
         out = self.transform(sample, np.random.default_rng(seed))

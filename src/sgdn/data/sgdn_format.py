@@ -153,6 +153,12 @@ class SGDNLabelDataset:
         shape = image_size(self._images[image_id])
         return GroundTruth(np.zeros((0, 5)), directional=True, label=self._label(image_id, shape))
 
+    def cache_key(self, index: int) -> str:
+        """The image file's path, size and time (:func:`sgdn.data.dataset.file_key`)."""
+        from sgdn.data.dataset import file_key
+
+        return file_key(self.source_file(index))
+
     def source_file(self, index: int) -> str:
         """The image file of ``index`` (not decoded)."""
         return str(self._images[self.image_ids[index]])

@@ -1,6 +1,8 @@
 """Image-wise and object-wise train/test splits (paper: 75 % / 25 %), seeded, as text lists.
 
 * image-wise: image ids shuffled with ``seed``, the last ``test_fraction`` are the test set;
+* none: every image trains, and validation sees the same images (a final model trained on
+  all the data there is; its validation accuracy is then a training-set number);
 * object-wise: object ids shuffled with ``seed``; whole objects go to the test set until it
   holds at least ``test_fraction`` of the images. Needs every image's object id
   (``dataset.object_id(image_id)``: Cornell's z.txt, Jacquard's folder hash, ...). Without
@@ -21,7 +23,7 @@ import numpy as np
 
 from sgdn.io import atomic_write_text, read_text_file
 
-SPLIT_KINDS = ("image-wise", "object-wise")
+SPLIT_KINDS = ("image-wise", "object-wise", "none")
 
 
 @dataclass(frozen=True)
@@ -111,6 +113,8 @@ def make_split(
     :func:`read_object_ids`) names the objects of the images it lists, before the dataset's."""
     if kind == "image-wise":
         return image_wise_split(dataset.image_ids, test_fraction, seed)
+    if kind == "none":
+        return Split(list(dataset.image_ids), list(dataset.image_ids), "none", seed)
     if kind == "object-wise":
         known = object_ids or {}
         objects = [known.get(i) or dataset.object_id(i) for i in dataset.image_ids]

@@ -14,7 +14,8 @@ the same table seen from farther away (the gripper's base ``d`` too, unless ``ba
 Scenes are deterministic per seed: :func:`generate_scene` ``(seed, cfg)``;
 :class:`SynthDataset` ``(num, seed, cfg)`` gives scene ``i`` the seed
 :func:`scene_seed` ``(seed, i)``. Dataset spec: ``synth:N`` or ``synth:N:SEED`` or
-``synth:N:SEED:SIZE`` (in-memory scenes), e.g. ``synth:500:0:160``.
+``synth:N:SEED:SIZE`` (in-memory scenes), e.g. ``synth:500:0:160``, and
+``synth:N:SEED:SIZE:tabletop`` for the domain-randomised look of real tabletop photos.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from sgdn.geometry import TWO_PI, direction, wrap_angle
 
 OBJECT_TYPES = ("bar", "box", "disc", "L", "T", "mug")
 BASIC_TYPES = ("bar", "box", "disc")
+STYLES = ("plain", "tabletop")
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,13 @@ class SynthConfig:
     base_px: float | None = None  # gripper base d; None: 40 * image_size / 320
     camera_height_m: float = 0.7  # depth of the table
     gripper: GripperConfig = field(default_factory=GripperConfig)  # base_px overrides its base
+    # "plain": the scenes above. "tabletop": domain-randomised to look like real tabletop
+    # photos (:func:`_render_tabletop`): a table of random colour and texture on a darker floor,
+    # textured multi-coloured objects, soft shadows, lighting gradients, flat distractors
+    # printed on the table, blur and sensor noise, objects from 0.45x to 1x their size (a
+    # higher or lower camera). Labels stay exact: only what is drawn changes, never what
+    # the labeller sees (distractors are flat, so they are neither grasps nor obstacles).
+    style: str = "plain"
 
     def __post_init__(self) -> None:
         unknown = set(self.object_types) - set(OBJECT_TYPES)
@@ -75,6 +84,8 @@ class SynthConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.base_px is not None and not self.base_px > 0:
             raise ValueError(f"base_px must be > 0 pixels (or None), got {self.base_px}")
+        if self.style not in STYLES:
+            raise ValueError(f"style must be one of {STYLES}, got {self.style!r}")
 
     @property
     def scale(self) -> float:
@@ -205,10 +216,11 @@ def _place_objects(cfg: SynthConfig, rng: np.random.Generator, occupancy: np.nda
     kernel = np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)
     objects = []
     count = int(rng.integers(cfg.min_objects, cfg.max_objects + 1))
+    size_factor = float(rng.uniform(0.45, 1.0)) if cfg.style == "tabletop" else 1.0
     for obj_id in range(1, count + 1):
         kind = str(rng.choice(cfg.object_types))
         for _attempt in range(25):
-            parts = _make_object(kind, rng, cfg.scale)
+            parts = _make_object(kind, rng, cfg.scale * size_factor)
             reach = _extent(parts)
             lo, hi = reach + 2, size - reach - 2
             if lo >= hi:
@@ -379,6 +391,94 @@ def _render(cfg: SynthConfig, rng, objects, walls, occupancy):
     return np.clip(img, 0, 255).astype(np.uint8), depth
 
 
+def _texture(rng: np.random.Generator, size: int, strength: float) -> np.ndarray:
+    """``float32 [size, size]`` zero-mean texture: smooth blotches, fine grain, and stripes
+    (wood, fabric, print) for half of the draws; about ``strength`` grey levels."""
+    import cv2
+
+    cells = int(rng.integers(3, 12))
+    coarse = rng.normal(0, 1, (cells, cells)).astype(np.float32)
+    tex = cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC)
+    grain = rng.normal(0, 0.5, (size // 2, size // 2)).astype(np.float32)
+    tex += cv2.resize(grain, (size, size), interpolation=cv2.INTER_LINEAR)
+    if rng.random() < 0.5:
+        angle, period = rng.uniform(0, math.pi), rng.uniform(3, 20)
+        cols, rows = np.meshgrid(np.arange(size), np.arange(size))
+        phase = (cols * math.cos(angle) + rows * math.sin(angle)) * TWO_PI / period
+        tex += np.sin(phase).astype(np.float32)
+    return tex * np.float32(strength)
+
+
+def _tabletop_region(cfg: SynthConfig, rng, occupancy) -> np.ndarray:
+    """``bool [H, W]`` table: a rotated rectangle holding every object with a margin, the floor
+    outside it (some scenes are all table)."""
+    import cv2
+
+    size = cfg.image_size
+    if rng.random() < 0.3 or not occupancy.any():
+        return np.ones((size, size), bool)
+    rows, cols = np.nonzero(occupancy)
+    points = np.stack([cols, rows], axis=1).astype(np.float32)
+    (cx, cy), (w, h), angle = cv2.minAreaRect(points)
+    angle += float(rng.uniform(-15, 15))
+    w, h = (
+        max(w, h) * 1.5 + rng.uniform(20, 160) * cfg.scale,
+        max(w, h) * 1.5 + rng.uniform(20, 160) * cfg.scale,
+    )
+    shift = rng.uniform(-0.25, 0.25, 2) * size
+    box = cv2.boxPoints(((cx + shift[0], cy + shift[1]), (w, h), angle))
+    table = np.zeros((size, size), np.uint8)
+    cv2.fillConvexPoly(table, np.rint(box).astype(np.int32), 1)
+    return (table > 0) | (occupancy != 0)
+
+
+def _render_tabletop(cfg: SynthConfig, rng, objects, walls, occupancy):
+    """Domain-randomised rendering (``style="tabletop"``, :class:`SynthConfig`)."""
+    import cv2
+
+    size = cfg.image_size
+    table = _tabletop_region(cfg, rng, occupancy)
+    bright = rng.random() < 0.5  # white tables as in Cornell, or any colour
+    table_colour = rng.uniform(190, 250, 3) if bright else rng.uniform(40, 230, 3)
+    floor_colour = rng.uniform(20, 110, 3)
+    img = np.where(table[..., None], table_colour, floor_colour).astype(np.float32)
+    img += (_texture(rng, size, rng.uniform(2, 14)) * np.where(table, 1.0, 2.0))[..., None]
+    for _ in range(int(rng.integers(0, 4))):  # flat distractors: paper, stickers, stains
+        stamp = np.zeros((size, size), np.uint8)
+        centre = tuple(int(v) for v in rng.uniform(0, size, 2))
+        axes = tuple(int(v) for v in rng.uniform(5, 40, 2) * cfg.scale)
+        cv2.ellipse(stamp, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        flat = (stamp > 0) & table & (occupancy == 0)
+        img[flat] = img[flat] * 0.5 + rng.uniform(0, 255, 3) * 0.5
+    depth = np.where(table, cfg.camera_height_m, cfg.camera_height_m + 0.3).astype(np.float32)
+    shade = np.zeros((size, size), np.float32)
+    offset = tuple(rng.uniform(-6, 6, 2) * cfg.scale)
+    for _, _, parts in objects:
+        _draw_parts(shade, parts, offset, 1.0)
+    for x0, y0, x1, y1 in walls:
+        shade[y0:y1, x0:x1] = 1.0
+    sigma = float(rng.uniform(1, 6) * cfg.scale)
+    shade = cv2.GaussianBlur(shade, (0, 0), sigma)
+    img *= (1.0 - float(rng.uniform(0.15, 0.45)) * shade)[..., None]
+    for x0, y0, x1, y1 in walls:
+        img[y0:y1, x0:x1] = rng.uniform(120, 240, 3) + _texture(rng, size, 6)[y0:y1, x0:x1, None]
+        depth[y0:y1, x0:x1] = cfg.camera_height_m - 0.12
+    for obj_id, _, _parts in objects:
+        inside = occupancy == obj_id
+        colours = rng.uniform(0, 255, (2, 3)).astype(np.float32)
+        mix = np.clip(_texture(rng, size, 1.0)[inside] * rng.uniform(0.2, 1.5) + 0.5, 0, 1)
+        img[inside] = colours[0] * (1 - mix[:, None]) + colours[1] * mix[:, None]
+        depth[inside] = cfg.camera_height_m - rng.uniform(0.02, 0.08)
+    ramp = np.linspace(-1, 1, size, dtype=np.float32)
+    gx, gy = rng.uniform(-0.35, 0.35, 2)
+    vignette = 1 - rng.uniform(0, 0.3) * (ramp[None, :] ** 2 + ramp[:, None] ** 2) / 2
+    img *= ((1 + gx * ramp[None, :] + gy * ramp[:, None]) * vignette).clip(0.3, 1.7)[..., None]
+    img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.5)))
+    img += rng.normal(0, rng.uniform(1, 8), img.shape).astype(np.float32)
+    depth += rng.normal(0, 0.001, depth.shape).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8), depth
+
+
 def generate_scene(
     seed: int, cfg: SynthConfig = SynthConfig(), image_id: str | None = None
 ) -> Sample:
@@ -389,7 +489,8 @@ def generate_scene(
     walls = _walls(cfg, rng, occupancy)
     objects = _place_objects(cfg, rng, occupancy)
     label, rects = _label_scene(cfg, objects, occupancy)
-    image, depth = _render(cfg, rng, objects, walls, occupancy)
+    render = _render_tabletop if cfg.style == "tabletop" else _render
+    image, depth = render(cfg, rng, objects, walls, occupancy)
     mask = np.where(occupancy > 0, occupancy, 0).astype(np.int32)
     return Sample(
         image_id=image_id or f"synth_{int(seed)}",
@@ -432,6 +533,10 @@ class SynthDataset:
         self._truth.setdefault(sample.image_id, GroundTruth(sample.rectangles, True))
         return sample
 
+    def cache_key(self, index: int) -> str:
+        """The scene's seed and every generation setting (scenes are deterministic)."""
+        return f"synth|{scene_seed(self.seed, index)}|{self.cfg!r}"
+
     @property
     def gripper_base_px(self) -> float:
         """The labeller's triangle base ``d`` at this scene size (:meth:`SynthConfig.gripper_px`)."""
@@ -448,18 +553,24 @@ class SynthDataset:
 
 
 def open_synth_spec(path: str, cfg: SynthConfig | None = None) -> SynthDataset:
-    """``N``, ``N:SEED`` or ``N:SEED:SIZE`` (the part of ``synth:...`` after the colon)."""
+    """``N``, ``N:SEED``, ``N:SEED:SIZE`` or ``N:SEED:SIZE:STYLE`` (the part of ``synth:...``
+    after the colon; STYLE one of :data:`STYLES`)."""
     fields = path.split(":")
+    style = None
+    if len(fields) == 4 and fields[3] in STYLES:
+        style = fields.pop()
     try:
         values = [int(v) for v in fields]
     except ValueError:
         raise ValueError(
-            f"synthetic dataset spec 'synth:{path}' must be synth:N, synth:N:SEED or "
-            "synth:N:SEED:SIZE with integers"
+            f"synthetic dataset spec 'synth:{path}' must be synth:N, synth:N:SEED, "
+            f"synth:N:SEED:SIZE or synth:N:SEED:SIZE:STYLE with integers and STYLE in {STYLES}"
         ) from None
     if not 1 <= len(values) <= 3:
         raise ValueError(f"synthetic dataset spec 'synth:{path}' has too many fields")
     cfg = cfg or SynthConfig()
+    if style is not None:
+        cfg = replace(cfg, style=style)
     if len(values) == 3:
         cfg = replace(cfg, image_size=values[2])
     return SynthDataset(values[0], values[1] if len(values) > 1 else 0, cfg)

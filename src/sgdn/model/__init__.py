@@ -31,7 +31,9 @@ def build_model(cfg: ModelConfig) -> SGDN:
     check_input_size(cfg.input_size, cfg.input_size)
     if cfg.num_angle_bins < 2:
         raise ValueError(f"model.num_angle_bins must be >= 2, got {cfg.num_angle_bins}")
-    backbone = build_backbone(cfg.backbone, cfg.output_stride, cfg.pretrained, cfg.backbone_weights)
+    backbone = build_backbone(
+        cfg.backbone, cfg.output_stride, cfg.pretrained, cfg.backbone_weights, cfg.frozen_stages
+    )
     features = GraspFeatureExtractor(
         backbone, tuple(cfg.aspp_rates), cfg.aspp_channels, cfg.low_level_channels
     )

@@ -11,7 +11,7 @@ output stride (16: the last stage atrous, as in DeepLabv3+; 8: the last two stag
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -38,6 +38,9 @@ class BackboneSpec:
     pretrained: str  # the model.pretrained value naming its ImageNet weights
     imagenet_weights: Callable[[], StateDict]  # those weights, in the network's naming
     load: Callable[[nn.Module, StateDict, str], None]  # fill the network; errors name the fix
+    # Parameter-name prefixes of the taps module, stage by stage from the input: stage 0 is the
+    # stem; model.frozen_stages = n freezes the stem and the first n - 1 stages after it
+    stages: tuple[tuple[str, ...], ...] = ()
 
 
 def _dilate_basic_layer(layer: nn.Sequential, dilation: int) -> None:
@@ -140,9 +143,16 @@ def _torchvision(
 
 def _resnet_spec(name: str, bottleneck: bool) -> BackboneSpec:
     channels = (256, 2048) if bottleneck else (64, 512)
-    return _torchvision(
+    spec = _torchvision(
         name, _resnet(name, bottleneck), _cut("layer1", "layer4"), channels, (8, 16)
     )
+    stages = (("conv1", "bn1"), ("layer1",), ("layer2",), ("layer3",), ("layer4",))
+    return replace(spec, stages=stages)
+
+
+_LITE0_STAGES = (("features.conv_stem", "features.bn1"),) + tuple(
+    (f"features.blocks.{i}",) for i in range(len(efficientnet.LITE0_STAGE_DEPTHS))
+)
 
 
 BACKBONES: dict[str, BackboneSpec] = {
@@ -162,6 +172,7 @@ BACKBONES: dict[str, BackboneSpec] = {
         pretrained=efficientnet.LITE0_WEIGHTS,
         imagenet_weights=efficientnet.lite0_state_dict,
         load=efficientnet.load_lite0_backbone,
+        stages=_LITE0_STAGES,
     ),
 }
 """Known backbones; ``build_backbone`` raises an error listing these names for any other."""
@@ -171,14 +182,40 @@ PRETRAINED = {spec.pretrained for spec in BACKBONES.values()}
 
 
 class Backbone(nn.Module):
-    """A classifier cut at two taps: ``forward(x) -> {"low": stride 4, "out": deep}``."""
+    """A classifier cut at two taps: ``forward(x) -> {"low": stride 4, "out": deep}``.
 
-    def __init__(self, body: nn.Module, low_channels: int, out_channels: int, stride: int):
+    ``frozen`` names parameter prefixes of ``body`` that do not train: their weights need no
+    gradient and their batch norms keep their (ImageNet) statistics in training mode too, so
+    little data cannot wear the pretrained features away, and backward stops early.
+    """
+
+    def __init__(
+        self,
+        body: nn.Module,
+        low_channels: int,
+        out_channels: int,
+        stride: int,
+        frozen: tuple[str, ...] = (),
+    ):
         super().__init__()
         self.body = body
         self.low_channels = low_channels
         self.out_channels = out_channels
         self.output_stride = stride
+        self.frozen = tuple(frozen)
+        for name, parameter in body.named_parameters():
+            if name.startswith(self.frozen):
+                parameter.requires_grad_(False)
+
+    def train(self, mode: bool = True) -> Backbone:
+        super().train(mode)
+        if self.frozen:
+            for name, module in self.body.named_modules():
+                if name.startswith(self.frozen) and isinstance(
+                    module, nn.modules.batchnorm._BatchNorm
+                ):
+                    module.eval()
+        return self
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         return self.body(x)
@@ -189,13 +226,15 @@ def build_backbone(
     output_stride: int = 16,
     pretrained: str | None = None,
     weights_file: str | Path | None = None,
+    frozen_stages: int = 0,
 ) -> Backbone:
     """The backbone called ``name`` (a key of :data:`BACKBONES`) at ``output_stride``.
 
     ``pretrained``: the backbone's ImageNet weights by their :data:`PRETRAINED` name
     ("imagenet" for torchvision's ResNets and MobileNetV3, downloaded once; "efficientnet-lite0"
     for ``efficientnet_lite0``, from an installed package). ``weights_file`` loads a local state
-    dict instead (it wins when both are given). Default: random init.
+    dict instead (it wins when both are given). Default: random init. ``frozen_stages``
+    freezes the stem and the stages after it, from the input (:class:`Backbone`).
     """
     if name not in BACKBONES:
         raise ValueError(f"unknown backbone {name!r}; known backbones: {sorted(BACKBONES)}")
@@ -212,7 +251,14 @@ def build_backbone(
         spec.load(network, read_state_dict(weights_file), str(weights_file))
     elif pretrained is not None:
         spec.load(network, spec.imagenet_weights(), f"{pretrained} weights of {name}")
-    return Backbone(spec.taps(network), spec.low_channels, spec.out_channels, output_stride)
+    if not 0 <= frozen_stages <= len(spec.stages):
+        raise ValueError(
+            f"backbone {name} has {len(spec.stages)} stages (the stem first): "
+            f"model.frozen_stages must be 0..{len(spec.stages)}, got {frozen_stages}"
+        )
+    frozen = tuple(p for stage in spec.stages[:frozen_stages] for p in stage)
+    taps = spec.taps(network)
+    return Backbone(taps, spec.low_channels, spec.out_channels, output_stride, frozen)
 
 
 def _check_pretrained(name: str, spec: BackboneSpec, pretrained: str | None) -> None:

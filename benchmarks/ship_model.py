@@ -1,0 +1,39 @@
+"""Ship a trained checkpoint as a named model of ``sgdn.pretrained``.
+
+    python benchmarks/ship_model.py --checkpoint runs/tabletop-all/checkpoints/last.pt \
+        --name tabletop-small --summary "Cornell + Jacquard samples + synthetic tabletop scenes"
+
+Writes ``src/sgdn/pretrained/NAME.pt`` (weights as float16, :func:`sgdn.pretrained.
+export_pretrained`) and its entry in ``registry.json`` (file, bytes, sha256, summary). The model
+card ``src/sgdn/pretrained/NAME.md`` is written by hand: it holds the measured numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+FOLDER = Path(__file__).resolve().parents[1] / "src" / "sgdn" / "pretrained"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--checkpoint", required=True)
+    parser.add_argument("--name", required=True)
+    parser.add_argument("--summary", required=True)
+    args = parser.parse_args()
+    from sgdn.pretrained import export_pretrained
+
+    file = f"{args.name}.pt"
+    info = export_pretrained(args.checkpoint, FOLDER / file)
+    registry_path = FOLDER / "registry.json"
+    registry = json.loads(registry_path.read_text())
+    registry[args.name] = {"file": file, **info, "summary": args.summary}
+    registry_path.write_text(json.dumps(registry, indent=2, sort_keys=True) + "\n")
+    print(f"{args.name}: {FOLDER / file}, {info['bytes'] / 2**20:.2f} MiB, sha256 {info['sha256']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,79 @@
+"""The models that ship inside sgdn: registry, sha256 check on load, float16 export, and
+``sgdn predict / eval --model NAME``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+from conftest import CORNELL_SAMPLES, write_tiny_checkpoint
+
+from sgdn import pretrained
+from sgdn.cli import main
+
+
+def test_export_stores_float16_and_loads_back(tmp_path):
+    from sgdn.checkpoint import load_checkpoint, load_model
+
+    source = write_tiny_checkpoint(tmp_path / "tiny.pt", 36, seed=1)
+    info = pretrained.export_pretrained(source, tmp_path / "small.pt")
+    assert info["sha256"] == pretrained.sha256_of(tmp_path / "small.pt")
+    assert info["bytes"] < source.stat().st_size
+    state = load_checkpoint(tmp_path / "small.pt")
+    assert state["model"]["predictor.angle.0.weight"].dtype == torch.float16
+    assert state["optimizer"] is None
+    model, _ = load_model(tmp_path / "small.pt")
+    original = load_checkpoint(source)["model"]["predictor.angle.0.weight"]
+    torch.testing.assert_close(
+        model.state_dict()["predictor.angle.0.weight"], original, atol=1e-3, rtol=1e-3
+    )
+
+
+def test_unknown_and_damaged_models_are_refused(tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match="known models"):
+        pretrained.entry("no-such-model")
+    fake = tmp_path / "fake.pt"
+    fake.write_bytes(b"not the registered file")
+    entry = pretrained.PretrainedModel("fake", "fake.pt", "0" * 64, 23, "test")
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
+    monkeypatch.setitem(pretrained.REGISTRY, "fake", entry)
+    with pytest.raises(ValueError, match="sha256"):
+        pretrained.model_path("fake")
+    monkeypatch.setitem(pretrained.REGISTRY, "gone", dataclasses.replace(entry, file="gone.pt"))
+    with pytest.raises(FileNotFoundError, match="missing"):
+        pretrained.model_path("gone")
+
+
+def test_every_shipped_model_has_its_card_size_and_sha256():
+    assert "tabletop-small" in pretrained.available()
+    for name in pretrained.available():
+        model = pretrained.entry(name)
+        assert model.path.stat().st_size == model.bytes <= pretrained.MAX_BYTES
+        assert pretrained.model_path(name) == model.path  # the sha256 matches
+        text = pretrained.card(name)
+        for needed in ("## Data", "## Recipe", "## Reproduce", "## Accuracy"):
+            assert needed in text, f"{name}.md lacks {needed}"
+
+
+def test_from_pretrained_detects_on_an_image():
+    from sgdn.detect.detector import GraspDetector
+
+    detector = GraspDetector.from_pretrained("tabletop-small")
+    image = np.full((240, 320, 3), 220, np.uint8)
+    image[100:140, 120:220] = 30  # a dark bar on a white table
+    found = detector.detect(image)
+    assert found.best is not None and 100 <= found.best.x <= 240
+
+
+@pytest.mark.skipif(not CORNELL_SAMPLES.is_dir(), reason="needs ../shared/data/cornell-samples")
+def test_predict_and_eval_with_a_named_model(tmp_path, capsys):
+    image = CORNELL_SAMPLES / "01" / "pcd0100r.png"
+    assert main(["predict", "--model", "tabletop-small", str(image), "--out", str(tmp_path)]) == 0
+    written = json.loads((tmp_path / "pcd0100.json").read_text())
+    grasp = written["grasps"][0]
+    assert 230 <= grasp["x"] <= 330 and 170 <= grasp["y"] <= 320  # on the remote control
+    assert main(["predict", "--model", "nope", str(image), "--out", str(tmp_path)]) == 2
+    assert "known models" in capsys.readouterr().err
