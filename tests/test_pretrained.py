@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 import torch
-from conftest import CORNELL_SAMPLES, write_tiny_checkpoint
 
+from conftest import CORNELL_SAMPLES, write_tiny_checkpoint
 from sgdn import pretrained
 from sgdn.cli import main
 

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 import torch
-from conftest import CORNELL_SAMPLES, JACQUARD_SAMPLES
 
+from conftest import CORNELL_SAMPLES, JACQUARD_SAMPLES
 from sgdn.data.crops import clamp_center, eval_affine, image_scale, object_center
 from sgdn.data.sample import Sample
 
