@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,13 +16,25 @@ from sgdn import pretrained
 from sgdn.cli import main
 
 
+def _small_checkpoint(path):
+    """An efficientnet_lite0 SGDN with narrow heads and random weights (about 3 M values)."""
+    from sgdn.checkpoint import save_checkpoint
+    from sgdn.config import load_config
+    from sgdn.model import build_model
+
+    torch.manual_seed(1)
+    config = Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml"
+    cfg = load_config(config, ["model.pretrained=null"])
+    return save_checkpoint(path, build_model(cfg.model), None, None, 0, cfg)
+
+
 def test_export_stores_float16_and_loads_back(tmp_path):
     from sgdn.checkpoint import load_checkpoint, load_model
 
-    source = write_tiny_checkpoint(tmp_path / "tiny.pt", 36, seed=1)
+    source = _small_checkpoint(tmp_path / "small-fp32.pt")
     info = pretrained.export_pretrained(source, tmp_path / "small.pt")
     assert info["sha256"] == pretrained.sha256_of(tmp_path / "small.pt")
-    assert info["bytes"] < source.stat().st_size
+    assert info["bytes"] < 0.6 * source.stat().st_size
     state = load_checkpoint(tmp_path / "small.pt")
     assert state["model"]["predictor.angle.0.weight"].dtype == torch.float16
     assert state["optimizer"] is None
@@ -72,7 +85,7 @@ def test_from_pretrained_detects_on_an_image():
 def test_predict_and_eval_with_a_named_model(tmp_path, capsys):
     image = CORNELL_SAMPLES / "01" / "pcd0100r.png"
     assert main(["predict", "--model", "tabletop-small", str(image), "--out", str(tmp_path)]) == 0
-    written = json.loads((tmp_path / "pcd0100.json").read_text())
+    written = json.loads((tmp_path / "pcd0100r.json").read_text())
     grasp = written["grasps"][0]
     assert 230 <= grasp["x"] <= 330 and 170 <= grasp["y"] <= 320  # on the remote control
     assert main(["predict", "--model", "nope", str(image), "--out", str(tmp_path)]) == 2

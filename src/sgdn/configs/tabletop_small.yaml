@@ -35,7 +35,7 @@ train:
   device: cpu
   amp: "off"
 data:
-  split: object-wise
+  split: none  # every image trains (little data); measure with --split object-wise
   test_fraction: 0.25
   eval_crop: object
   cache_dir: ~/.cache/sgdn/resized

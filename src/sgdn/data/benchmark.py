@@ -202,8 +202,8 @@ def benchmark_data(
 def benchmark_real_data(spec: str, cfg, repeat: int = 2, log=print) -> dict:
     """Training samples/s per worker on a real dataset (``spec``) with the training pipeline of
     the experiment ``cfg`` (its augmentation, region rule and crop), decoding every file
-    (``decode``), and from the decode-and-resize cache of ``data.cache_dir`` (``cached``,
-    after one pass fills it; a temporary folder when the config names none)."""
+    (``decode``), and from the decode-and-resize cache (``cached``, in a fresh temporary
+    folder, after one pass fills it: ``cache_fill_s``)."""
     import time
     from dataclasses import replace
 
@@ -228,7 +228,7 @@ def benchmark_real_data(spec: str, cfg, repeat: int = 2, log=print) -> dict:
         f"{augment.long_side}), {repeat} passes, best reported; torch 1 thread, cv2 1 thread"
     )
     with tempfile.TemporaryDirectory() as tmp:
-        cached = ResizedCache(dataset, cfg.data.cache_dir or tmp, augment.scale, augment.long_side)
+        cached = ResizedCache(dataset, tmp, augment.scale, augment.long_side)
         kinds = {
             "decode": GraspTargetDataset(dataset, build_train_transform(augment), region=region),
             "cached": GraspTargetDataset(
