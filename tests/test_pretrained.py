@@ -40,9 +40,12 @@ def test_export_stores_float16_and_loads_back(tmp_path):
     assert state["optimizer"] is None
     model, _ = load_model(tmp_path / "small.pt")
     original = load_checkpoint(source)["model"]["predictor.angle.0.weight"]
-    torch.testing.assert_close(
-        model.state_dict()["predictor.angle.0.weight"], original, atol=1e-3, rtol=1e-3
-    )
+    loaded = model.state_dict()["predictor.angle.0.weight"]
+    torch.testing.assert_close(loaded, original, atol=1e-3, rtol=1e-3)
+    too_big = write_tiny_checkpoint(tmp_path / "big.pt", 36, seed=1)  # 256-wide heads
+    with pytest.raises(ValueError, match="over the 25 MiB limit"):
+        pretrained.export_pretrained(too_big, tmp_path / "big-fp16.pt")
+    assert not (tmp_path / "big-fp16.pt").exists()
 
 
 def test_unknown_and_damaged_models_are_refused(tmp_path, monkeypatch):
