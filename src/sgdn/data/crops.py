@@ -51,32 +51,38 @@ def object_center(
     the pixels above the table plane (:func:`depth_foreground`), else the pixels that differ
     from the dominant support colour inside the support region (:func:`colour_foreground`).
     The centre is the area-weighted centroid of the foreground blobs that the support
-    surrounds. With less than ``min_fraction`` of the image found, the image centre.
+    surrounds. Depth wins when it finds at least :data:`DEPTH_MIN_FRACTION` of the image; with
+    less than ``min_fraction`` of the image found either way, the image centre.
     """
     height, width = image.shape[:2]
-    mask = None
+    found = None
     if depth is not None and depth.shape[:2] == (height, width):
-        mask = depth_foreground(depth)
-    if mask is None or np.count_nonzero(mask) < min_fraction * height * width:
-        mask = colour_foreground(image)
+        found = _depth_mask(depth)
+    if found is None or np.count_nonzero(found[0]) < DEPTH_MIN_FRACTION * found[0].size:
+        found = _colour_mask(image)  # no depth, or nothing clearly above the table
+    mask, (sx, sy) = found
     rows, cols = np.nonzero(mask)
-    if rows.size < min_fraction * height * width:
+    if rows.size < max(1.0, min_fraction * mask.size):
         return (width - 1) / 2.0, (height - 1) / 2.0
-    return float(cols.mean()), float(rows.mean())
+    # the centroid of the small mask's pixel centres, in the image's pixels
+    return float((cols.mean() + 0.5) / sx - 0.5), float((rows.mean() + 0.5) / sy - 0.5)
 
 
-_WORK_SIDE = 320  # the foreground is found on a copy of about this many pixels a side
+DEPTH_MIN_FRACTION = 0.003  # less found above the table (thin glasses, noise): use the colour
+_WORK_SIDE = 256  # the foreground is found on a copy of about this many pixels a side
 
 
-def _small(array: np.ndarray, interpolation: int) -> tuple[np.ndarray, float]:
-    """``array`` shrunk so its longer side is about :data:`_WORK_SIDE`, and the factor used."""
+def _small(array: np.ndarray, interpolation: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """``array`` shrunk so its longer side is about :data:`_WORK_SIDE`, and the factors
+    ``(x, y)`` of its size to the original's."""
     import cv2
 
     factor = min(1.0, _WORK_SIDE / max(array.shape[:2]))
     if factor == 1.0:
-        return array, 1.0
+        return array, (1.0, 1.0)
     size = (max(1, round(array.shape[1] * factor)), max(1, round(array.shape[0] * factor)))
-    return cv2.resize(array, size, interpolation=interpolation), factor
+    scales = (size[0] / array.shape[1], size[1] / array.shape[0])
+    return cv2.resize(array, size, interpolation=interpolation), scales
 
 
 def _full_size(mask: np.ndarray, shape) -> np.ndarray:
@@ -113,10 +119,16 @@ def colour_foreground(
     regions of other colours whose border is mostly support (so the dark floor around a
     table, or a wall along an edge, is not taken for the object).
     """
+    mask, _ = _colour_mask(image, tolerance)
+    return _full_size(mask, image.shape)
+
+
+def _colour_mask(image: np.ndarray, tolerance=(20.0, 40.0)):
+    """:func:`colour_foreground` at the working size, and the factors to it."""
     import cv2
 
     img = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=2)
-    small, _ = _small(img[..., :3], cv2.INTER_AREA)
+    small, scales = _small(img[..., :3], cv2.INTER_AREA)
     small = cv2.GaussianBlur(small, (3, 3), 0)
     colour = dominant_colour(small)
     diff = np.abs(small.astype(np.float32) - colour.astype(np.float32)).max(axis=2)
@@ -124,12 +136,14 @@ def colour_foreground(
     support = (diff < np.clip(otsu, *tolerance)).astype(np.uint8)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(support, connectivity=4)
     if count < 2:
-        return np.zeros(image.shape[:2], bool)
+        return np.zeros(small.shape[:2], bool), scales
     table = labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     hull = np.zeros(table.shape, np.uint8)
-    points = cv2.findNonZero(table.astype(np.uint8))
-    cv2.fillConvexPoly(hull, cv2.convexHull(points), 1)
-    return _full_size(_surrounded(~table & (hull > 0), table), image.shape)
+    contours, _ = cv2.findContours(
+        table.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+    )
+    cv2.fillConvexPoly(hull, cv2.convexHull(np.concatenate(contours)), 1)
+    return _surrounded(~table & (hull > 0), table), scales
 
 
 def _surrounded(
@@ -174,33 +188,43 @@ def _surrounded(
 
 
 def depth_foreground(depth: np.ndarray, height_m: float = 0.01) -> np.ndarray | None:
-    """``bool [H, W]``: pixels at least ``height_m`` closer to the camera than the table plane.
+    """``bool [H, W]``: pixels at least ``height_m`` closer to the camera than the table.
 
-    The plane ``depth = a x + b y + c`` is fitted to the valid depths (finite, > 0) by least
-    squares, refitted three times on the pixels within 1 cm of it (the table, not the objects
-    or a floor beyond its edge; start: the pixels near the median depth). None without enough
-    valid depth.
+    The table is a smooth surface of the depth image, ``depth = quadratic(x, y)`` (a plane seen
+    obliquely is close to one in a depth or range image), fitted by least squares to every 4th
+    valid depth (finite, > 0) and refitted on the pixels within 10, 5, 2 and 1 cm of it, so the
+    objects and a floor beyond the table's edge drop out. Foreground: the regions above it that
+    the table surrounds. None without enough valid depth.
     """
+    found = _depth_mask(depth, height_m)
+    return None if found is None else _full_size(found[0], depth.shape)
+
+
+def _depth_mask(depth: np.ndarray, height_m: float = 0.01):
+    """:func:`depth_foreground` at the working size and the factors to it, or None."""
     import cv2
 
-    small, _ = _small(np.asarray(depth, np.float32), cv2.INTER_NEAREST)
+    small, scales = _small(np.asarray(depth, np.float32), cv2.INTER_NEAREST)
     valid = np.isfinite(small) & (small > 0)
     if np.count_nonzero(valid) < 0.1 * small.size:
         return None
-    rows, cols = np.nonzero(valid)
-    values = small[valid].astype(np.float64)
-    design = np.stack([cols, rows, np.ones_like(cols)], axis=1).astype(np.float64)
-    inliers = np.abs(values - np.median(values)) < 0.02
-    for _ in range(4):
-        if np.count_nonzero(inliers) < 3:
+    rows, cols = np.mgrid[0 : small.shape[0], 0 : small.shape[1]].astype(np.float32)
+    x, y = cols[valid] / small.shape[1] - 0.5, rows[valid] / small.shape[0] - 0.5
+    design = np.stack([np.ones_like(x), x, y, x * x, y * y, x * y], axis=1)
+    values = small[valid]
+    fit_rows, fit_values = design[::4].astype(np.float64), values[::4].astype(np.float64)
+    inliers = np.ones(fit_values.shape, bool)
+    for tolerance in (0.1, 0.05, 0.02, 0.01):  # from everything down to the table alone
+        if np.count_nonzero(inliers) < design.shape[1]:
             return None
-        coef, *_ = np.linalg.lstsq(design[inliers], values[inliers], rcond=None)
-        inliers = np.abs(values - design @ coef) < 0.01
+        coef, *_ = np.linalg.lstsq(fit_rows[inliers], fit_values[inliers], rcond=None)
+        inliers = np.abs(fit_values - fit_rows @ coef) < tolerance
+    surface = design @ coef.astype(np.float32)
     above = np.zeros(small.shape, bool)
-    above[rows, cols] = values < design @ coef - height_m
+    above[valid] = values < surface - height_m
     table = np.zeros(small.shape, bool)
-    table[rows, cols] = inliers
-    return _full_size(_surrounded(above, table | ~valid, main_only=False), depth.shape)
+    table[valid] = np.abs(values - surface) < 0.01
+    return _surrounded(above, table | ~valid, main_only=False), scales
 
 
 def clamp_center(center, image_shape, size, scale) -> tuple[float, float]:
