@@ -137,6 +137,25 @@ def test_resized_cache_decodes_once_and_keys_on_scale(tmp_path):
     assert other.entry(1) != cache.entry(1) and other[1].image.shape == (24, 24, 3)
 
 
+def test_resized_cache_stores_region_labels_made_from_rectangles(tmp_path):
+    from sgdn.data.cache import ResizedCache
+    from sgdn.data.dataset import InMemoryDataset
+    from sgdn.data.labels import RegionRule, label_from_rectangles
+
+    rect = np.array([[40.0, 30.0, 0.3, 20.0, 10.0]])
+    sample = Sample("r", np.zeros((60, 80, 3), np.uint8), rect)
+    dataset = InMemoryDataset([sample])
+    dataset.cache_key = lambda index: "one rectangle"
+    rule = RegionRule(opening_fraction=0.3)
+    cached = ResizedCache(dataset, tmp_path, 0.5, None, rule)[0]
+    assert cached.label is not None and not cached.directional
+    expected = label_from_rectangles(cached.rectangles, (30, 40), False, rule)
+    np.testing.assert_array_equal(cached.label.confidence, expected.confidence)
+    assert ResizedCache(dataset, tmp_path, 0.5, None).entry(0) != ResizedCache(
+        dataset, tmp_path, 0.5, None, rule
+    ).entry(0)
+
+
 def test_frozen_stages_keep_weights_and_statistics():
     from sgdn.model import build_backbone
 

@@ -228,7 +228,7 @@ def benchmark_real_data(spec: str, cfg, repeat: int = 2, log=print) -> dict:
         f"{augment.long_side}), {repeat} passes, best reported; torch 1 thread, cv2 1 thread"
     )
     with tempfile.TemporaryDirectory() as tmp:
-        cached = ResizedCache(dataset, tmp, augment.scale, augment.long_side)
+        cached = ResizedCache(dataset, tmp, augment.scale, augment.long_side, region)
         kinds = {
             "decode": GraspTargetDataset(dataset, build_train_transform(augment), region=region),
             "cached": GraspTargetDataset(

@@ -26,6 +26,7 @@ import numpy as np
 
 from sgdn.data.crops import image_scale
 from sgdn.data.dataset import GraspDataset, cache_key
+from sgdn.data.labels import RegionRule, label_from_rectangles
 from sgdn.data.sample import GraspLabel, GroundTruth, Sample
 from sgdn.data.warp import apply_affine
 
@@ -49,12 +50,21 @@ def resize_sample(sample: Sample, factor: float) -> Sample:
 
 class ResizedCache:
     """``dataset`` (a :class:`~sgdn.data.dataset.GraspDataset`) with every sample resized by
-    ``image_scale(shape, scale, long_side)``, cached in ``folder`` (module docstring)."""
+    ``image_scale(shape, scale, long_side)``, cached in ``folder`` (module docstring). With
+    ``region`` (:class:`~sgdn.data.labels.RegionRule`), samples without a region label get
+    theirs from their rectangles before they are stored (Jacquard's thousands of rectangles
+    per scene then cost once, not at every epoch)."""
 
     def __init__(
-        self, dataset: GraspDataset, folder: str | Path, scale: float, long_side: int | None
+        self,
+        dataset: GraspDataset,
+        folder: str | Path,
+        scale: float,
+        long_side: int | None,
+        region: RegionRule | None = None,
     ) -> None:
         self.dataset = dataset
+        self.region = region
         self.folder = Path(folder).expanduser()
         self.folder.mkdir(parents=True, exist_ok=True)
         self.scale, self.long_side = float(scale), long_side
@@ -77,7 +87,7 @@ class ResizedCache:
         key = cache_key(self.dataset, index)
         if key is None:
             return None
-        key = f"{key}|{self.scale}|{self.long_side}"
+        key = f"{key}|{self.scale}|{self.long_side}|{self.region!r}"
         return self.folder / f"{hashlib.sha1(key.encode()).hexdigest()}.npz"
 
     def __getitem__(self, index: int) -> Sample:
@@ -89,6 +99,11 @@ class ResizedCache:
                 entry.unlink(missing_ok=True)
         sample = self.dataset[index]
         resized = resize_sample(sample, image_scale(sample.image.shape, self.scale, self.long_side))
+        if self.region is not None and resized.label is None:  # made once, not every epoch
+            label = label_from_rectangles(
+                resized.rectangles, resized.image.shape[:2], resized.directional, self.region
+            )
+            resized = replace(resized, label=label)
         if entry is not None:
             _store(entry, resized)
         return resized

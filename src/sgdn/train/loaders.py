@@ -58,17 +58,18 @@ def target_datasets(
     eval_transform = build_eval_transform(
         cfg.model.input_size, data.eval_crop, augment.scale, augment.long_side
     )
-    train_source, train_indices, augment = training_source(cfg, train_source, train_indices)
+    train_source, train_indices, augment = training_source(cfg, train_source, train_indices, region)
     train = GraspTargetDataset(train_source, build_train_transform(augment), train_indices, region)
     val = GraspTargetDataset(val_source, eval_transform, val_indices, region)
     return train, val
 
 
-def training_source(cfg: ExperimentConfig, source, indices):
+def training_source(cfg: ExperimentConfig, source, indices, region=None):
     """``(dataset, indices, augment)`` of the training split: ``data.extra_train`` scenes added
     (:class:`sgdn.data.dataset.ConcatDataset`), and with ``data.cache_dir`` every image decoded
-    and resized once to the training scale (:class:`sgdn.data.cache.ResizedCache`; the
-    augmentation then zooms about the cached scale)."""
+    and resized once to the training scale, with its region label by ``region``
+    (:class:`sgdn.data.cache.ResizedCache`; the augmentation then zooms about the cached
+    scale)."""
     from dataclasses import replace
 
     from sgdn.data.dataset import ConcatDataset, Subset
@@ -83,7 +84,7 @@ def training_source(cfg: ExperimentConfig, source, indices):
     if data.cache_dir:
         from sgdn.data.cache import ResizedCache
 
-        source = ResizedCache(source, data.cache_dir, augment.scale, augment.long_side)
+        source = ResizedCache(source, data.cache_dir, augment.scale, augment.long_side, region)
         augment = replace(augment, scale=1.0, long_side=None)
     return source, indices, augment
 
