@@ -69,6 +69,10 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
     ),
     "angle-weight-4": ("angle loss weight 4", ["loss.angle_weight=4"]),
     "region-0.3": ("region labels 0.3 of the opening thick", ["data.region_opening_fraction=0.3"]),
+    "base-split-seed-1": (
+        "tabletop_small, other held-out objects (data.split_seed=1)",
+        ["data.split_seed=1"],
+    ),
     "synthetic-mix": (
         "plus 60 domain-randomised synthetic scenes in training",
         ["data.extra_train=synth:60:1:480:tabletop"],
@@ -131,7 +135,7 @@ def table(rows: list[dict], epochs: int) -> str:
             f"{cells[0]} | {cells[1]} |"
         )
     lines.append(
-        f"\n{epochs} epochs each; object-wise split (test fraction 0.25, seed 0; Cornell "
+        f"\n{epochs} epochs each; object-wise split (test fraction 0.25, seed 0 unless the row says; Cornell "
         "objects from benchmarks/cornell_samples_objects.txt); rectangle metric top-1 with "
         "--angle-mode symmetric --iou raster --jaw half-opening; last checkpoint. Produced by "
         "`python benchmarks/real_photos.py`."
