@@ -90,6 +90,7 @@ def test_predict_and_eval_with_a_named_model(tmp_path, capsys):
     assert main(["predict", "--model", "tabletop-small", str(image), "--out", str(tmp_path)]) == 0
     written = json.loads((tmp_path / "pcd0100r.json").read_text())
     grasp = written["grasps"][0]
-    assert 230 <= grasp["x"] <= 330 and 170 <= grasp["y"] <= 320  # on the remote control
+    # on the remote control: its labelled grasps are centred at x 280-290, y 270-335
+    assert 260 <= grasp["x"] <= 310 and 250 <= grasp["y"] <= 370
     assert main(["predict", "--model", "nope", str(image), "--out", str(tmp_path)]) == 2
     assert "known models" in capsys.readouterr().err
