@@ -12,7 +12,7 @@ object-wise by their object hash; ``data.test_fraction`` 0.25, ``data.split_seed
 checkpoint is picked on the held-out objects: the last one is scored.
 
     python benchmarks/real_photos.py --out runs/real_photos            # every recipe
-    python benchmarks/real_photos.py --out runs/rp --only base,no-pretraining --data cornell
+    python benchmarks/real_photos.py --out runs/rp --only "base;no pretraining" --data cornell
 
 Recipes are compared at the same number of epochs (``--epochs``), not by wall-clock time.
 """
@@ -41,42 +41,30 @@ DATA = {
 }
 
 # name -> (what changes, overrides of configs/tabletop_small.yaml)
+FROZEN = ["model.frozen_stages=4"]  # the first recipe: stem and three stages kept ImageNet's
 RECIPES: dict[str, tuple[str, list[str]]] = {
-    "base": ("tabletop_small as shipped", []),
-    "no-pretraining": (
+    "frozen-4": ("first recipe: stem and first three backbone stages frozen", FROZEN),
+    "frozen-4, split seed 1": (
+        "first recipe, other held-out objects (data.split_seed=1)",
+        [*FROZEN, "data.split_seed=1"],
+    ),
+    "frozen-4, batch 8": (
+        "first recipe, batch 8, learning rate 5e-4",
+        [*FROZEN, "train.batch_size=8", "train.lr=5e-4"],
+    ),
+    "frozen-4, angle weight 4": (
+        "first recipe, angle loss weight 4",
+        [*FROZEN, "loss.angle_weight=4"],
+    ),
+    "frozen-4, synthetic mix": (
+        "first recipe plus 60 domain-randomised synthetic scenes in training",
+        [*FROZEN, "data.extra_train=synth:60:1:480:tabletop"],
+    ),
+    "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],
     ),
-    "no-freezing": ("ImageNet init, every backbone stage trains", ["model.frozen_stages=0"]),
-    "224px": (
-        "224 px crops of a 300 px window (scale 0.75)",
-        ["model.input_size=224", "data.augment.crop_size=224", "data.augment.scale=0.75"],
-    ),
-    "224px-b8": (
-        "224 px, batch 8, learning rate 5e-4",
-        [
-            "model.input_size=224",
-            "data.augment.crop_size=224",
-            "data.augment.scale=0.75",
-            "train.batch_size=8",
-            "train.lr=5e-4",
-        ],
-    ),
-    "b8-lr5e-4": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
-    "no-photometric": (
-        "no colour jitter, blur or noise",
-        ["data.augment.color_jitter=0", "data.augment.blur=0", "data.augment.noise=0"],
-    ),
-    "angle-weight-4": ("angle loss weight 4", ["loss.angle_weight=4"]),
-    "region-0.3": ("region labels 0.3 of the opening thick", ["data.region_opening_fraction=0.3"]),
-    "base-split-seed-1": (
-        "tabletop_small, other held-out objects (data.split_seed=1)",
-        ["data.split_seed=1"],
-    ),
-    "synthetic-mix": (
-        "plus 60 domain-randomised synthetic scenes in training",
-        ["data.extra_train=synth:60:1:480:tabletop"],
-    ),
+    "base": ("tabletop_small as shipped: ImageNet init, every stage trains", []),
 }
 
 
@@ -93,8 +81,9 @@ def run(command: list[str], log: Path) -> None:
 def one_row(recipe: str, data: str, args) -> dict:
     spec, data_overrides = DATA[data]
     _, overrides = RECIPES[recipe]
-    run_dir = Path(args.out) / f"{recipe}-{data}"
-    log = Path(args.out) / f"{recipe}-{data}.log"
+    slug = recipe.replace(", ", "-").replace(" ", "-")
+    run_dir = Path(args.out) / f"{slug}-{data}"
+    log = Path(args.out) / f"{slug}-{data}.log"
     sgdn = [sys.executable, "-m", "sgdn"]
     train = [
         *sgdn, "train", "--config", CONFIG, "--data", spec, "--split", "object-wise",
@@ -146,14 +135,14 @@ def table(rows: list[dict], epochs: int) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="runs/real_photos")
-    parser.add_argument("--epochs", type=int, default=25)
-    parser.add_argument("--only", default=",".join(RECIPES), help="comma-separated recipes")
-    parser.add_argument("--data", default="cornell,jacquard", help="cornell, jacquard or both")
+    parser.add_argument("--epochs", type=int, default=20)
+    parser.add_argument("--only", default=";".join(RECIPES), help="recipes, separated by ;")
+    parser.add_argument("--data", default="cornell", help="cornell, jacquard or cornell,jacquard")
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     results = Path(args.out) / "results.json"
     done = json.loads(results.read_text()) if results.exists() else []
-    for recipe in args.only.split(","):
+    for recipe in args.only.split(";"):
         for data in args.data.split(","):
             if any(r["recipe"] == recipe and r["data"] == data for r in done):
                 continue  # kept from an earlier, interrupted call
