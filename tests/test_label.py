@@ -390,7 +390,10 @@ def test_the_command_refuses_an_assist_it_does_not_know(tmp_path, capsys):
     code = main(["label", "--images", str(tmp_path / "images"), "--out", str(tmp_path / "out"),
                  "--assist", "sgdn-cornell-v1", "--no-browser"])  # fmt: skip
     assert code == 2
-    assert "model names are not known yet" in capsys.readouterr().err
+    assert (
+        "expected 'geometric', a checkpoint file or a shipped model (tabletop-small"
+        in capsys.readouterr().err
+    )
 
 
 def test_sidecar_is_json_with_the_label_digest(tmp_path):

@@ -50,3 +50,39 @@ def add_dtype_argument(parser: argparse.ArgumentParser, extra: tuple[str, ...] =
         help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
         "an int8 .onnx from sgdn export --quantize int8)",
     )  # fmt: skip
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--checkpoint FILE`` or ``--model NAME`` (a model shipped with sgdn): one is needed."""
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo (.pt or .onnx)")
+    source.add_argument(
+        "--model",
+        metavar="NAME",
+        help="a model shipped with sgdn (sgdn.pretrained: tabletop-small)",
+    )
+
+
+def detector_from_args(args: argparse.Namespace, **overrides):
+    """The :class:`~sgdn.detect.detector.GraspDetector` that ``--checkpoint`` / ``--model``
+    name, on ``args.device``."""
+    from sgdn.detect.detector import GraspDetector
+
+    if getattr(args, "model", None):
+        return GraspDetector.from_pretrained(args.model, device=args.device, **overrides)
+    return GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **overrides)
+
+
+def model_source(args: argparse.Namespace) -> str:
+    """What ``--checkpoint`` / ``--model`` named, for reports."""
+    return f"model {args.model}" if getattr(args, "model", None) else str(args.checkpoint)
+
+
+def checkpoint_path(args: argparse.Namespace) -> str | None:
+    """The file that ``--checkpoint`` / ``--model`` name (a shipped model's file is checked
+    against its sha256 first), or None when neither was given."""
+    if getattr(args, "model", None):
+        from sgdn.pretrained import model_path
+
+        return str(model_path(args.model))
+    return args.checkpoint

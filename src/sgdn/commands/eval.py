@@ -14,7 +14,10 @@ import sys
 from sgdn.commands._options import (
     add_dtype_argument,
     add_metric_arguments,
+    add_model_arguments,
+    detector_from_args,
     metric_settings_from_args,
+    model_source,
 )
 
 NAME = "eval"
@@ -22,7 +25,7 @@ HELP = "Evaluate a checkpoint on a dataset split with the rectangle metric (accu
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
+    add_model_arguments(parser)
     parser.add_argument("--data", required=True, help="dataset spec FORMAT:PATH")
     parser.add_argument(
         "--split",
@@ -47,7 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from sgdn.data import open_dataset
     from sgdn.data.splits import held_out_ids
-    from sgdn.detect.detector import GraspDetector
     from sgdn.detect.evaluate import evaluate_detector, format_table, write_failures
     from sgdn.io import atomic_write_json, check_writable
     from sgdn.metric import format_result, result_warnings
@@ -62,14 +64,14 @@ def run(args: argparse.Namespace) -> int:
         kwargs["confidence_threshold"] = args.threshold
     if args.crop is not None:
         kwargs["crop"] = args.crop
-    detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
+    detector = detector_from_args(args, **kwargs)
     dataset = open_dataset(args.data)
     ids = held_out_ids(dataset, detector.config.data, args.split)
     result, predictions = evaluate_detector(detector, dataset, ids, settings, args.batch_size)
     result.update(
         data=args.data,
         split=args.split,
-        checkpoint=str(args.checkpoint),
+        checkpoint=model_source(args),
         num_angle_bins=detector.num_angle_bins,
         crop=detector.crop,
         num_dropped_predictions=0,

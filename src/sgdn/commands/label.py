@@ -25,10 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "or Cornell / Jacquard rectangles as editable grasps)",
     )  # fmt: skip
     parser.add_argument(
-        "--assist", default=None, metavar="CKPT|geometric",
+        "--assist", default=None, metavar="CKPT|NAME|geometric",
         help="pre-fill new images: 'geometric' (the geometric labeller on <id>mask.png / "
-        "<id>d.tiff beside the image or --data's masks and depth) or a checkpoint (the model's "
-        "detections). Model names come with the model registry",
+        "<id>d.tiff beside the image or --data's masks and depth), a checkpoint or the name of "
+        "a model shipped with sgdn (e.g. tabletop-small): the model's detections",
     )  # fmt: skip
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000, help="port (8000)")
@@ -55,12 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.label.session import LabelSettings
     from sgdn.serve.server import serve_label
 
-    assist = args.assist
-    if assist is not None and assist != "geometric" and not Path(assist).is_file():
-        raise ValueError(
-            f"--assist {assist!r}: expected 'geometric' or a checkpoint file (model names are "
-            "not known yet: they come with the model registry)"
-        )
+    assist = assist_source(args.assist)
     settings = LabelSettings(
         images=Path(args.images), out=Path(args.out), data=args.data, assist=assist,
         base_px=args.base_px, max_opening_px=args.max_opening_px,
@@ -68,3 +63,18 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     serve_label(settings, args.host, args.port, open_browser=not args.no_browser)
     return 0
+
+
+def assist_source(assist: str | None) -> str | None:
+    """What ``--assist`` names: ``"geometric"``, a checkpoint file, or a shipped model's file
+    (checked against its sha256); anything else is an error listing the choices."""
+    from sgdn import pretrained
+
+    if assist is None or assist == "geometric" or Path(assist).is_file():
+        return assist
+    if assist not in pretrained.REGISTRY:
+        raise ValueError(
+            f"--assist {assist!r}: expected 'geometric', a checkpoint file or a shipped "
+            f"model ({', '.join(pretrained.available())})"
+        )
+    return str(pretrained.model_path(assist))

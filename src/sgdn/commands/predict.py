@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import argparse
 
-from sgdn.commands._options import add_dtype_argument
+from sgdn.commands._options import add_dtype_argument, add_model_arguments, detector_from_args
 
 NAME = "predict"
 HELP = "Detect grasps in images; write per-image JSON (grasps, 7D poses) and overlay PNGs."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
+    add_model_arguments(parser)
     parser.add_argument("inputs", nargs="*", metavar="IMAGE|DIR", help="images or folders")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--video", metavar="FILE", help="a video file: annotated MP4 + JSON lines")
@@ -50,7 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sgdn.detect.detector import GraspDetector
     from sgdn.detect.inputs import collect_images, depth_files_for, read_camera_file
     from sgdn.detect.predict import predict_files
 
@@ -77,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         kwargs["gripper"] = GripperSize(args.gripper_base_m, args.gripper_stroke_m)
     elif args.gripper_stroke_m is not None:
         raise ValueError("--gripper-stroke-m needs --gripper-base-m too")
-    detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
+    detector = detector_from_args(args, **kwargs)
     _, skipped = predict_files(
         detector, images, args.out, depth_files, camera, args.top_k, args.top_down,
         overlays=not args.no_overlay,
@@ -86,12 +85,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _video(args: argparse.Namespace, source) -> int:
-    from sgdn.detect.detector import GraspDetector
     from sgdn.detect.video import predict_video
 
     kwargs = {"dtype": args.dtype}
     if args.threshold is not None:
         kwargs["confidence_threshold"] = args.threshold
-    detector = GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **kwargs)
+    detector = detector_from_args(args, **kwargs)
     predict_video(detector, source, args.out, args.top_k, args.max_frames)
     return 0

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from sgdn.commands._options import add_dtype_argument
+from sgdn.commands._options import add_dtype_argument, add_model_arguments, checkpoint_path
 
 NAME = "serve"
 HELP = "Serve grasp detection over HTTP: POST /v1/detect, GET /v1/model, /healthz, /docs."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--checkpoint", required=True, help="checkpoint of sgdn train / demo")
+    add_model_arguments(parser)
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
     parser.add_argument("--port", type=int, default=8000, help="port (8000)")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 or auto (cpu)")
@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     service = ServeSettings(args.max_batch, args.max_wait_ms, args.max_body_mb)
     settings = ServerSettings(
-        checkpoint=args.checkpoint, host=args.host, port=args.port, device=args.device,
+        checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,
     )  # fmt: skip
     serve(settings)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from sgdn.commands._options import checkpoint_path
 from sgdn.sim.settings import GRIPPER_KINDS, POLICIES, SCENE_KINDS
 
 NAME = "sim"
@@ -18,7 +19,11 @@ HELP = "Simulated grasp trials (MuJoCo): success rate of a policy with a simulat
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", choices=POLICIES, default="model", help="default: model")
-    parser.add_argument("--checkpoint", default=None, help="model checkpoint (model policies)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--checkpoint", default=None, help="model checkpoint (model policies)")
+    source.add_argument(
+        "--model", default=None, metavar="NAME", help="a model shipped with sgdn (model policies)"
+    )
     parser.add_argument("--num", type=int, default=100, help="number of trials (100)")
     parser.add_argument("--seed", type=int, default=0, help="trial i uses scene_seed(seed, i)")
     parser.add_argument("--gripper", choices=GRIPPER_KINDS, default="three-finger")
@@ -47,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             settings=settings,
             workers=args.workers,
-            checkpoint=args.checkpoint,
+            checkpoint=checkpoint_path(args),
             video_dir=args.video,
         )
     except RenderingUnavailable as error:

@@ -7,7 +7,9 @@ training, splits, evaluation and the writers use these names and never probe for
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from sgdn.data.sample import GroundTruth, Sample
@@ -27,6 +29,10 @@ class GraspDataset(Protocol):
     * ``dataset[i]`` -> :class:`~sgdn.data.sample.Sample`; ``ground_truth(image_id)`` without
       decoding the image where possible; ``object_id(image_id)`` for object-wise splits (None
       when unknown).
+
+    Datasets may also offer ``cache_key(index)``: a string that changes whenever sample
+    ``index`` would (its file's path, size and time; a synthetic scene's seed and settings),
+    which the training cache keys on (:func:`cache_key`).
     """
 
     name: str
@@ -84,3 +90,84 @@ class InMemoryDataset:
 
     def object_id(self, image_id: str) -> str | None:
         return self.samples[self._index[image_id]].object_id
+
+
+class Subset:
+    """The samples of ``dataset`` at ``indices``, in that order (a :class:`GraspDataset`)."""
+
+    def __init__(self, dataset: GraspDataset, indices: Sequence[int]) -> None:
+        self.dataset = dataset
+        self.indices = [int(i) for i in indices]
+        self.image_ids = [dataset.image_ids[i] for i in self.indices]
+        self.name = dataset.name
+        self.gripper_base_px = dataset.gripper_base_px
+        self.num_dropped_rectangles = dataset.num_dropped_rectangles
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, index: int) -> Sample:
+        return self.dataset[self.indices[index]]
+
+    def cache_key(self, index: int) -> str | None:
+        return cache_key(self.dataset, self.indices[index])
+
+    def ground_truth(self, image_id: str) -> GroundTruth:
+        return self.dataset.ground_truth(image_id)
+
+    def object_id(self, image_id: str) -> str | None:
+        return self.dataset.object_id(image_id)
+
+
+class ConcatDataset:
+    """Several datasets one after the other (a :class:`GraspDataset`; image ids must differ).
+
+    ``name`` joins their names with ``+``; ``gripper_base_px`` is the first dataset's (the
+    data a model is validated on comes first); dropped rectangles add up.
+    """
+
+    def __init__(self, datasets: Sequence[GraspDataset]) -> None:
+        if not datasets:
+            raise ValueError("ConcatDataset needs at least one dataset")
+        self.datasets = list(datasets)
+        self._where = [(d, i) for d in range(len(self.datasets)) for i in range(len(datasets[d]))]
+        self.image_ids = [ds.image_ids[i] for ds in self.datasets for i in range(len(ds))]
+        self._owner = {image_id: ds for ds in self.datasets for image_id in ds.image_ids}
+        if len(self._owner) != len(self.image_ids):
+            raise ValueError(
+                f"the datasets {[ds.name for ds in self.datasets]} share image ids: "
+                "they cannot be joined"
+            )
+        self.name = "+".join(ds.name for ds in self.datasets)
+        self.gripper_base_px = self.datasets[0].gripper_base_px
+        self.num_dropped_rectangles = sum(ds.num_dropped_rectangles for ds in self.datasets)
+
+    def __len__(self) -> int:
+        return len(self.image_ids)
+
+    def __getitem__(self, index: int) -> Sample:
+        which, inner = self._where[index]
+        return self.datasets[which][inner]
+
+    def cache_key(self, index: int) -> str | None:
+        which, inner = self._where[index]
+        return cache_key(self.datasets[which], inner)
+
+    def ground_truth(self, image_id: str) -> GroundTruth:
+        return self._owner[image_id].ground_truth(image_id)
+
+    def object_id(self, image_id: str) -> str | None:
+        return self._owner[image_id].object_id(image_id)
+
+
+def cache_key(dataset: GraspDataset, index: int) -> str | None:
+    """``dataset.cache_key(index)`` (see :class:`GraspDataset`), or None when the dataset
+    offers none (its samples are then never cached)."""
+    reader = getattr(dataset, "cache_key", None)
+    return None if reader is None else reader(index)
+
+
+def file_key(path: str | Path) -> str:
+    """A cache key of a file: its absolute path, size and modification time."""
+    stat = os.stat(path)
+    return f"{os.path.abspath(path)}|{stat.st_size}|{stat.st_mtime_ns}"

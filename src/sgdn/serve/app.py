@@ -144,7 +144,8 @@ def create_app(
 
 
 NO_MODEL = (
-    "no model is loaded: start sgdn serve --checkpoint CKPT, or sgdn label with --assist CKPT"
+    "no model is loaded: start sgdn serve --checkpoint CKPT (or --model NAME), or sgdn label "
+    "with --assist CKPT|NAME"
 )
 
 

@@ -56,8 +56,8 @@ def parse_fields(fields: dict[str, Any]) -> DetectRequest:
     intrinsics = (
         None if fields.get("intrinsics") is None else parse_intrinsics(fields["intrinsics"])
     )
-    if (depth is None) != (intrinsics is None):
-        raise RequestError(422, "7D poses need both 'depth' and 'intrinsics' (got one of them)")
+    if intrinsics is not None and depth is None:  # depth alone helps the object crop
+        raise RequestError(422, "7D poses need both 'depth' and 'intrinsics' (got no 'depth')")
     top_k = _integer(fields.get("top_k", 1), "top_k", 1, MAX_TOP_K)
     threshold = None
     if fields.get("threshold") is not None:

@@ -165,7 +165,9 @@ def make_policy(
     ``checkpoint`` path or a ``detector``."""
     if name in MODEL_POLICIES:
         if checkpoint is None and detector is None:
-            raise ValueError(f"policy {name!r} needs a trained model: pass --checkpoint CKPT")
+            raise ValueError(
+                f"policy {name!r} needs a trained model: pass --checkpoint CKPT or --model NAME"
+            )
         turn = {"model": "none", "flipped": "flip", "symmetric": "random"}[name]
         return ModelPolicy(detector=detector, checkpoint=checkpoint, turn=turn)
     if name == "oracle":
