@@ -13,6 +13,7 @@ checkpoint is picked on the held-out objects: the last one is scored.
 
     python benchmarks/real_photos.py --out runs/real_photos            # every recipe
     python benchmarks/real_photos.py --out runs/rp --only "base;no pretraining" --data cornell
+    python benchmarks/real_photos.py --out runs/rp --only "base;all stages" --data joint --epochs 30
 
 Recipes are compared at the same number of epochs (``--epochs``), not by wall-clock time.
 """
@@ -38,33 +39,32 @@ DATA = {
         ["data.object_ids=benchmarks/cornell_samples_objects.txt"],
     ),
     "jacquard": (f"jacquard:{SHARED / 'jacquard-samples'}", []),
+    # the shipped model's data: both sample sets, 60 synthetic tabletop scenes in training only
+    "joint": (
+        f"cornell:{SHARED / 'cornell-samples'}+jacquard:{SHARED / 'jacquard-samples'}",
+        [
+            "data.object_ids=benchmarks/cornell_samples_objects.txt",
+            "data.extra_train=synth:60:1:480:tabletop",
+        ],
+    ),
 }
 
 # name -> (what changes, overrides of configs/tabletop_small.yaml)
-FROZEN = ["model.frozen_stages=4"]  # the first recipe: stem and three stages kept ImageNet's
 RECIPES: dict[str, tuple[str, list[str]]] = {
-    "frozen-4": ("first recipe: stem and first three backbone stages frozen", FROZEN),
-    "frozen-4, split seed 1": (
-        "first recipe, other held-out objects (data.split_seed=1)",
-        [*FROZEN, "data.split_seed=1"],
+    "base": ("tabletop_small as shipped: stem and first three backbone stages frozen", []),
+    "base, split seed 1": ("as shipped, other held-out objects", ["data.split_seed=1"]),
+    "all stages": ("every backbone stage fine-tunes", ["model.frozen_stages=0"]),
+    "all stages, split seed 1": (
+        "every stage fine-tunes, other held-out objects",
+        ["model.frozen_stages=0", "data.split_seed=1"],
     ),
-    "frozen-4, batch 8": (
-        "first recipe, batch 8, learning rate 5e-4",
-        [*FROZEN, "train.batch_size=8", "train.lr=5e-4"],
-    ),
-    "frozen-4, angle weight 4": (
-        "first recipe, angle loss weight 4",
-        [*FROZEN, "loss.angle_weight=4"],
-    ),
-    "frozen-4, synthetic mix": (
-        "first recipe plus 60 domain-randomised synthetic scenes in training",
-        [*FROZEN, "data.extra_train=synth:60:1:480:tabletop"],
-    ),
+    "frozen-3": ("stem and first two stages frozen", ["model.frozen_stages=3"]),
+    "batch 8": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
+    "angle weight 4": ("angle loss weight 4", ["loss.angle_weight=4"]),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],
     ),
-    "base": ("tabletop_small as shipped: ImageNet init, every stage trains", []),
 }
 
 
@@ -137,7 +137,9 @@ def main() -> int:
     parser.add_argument("--out", default="runs/real_photos")
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--only", default=";".join(RECIPES), help="recipes, separated by ;")
-    parser.add_argument("--data", default="cornell", help="cornell, jacquard or cornell,jacquard")
+    parser.add_argument(
+        "--data", default="cornell", help="cornell, jacquard, joint, or several: cornell,joint"
+    )
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     results = Path(args.out) / "results.json"

@@ -1,8 +1,10 @@
-"""Screenshots of the web app for the README: the viewer on a synthetic scene with a trained
-checkpoint, and the labeller on scenes pre-filled by the geometric labeller, with one grasp
-drawn by mouse.
+"""Screenshots of the web app for the README: the viewer on an image (a photo given with
+``--image``, else a synthetic scene) with a trained checkpoint or a shipped model, and the
+labeller on scenes pre-filled by the geometric labeller, with one grasp drawn by mouse.
 
     python scripts/webapp_screenshots.py --checkpoint demo_out/checkpoint.pt --out docs
+    python scripts/webapp_screenshots.py --model tabletop-small \
+        --image ../shared/data/cornell-samples/01/pcd0100r.png --out docs
 
 Needs Chromium (``make test`` installs it) and Playwright (the dev extras).
 """
@@ -42,7 +44,10 @@ def start(*command: str) -> tuple[subprocess.Popen, str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", required=True)
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="checkpoint for the viewer")
+    source.add_argument("--model", help="a model shipped with sgdn for the viewer")
+    parser.add_argument("--image", help="the photo the viewer shows (default: a synthetic scene)")
     parser.add_argument("--out", default="docs")
     parser.add_argument("--threshold", type=float, default=None, help="the viewer's threshold")
     args = parser.parse_args()
@@ -62,22 +67,27 @@ def main() -> None:
         image_id = path.name[:-5]
         shutil.copy(path, images / f"{image_id}.png")
         shutil.copy(scenes / f"{image_id}mask.png", images / f"{image_id}mask.png")
-    viewer, view_url = start("serve", "--checkpoint", args.checkpoint)
+    model = ["--model", args.model] if args.model else ["--checkpoint", args.checkpoint]
+    viewer, view_url = start("serve", *model)
+    shown = Path(args.image) if args.image else next(iter(sorted(images.glob("*[0-9].png"))))
     labeller, label_url = start(
         "label", "--images", str(images), "--out", str(work / "labels"), "--assist", "geometric",
         "--base-px", "16", "--max-opening-px", "60", "--finger-radius-px", "1.2", "--no-browser",
     )  # fmt: skip
     try:
         with sync_playwright() as playwright:
-            browser = playwright.chromium.launch(executable_path=shutil.which("chromium"), args=ARGS)
+            browser = playwright.chromium.launch(
+                executable_path=shutil.which("chromium"), args=ARGS
+            )
             page = browser.new_page(viewport={"width": 1280, "height": 760})
             page.goto(f"{view_url}/")
             page.wait_for_selector("body[data-ready=true]")
             if args.threshold is not None:
                 page.locator("#threshold").fill(str(args.threshold))
-            page.locator("#file-input").set_input_files(str(next(iter(sorted(images.glob("*[0-9].png"))))))
+            page.locator("#file-input").set_input_files(str(shown))
             page.wait_for_selector("#grasp-list li")
-            page.mouse.move(*page.evaluate("sgdn.toClient(64, 64)"))
+            width, height = page.evaluate("[sgdn.state.width, sgdn.state.height]")
+            page.mouse.move(*page.evaluate(f"sgdn.toClient({width / 2}, {height / 2})"))
             page.wait_for_timeout(300)
             page.screenshot(path=str(out / "webapp-view.png"))
 
@@ -94,7 +104,9 @@ def main() -> None:
             page.mouse.down()
             page.mouse.move(x1, y1, steps=8)
             page.mouse.up()
-            page.wait_for_function("document.getElementById('save-status').classList.contains('ok')")
+            page.wait_for_function(
+                "document.getElementById('save-status').classList.contains('ok')"
+            )
             page.screenshot(path=str(out / "webapp-label.png"))
             browser.close()
     finally:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -103,3 +104,17 @@ def test_bench_runs_every_supported_precision_side_by_side(checkpoint, tmp_path,
     expected = {"fp32", "bf16"} if cpu_capabilities()["native_bf16"] else {"fp32"}
     assert {r["dtype"] for r in rows} == expected
     assert "flags" in capsys.readouterr().out
+
+
+def test_bench_of_a_config_takes_overrides_and_quantises_its_random_weights(tmp_path, capsys):
+    config = Path(__file__).resolve().parents[1] / "configs" / "cpu_small.yaml"
+    out = tmp_path / "bench.json"
+    args = ["bench", "--config", str(config), "--dtype", "all", "--calibration", "synth:4:5:64",
+            "--batch-sizes", "1", "--warmup", "0", "--iterations", "1", "--image-size", "48x48",
+            "--json", str(out), "model.input_size=48", "model.num_angle_bins=12"]  # fmt: skip
+    assert main(args) == 0
+    report = json.loads(out.read_text())
+    assert "int8" in {r["dtype"] for r in report["results"]}
+    assert report["input_size"] == 48 and report["model"]["num_angle_bins"] == 12
+    assert main(["bench", "--checkpoint", "x.pt", "model.input_size=48"]) == 2
+    assert "go with --config" in capsys.readouterr().err

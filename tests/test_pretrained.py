@@ -115,3 +115,18 @@ def test_serve_sim_and_label_take_a_shipped_model_name():
         parser.parse_args(["serve", "--model", "tabletop-small", "--checkpoint", "a.pt"])
     with pytest.raises(ValueError, match="known models"):
         checkpoint_path(parser.parse_args(["serve", "--model", "nope"]))
+
+
+def test_tabletop_small_was_trained_with_the_shipped_config():
+    """The card says: configs/tabletop_small.yaml as shipped in this version of sgdn."""
+    from dataclasses import asdict
+
+    from sgdn.checkpoint import checkpoint_config, load_checkpoint
+    from sgdn.config import load_config
+
+    shipped = checkpoint_config(load_checkpoint(pretrained.model_path("tabletop-small")))
+    config = load_config(Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml")
+    assert asdict(shipped.model) == asdict(config.model)
+    assert asdict(shipped.train)["epochs"] == config.train.epochs
+    assert asdict(shipped.train)["lr_milestones"] == config.train.lr_milestones
+    assert asdict(shipped.data.augment) == asdict(config.data.augment)

@@ -35,6 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--image-size", default="480x640", help="end-to-end image HxW")
     parser.add_argument("--top-k", type=int, default=120, help="peaks for the multi-grasp timing")
     parser.add_argument("--json", dest="json_out", help="write the results as JSON to this file")
+    parser.add_argument(
+        "overrides", nargs="*", metavar="section.field=value",
+        help="with --config: config overrides (e.g. model.input_size=224)",
+    )  # fmt: skip
 
 
 def _ints(text: str, sep: str, what: str) -> list[int]:
@@ -56,12 +60,14 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
 
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError(f"--device {args.device}: no CUDA device is available here")
+    if args.overrides and not args.config:
+        raise ValueError("config overrides go with --config (a checkpoint carries its config)")
     if args.config:
         from sgdn.config import load_config
 
         def build(dtype):
             return GraspDetector.from_config(
-                load_config(args.config), device=args.device, dtype=dtype,
+                load_config(args.config, args.overrides), device=args.device, dtype=dtype,
                 channels_last=args.channels_last, compile=args.compile,
             )  # fmt: skip
     else:
@@ -83,7 +89,7 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     detectors = {"fp32": build("fp32")}
     if native_bf16:
         detectors["bf16"] = build("bf16")
-    if not gpu and args.checkpoint and args.calibration:
+    if not gpu and args.calibration:
         detectors["int8"] = _int8_detector(args, tmp)
     elif not gpu:
         print("int8: skipped (give --calibration SPEC to quantise, or an int8 .onnx checkpoint)")
@@ -97,14 +103,25 @@ def _int8_detector(args: argparse.Namespace, tmp: str):
     from sgdn.detect.detector import GraspDetector
     from sgdn.detect.export import export_checkpoint
 
-    if not args.checkpoint or not args.calibration:
-        raise ValueError("--dtype int8 needs --checkpoint and --calibration SPEC (its images)")
+    if not args.calibration:
+        raise ValueError("--dtype int8 needs --calibration SPEC (the images that calibrate it)")
+    checkpoint = args.checkpoint or _random_checkpoint(args, Path(tmp) / "random.pt")
     path = Path(tmp) / "int8.onnx"
     calibration = open_dataset(args.calibration)
     export_checkpoint(
-        args.checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration
+        checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration
     )
     return GraspDetector.from_checkpoint(path)
+
+
+def _random_checkpoint(args: argparse.Namespace, path):
+    """``--config``'s model with its random weights as a checkpoint (for speed only)."""
+    from sgdn.checkpoint import save_checkpoint
+    from sgdn.config import load_config
+    from sgdn.model import build_model
+
+    cfg = load_config(args.config, [*args.overrides, "model.pretrained=null"])
+    return save_checkpoint(path, build_model(cfg.model), None, None, 0, cfg)
 
 
 def run(args: argparse.Namespace) -> int:

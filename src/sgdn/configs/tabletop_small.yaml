@@ -9,7 +9,7 @@ name: tabletop_small
 model:
   backbone: efficientnet_lite0
   pretrained: efficientnet-lite0
-  frozen_stages: 0  # every stage fine-tunes: 81 % against 62 % with the first four frozen
+  frozen_stages: 4  # the stem and the first three stages keep ImageNet's weights and statistics (README)
   num_angle_bins: 36
   input_size: 160
   output_stride: 16
@@ -23,10 +23,10 @@ loss:
   width_weight: 1.0
   positive_weight: 4.0
 train:
-  epochs: 24
+  epochs: 30
   batch_size: 4
   lr: 1.0e-3
-  lr_milestones: [20]
+  lr_milestones: [20, 26]
   lr_gamma: 0.3
   val_every: 5
   confidence_threshold: 0.05  # report the best pixel unless it is clearly not a grasp
