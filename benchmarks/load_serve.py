@@ -6,7 +6,12 @@
    sends real images for ``--seconds``: a share of malformed requests (``--malformed``, expected
    4xx) and of clients that give up mid-request (``--disconnect``) are interleaved;
 3. reports requests/s, p50 / p95 / p99 latency of the good requests, answers by status, lost
-   requests (good requests without a 200), and the server's resident memory before and after.
+   requests (good requests without a 200), and the server's resident memory before and after
+   (growth counted from after a warm-up at the largest concurrency).
+
+The in-process references are given twice: from decoded arrays (the network and its pre- and
+post-processing) and from the same PNG bytes the service receives (PNG decoding included).
+The load generator runs on the same machine as the server and takes part of its cores.
 
 Images: the Cornell samples (``../shared/data/cornell-samples``) when present, else synthetic
 scenes. Prints what it measured, on which machine and load; ``--json OUT`` writes it all.
@@ -45,8 +50,12 @@ def load_images(limit: int = 16) -> tuple[list[bytes], list[np.ndarray], str]:
     return payloads, arrays, f"{limit} synthetic 128 px scenes"
 
 
-def in_process(checkpoint: str, images: list[np.ndarray], max_batch: int, dtype: str, repeats: int = 20) -> dict:
-    """The in-process detector's batch-1 latency and batched throughput on the images."""
+def in_process(checkpoint: str, images: list[np.ndarray], payloads: list[bytes], max_batch: int,
+               dtype: str, repeats: int = 20) -> dict:  # fmt: skip
+    """The in-process detector's batch-1 latency and batched throughput on the images: from
+    decoded arrays, and from the same PNG bytes the service gets (``png_*``: decoding
+    included, as ``GraspDetector.detect(path)`` does it)."""
+    import cv2
     import torch
 
     from sgdn.detect.detector import GraspDetector
@@ -70,6 +79,24 @@ def in_process(checkpoint: str, images: list[np.ndarray], max_batch: int, dtype:
         for _ in range(rounds):
             detector.detect(chunk)
         result[f"batch_{batch}_images_per_s"] = rounds * batch / (time.perf_counter() - start)
+
+    def decode(payload: bytes) -> np.ndarray:
+        bgr = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_COLOR)
+        return np.ascontiguousarray(bgr[:, :, ::-1])
+
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        detector.detect(decode(payloads[i % len(payloads)]))
+        times.append(time.perf_counter() - start)
+    result["png_latency_ms"] = {"p50": 1000 * float(np.percentile(times, 50)),
+                                "p95": 1000 * float(np.percentile(times, 95))}  # fmt: skip
+    chunk = [payloads[i % len(payloads)] for i in range(max_batch)]
+    start = time.perf_counter()
+    rounds = max(2, 64 // max_batch)
+    for _ in range(rounds):
+        detector.detect([decode(payload) for payload in chunk])
+    result[f"png_batch_{max_batch}_images_per_s"] = rounds * max_batch / (time.perf_counter() - start)
     return result
 
 
@@ -80,10 +107,12 @@ def resident_mb(pid: int) -> float:
     return float("nan")
 
 
-def start_server(checkpoint: str, max_batch: int, max_wait_ms: float, dtype: str):
+def start_server(checkpoint: str, max_batch: int, max_wait_ms: float, dtype: str, threads=None):
     from sgdn.serve.process import start_server as start
 
     flags = ["--max-batch", str(max_batch), "--max-wait-ms", str(max_wait_ms), "--dtype", dtype]
+    if threads is not None:
+        flags += ["--threads", str(threads)]
     return start(checkpoint, *flags, timeout=300, quiet=True)
 
 
@@ -173,20 +202,24 @@ def main(argv=None) -> int:
     parser.add_argument("--disconnect", type=float, default=0.02, help="share of clients giving up")
     parser.add_argument("--max-batch", type=int, default=8)
     parser.add_argument("--max-wait-ms", type=float, default=5.0)
+    parser.add_argument("--threads", type=int, default=None, help="the service's --threads")
     parser.add_argument("--dtype", default="auto", help="the service's and the reference's precision")
     parser.add_argument("--json", dest="json_out")
     args = parser.parse_args(argv)
     levels = [int(c) for c in args.concurrency.split(",")]
     payloads, arrays, kind = load_images()
     print(f"machine: {machine()}; images: {kind}")
-    reference = in_process(args.checkpoint, arrays, args.max_batch, args.dtype)
+    reference = in_process(args.checkpoint, arrays, payloads, args.max_batch, args.dtype)
     print(f"in process: batch 1 p50 {reference['latency_ms']['p50']:.1f} ms, p95 "
-          f"{reference['latency_ms']['p95']:.1f} ms; " + ", ".join(
-              f"{k} {v:.1f}" for k, v in reference.items() if k.endswith("per_s")))  # fmt: skip
-    process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms, args.dtype)
+          f"{reference['latency_ms']['p95']:.1f} ms (from PNG: p50 "
+          f"{reference['png_latency_ms']['p50']:.1f}, p95 {reference['png_latency_ms']['p95']:.1f}); "
+          + ", ".join(f"{k} {v:.1f}" for k, v in reference.items() if k.endswith("per_s")))  # fmt: skip
+    process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms, args.dtype, args.threads)
     try:
         memory_before = resident_mb(process.pid)
-        asyncio.run(one_level(url, payloads, 2, 3.0, 0.0, 0.0, 0))  # warm up
+        # warm up at the largest concurrency: the working set of full batches is allocated
+        # once, before "warm" is read, so growth after it is what the run itself adds
+        asyncio.run(one_level(url, payloads, max(levels), 5.0, 0.0, 0.0, 0))
         memory_warm = resident_mb(process.pid)
         levels_out = []
         for index, level in enumerate(levels):
@@ -206,12 +239,13 @@ def main(argv=None) -> int:
         process.wait(timeout=60)
     growth = (memory_after - memory_warm) / memory_warm
     top = max(levels)
+    top_rate = next(r["requests_per_s"] for r in levels_out if r["concurrency"] == top)
+    p95_c1 = next((r["latency_ms"]["p95"] for r in levels_out if r["concurrency"] == 1), float("nan"))
     summary = {
-        "throughput_vs_in_process": next(r["requests_per_s"] for r in levels_out if r["concurrency"] == top)
-        / reference[f"batch_{args.max_batch}_images_per_s"],
-        "p95_vs_in_process_at_concurrency_1": next(
-            (r["latency_ms"]["p95"] for r in levels_out if r["concurrency"] == 1), float("nan"))
-        / reference["latency_ms"]["p95"],
+        "throughput_vs_in_process": top_rate / reference[f"batch_{args.max_batch}_images_per_s"],
+        "throughput_vs_in_process_png": top_rate / reference[f"png_batch_{args.max_batch}_images_per_s"],
+        "p95_vs_in_process_at_concurrency_1": p95_c1 / reference["latency_ms"]["p95"],
+        "p95_vs_in_process_png_at_concurrency_1": p95_c1 / reference["png_latency_ms"]["p95"],
         "memory_growth": growth,
         "server_alive": alive,
         "total_5xx": sum(r["server_errors_5xx"] for r in levels_out),
@@ -220,9 +254,12 @@ def main(argv=None) -> int:
     print(f"memory: {memory_before:.0f} MB at start, {memory_warm:.0f} MB warm, {memory_after:.0f} MB "
           f"after ({100 * growth:+.1f} %); server alive: {alive}")  # fmt: skip
     print(f"throughput at concurrency {top} / in-process batch {args.max_batch}: "
-          f"{summary['throughput_vs_in_process']:.2f}; p95 at concurrency 1 / in-process p95: "
-          f"{summary['p95_vs_in_process_at_concurrency_1']:.2f}; 5xx {summary['total_5xx']}, "
-          f"lost {summary['total_lost']}")  # fmt: skip
+          f"{summary['throughput_vs_in_process']:.2f} (from arrays), "
+          f"{summary['throughput_vs_in_process_png']:.2f} (from the same PNG bytes); p95 at "
+          f"concurrency 1 / in-process p95: {summary['p95_vs_in_process_at_concurrency_1']:.2f} "
+          f"(arrays), {summary['p95_vs_in_process_png_at_concurrency_1']:.2f} (PNG); 5xx "
+          f"{summary['total_5xx']}, lost {summary['total_lost']}; the load generator runs on the "
+          f"same {os.cpu_count()} cores")  # fmt: skip
     report = {"machine": machine(), "images": kind, "settings": vars(args), "in_process": reference,
               "levels": levels_out, "memory_mb": {"start": memory_before, "warm": memory_warm,
               "after": memory_after}, "summary": summary}  # fmt: skip

@@ -214,3 +214,42 @@ def test_client_errors_carry_the_status(server):
     with GraspClient(server) as client, pytest.raises(ServiceError) as error:
         client.detect(image(), top_k=500)
     assert error.value.status == 422 and "top_k" in error.value.message
+
+
+def test_batcher_runs_a_lone_request_at_once_and_waits_only_for_requests_on_their_way():
+    import asyncio
+
+    from sgdn.serve.batcher import MicroBatcher
+
+    sizes = []
+
+    def detect(requests):
+        sizes.append(len(requests))
+        return [f"detection of {r}" for r in requests]
+
+    async def scenario():
+        batcher = MicroBatcher(detect, max_batch=8, max_wait_ms=60_000)
+        await batcher.start()
+        # nothing else on its way: answered long before the 60 s max wait
+        alone = await asyncio.wait_for(batcher.submit("a"), timeout=10)
+        assert (alone.detection, alone.batch_size) == ("detection of a", 1)
+        # a second request still being decoded: the first waits for it, one batch of two
+        with batcher.arrival():
+            first = asyncio.create_task(batcher.submit("b"))
+            await asyncio.sleep(0.2)
+            assert not first.done()
+        second = await asyncio.wait_for(batcher.submit("c"), timeout=10)
+        assert (await first).batch_size == second.batch_size == 2
+        await batcher.stop()
+
+    asyncio.run(scenario())
+    assert sizes == [1, 2]
+
+
+def test_malloc_arenas_are_capped_unless_the_environment_says(monkeypatch):
+    from sgdn.serve.server import limit_malloc_arenas
+
+    monkeypatch.setenv("MALLOC_ARENA_MAX", "4")
+    assert limit_malloc_arenas() is False  # the user's setting wins
+    monkeypatch.delenv("MALLOC_ARENA_MAX")
+    assert limit_malloc_arenas() is True  # glibc here

@@ -21,6 +21,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="how long a request waits for others to batch with (5 ms)",
     )  # fmt: skip
     parser.add_argument("--workers", type=int, default=1, help="processes, one model each (1)")
+    parser.add_argument(
+        "--threads", type=int, default=None,
+        help="torch CPU threads for inference (default: torch's, one per core); on a small CPU "
+        "that also decodes the requests, 1 can be faster (README)",
+    )  # fmt: skip
     add_dtype_argument(parser)
     parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
@@ -35,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.serve.app import ServeSettings
     from sgdn.serve.server import ServerSettings, serve
 
-    service = ServeSettings(args.max_batch, args.max_wait_ms, args.max_body_mb)
+    service = ServeSettings(args.max_batch, args.max_wait_ms, args.max_body_mb, args.threads)
     settings = ServerSettings(
         checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,

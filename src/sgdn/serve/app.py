@@ -45,6 +45,7 @@ class ServeSettings:
     max_batch: int = 8  # requests per network pass
     max_wait_ms: float = 5.0  # how long the first request of a batch waits for others
     max_body_mb: float = 20.0  # larger bodies get a 413
+    threads: int | None = None  # torch CPU threads of the inference thread (None: torch's)
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
 
 
@@ -83,7 +84,9 @@ def create_app(
     batcher = None
     info = None
     if detector is not None:
-        batcher = MicroBatcher(detector.detect_requests, settings.max_batch, settings.max_wait_ms)
+        batcher = MicroBatcher(
+            detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads
+        )
         info = model_info(detector, settings)
 
     @asynccontextmanager
@@ -125,8 +128,9 @@ def create_app(
         if batcher is None:
             raise RequestError(503, NO_MODEL)
         started = time.perf_counter()
-        fields = await read_fields(request)
-        detect_request = await run_in_threadpool(parse_fields, fields)
+        with batcher.arrival():  # a batch being formed waits for this request
+            fields = await read_fields(request)
+            detect_request = await run_in_threadpool(parse_fields, fields)
         decoded = time.perf_counter()
         try:
             answer = await batcher.submit(detect_request)

@@ -1,8 +1,10 @@
 """Concurrent requests batched on the device: one model, one network pass per batch.
 
-Requests wait in a queue; a single worker takes the first, then every request that arrives
-within ``max_wait_ms`` (up to ``max_batch``), and runs them as one batch on one inference
-thread (:meth:`sgdn.detect.detector.GraspDetector.detect_requests`), so the event loop keeps
+Requests wait in a queue; a single worker takes the first, then every request already queued
+and, while other requests are still being read and decoded (:meth:`MicroBatcher.arrival`),
+those that arrive within ``max_wait_ms`` (up to ``max_batch``), and runs them as one batch on
+one inference thread. A lone request does not wait: with nothing on its way there is nothing to
+batch it with. Under load the queue fills while a batch runs, so batches form by themselves (:meth:`sgdn.detect.detector.GraspDetector.detect_requests`), so the event loop keeps
 accepting and decoding requests meanwhile. A batch that fails is retried one request at a
 time, so one bad request cannot fail the others; a request whose client has gone is dropped
 from its batch's answers.
@@ -11,8 +13,9 @@ from its batch's answers.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -36,6 +39,14 @@ class Answer:
     batch_size: int
 
 
+def _set_threads(threads: int | None) -> None:
+    """torch's CPU threads, set in the inference thread itself (OpenMP's count is per thread)."""
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
 class MicroBatcher:
     """``await batcher.submit(request) -> Answer``; :meth:`start` and :meth:`stop` in the app's
     lifespan. ``detect`` runs a list of requests (one network pass) and returns their
@@ -46,19 +57,34 @@ class MicroBatcher:
         detect: Callable[[Sequence[DetectRequest]], list[Detection]],
         max_batch: int = 8,
         max_wait_ms: float = 5.0,
+        threads: int | None = None,
     ) -> None:
-        if max_batch < 1 or not max_wait_ms >= 0:
+        if max_batch < 1 or not max_wait_ms >= 0 or (threads is not None and threads < 1):
             raise ValueError(
-                f"need max_batch >= 1 and max_wait_ms >= 0, got {max_batch}, {max_wait_ms}"
+                f"need max_batch >= 1, max_wait_ms >= 0 and threads >= 1, got {max_batch}, "
+                f"{max_wait_ms}, {threads}"
             )
         self.detect = detect
         self.max_batch = int(max_batch)
         self.max_wait = float(max_wait_ms) / 1000.0
         self._queue: asyncio.Queue[_Pending] | None = None
         self._worker: asyncio.Task | None = None
-        self._executor = ThreadPoolExecutor(1, thread_name_prefix="sgdn-inference")
+        self._executor = ThreadPoolExecutor(
+            1, thread_name_prefix="sgdn-inference", initializer=_set_threads, initargs=(threads,)
+        )
         self.batches = 0  # counters for /v1/model and the load benchmark
         self.requests = 0
+        self._arriving = 0  # requests being read and decoded (event-loop thread only)
+
+    @contextlib.contextmanager
+    def arrival(self) -> Iterator[None]:
+        """Around reading and decoding a request before :meth:`submit`: a batch being formed
+        waits up to ``max_wait_ms`` for requests on their way, and only for those."""
+        self._arriving += 1
+        try:
+            yield
+        finally:
+            self._arriving -= 1
 
     async def start(self) -> None:
         self._queue = asyncio.Queue()
@@ -105,7 +131,8 @@ class MicroBatcher:
                 self._queue.task_done()
 
     async def _collect(self) -> list[_Pending]:
-        """The first waiting request and those that come within ``max_wait`` of it."""
+        """The first waiting request, those queued behind it, and those on their way that come
+        within ``max_wait`` of it."""
         batch = [await self._queue.get()]
         deadline = time.perf_counter() + self.max_wait
         while len(batch) < self.max_batch:
@@ -114,6 +141,8 @@ class MicroBatcher:
                 continue
             except asyncio.QueueEmpty:
                 pass
+            if self._arriving == 0:
+                break  # nothing on its way: run now
             remaining = deadline - time.perf_counter()
             if remaining <= 0:
                 break

@@ -61,15 +61,34 @@ def build_app(settings: ServerSettings):
 
 def app_from_environment():
     """The application of a worker process (``workers > 1``), from :data:`ENVIRONMENT`."""
+    limit_malloc_arenas()
     data = json.loads(os.environ[ENVIRONMENT])
     data["service"] = ServeSettings(**data["service"])
     return build_app(ServerSettings(**data))
+
+
+def limit_malloc_arenas(arenas: int = 2) -> bool:
+    """Cap glibc's malloc arenas (as ``MALLOC_ARENA_MAX`` would) unless the environment sets
+    it: each request-decoding thread otherwise gets an arena of its own, and the resident memory
+    of a busy server creeps up (+6.4 % against +3.1 % with 2 arenas over a 2-minute load test,
+    README). Returns whether it was set (False off glibc)."""
+    import ctypes
+    import ctypes.util
+
+    if "MALLOC_ARENA_MAX" in os.environ:
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(-8, int(arenas)))  # -8: M_ARENA_MAX
+    except (OSError, AttributeError):
+        return False
 
 
 def serve(settings: ServerSettings) -> None:
     """Run until SIGTERM / Ctrl-C (module docstring)."""
     import uvicorn
 
+    limit_malloc_arenas()
     options = {
         "host": settings.host, "port": settings.port, "log_level": "info",
         "timeout_graceful_shutdown": settings.graceful_seconds,
