@@ -69,6 +69,7 @@ def test_int8_onnx_export_runs_with_the_same_api(checkpoint, images, tmp_path, c
         assert correlation > 0.9, correlation
     detection = int8.detect(images[0], top_k=3)
     assert detection.image_size == images[0].shape[:2]
+    _heads_stay_float(out)
     with pytest.raises(ValueError, match="int8 ONNX model; it cannot run bf16"):
         GraspDetector.from_checkpoint(out, dtype="bf16")
     with pytest.raises(ValueError, match="int8 runs a quantised ONNX model"):
@@ -118,3 +119,20 @@ def test_bench_of_a_config_takes_overrides_and_quantises_its_random_weights(tmp_
     assert report["input_size"] == 48 and report["model"]["num_angle_bins"] == 12
     assert main(["bench", "--checkpoint", "x.pt", "model.input_size=48"]) == 2
     assert "go with --config" in capsys.readouterr().err
+
+
+def _heads_stay_float(path):
+    """The backbone and decoder are quantised, the three heads (2 convs each) are not."""
+    import onnx
+
+    from sgdn.detect.export import head_nodes
+
+    model = onnx.load(str(path))
+    heads = set(head_nodes(model))
+    convs = [n for n in model.graph.node if n.name in heads and n.op_type == "Conv"]
+    assert len(convs) == 6
+    producer = {name: n for n in model.graph.node for name in n.output}
+    for conv in convs:  # float weights: no DequantizeLinear gives a head conv its weights
+        weights = producer.get(conv.input[1])
+        assert weights is None or weights.op_type != "DequantizeLinear", conv.name
+    assert any(n.op_type == "QuantizeLinear" for n in model.graph.node)

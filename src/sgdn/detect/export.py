@@ -127,11 +127,35 @@ def read_metadata(path: str | Path) -> dict[str, str]:
     return dict(session.get_modelmeta().custom_metadata_map)
 
 
+def head_nodes(model) -> list[str]:
+    """The names of the ONNX nodes of the three heads: those that lead to the outputs without
+    passing the decoder's ``Concat`` (its 304 maps). Empty when no ``Concat`` bounds them."""
+    producer = {name: node for node in model.graph.node for name in node.output}
+    graph_inputs = {i.name for i in model.graph.input}
+    found: set[str] = set()
+    stack = [o.name for o in model.graph.output]
+    while stack:
+        name = stack.pop()
+        if name in graph_inputs:
+            return []  # reached the image: no decoder boundary
+        node = producer.get(name)
+        if node is None or node.name in found or node.op_type == "Concat":
+            continue
+        found.add(node.name)
+        stack.extend(node.input)
+    return sorted(found)
+
+
 def quantize_int8(source: str | Path, out: str | Path, calibration, num_images: int = 200) -> Path:
     """An int8 copy of the float ONNX model ``source`` at ``out``, calibrated on ``calibration``
-    (an iterable of float32 ``[1, 3, S, S]`` network inputs, the first ``num_images`` used)."""
+    (an iterable of float32 ``[1, 3, S, S]`` network inputs, the first ``num_images`` used).
+
+    The backbone and decoder run in int8; the heads (:func:`head_nodes`) stay float: on the
+    demo model the best grasp then agrees with fp32's (5 px, 10 degrees) on 96.5 % of the test
+    scenes instead of 83.0 %, at the same speed (README "Precision on the CPU")."""
     import tempfile
 
+    import onnx
     from onnxruntime.quantization import (
         CalibrationDataReader,
         QuantFormat,
@@ -162,6 +186,7 @@ def quantize_int8(source: str | Path, out: str | Path, calibration, num_images: 
         quantize_static(
             str(prepared), str(partial), Reader(), quant_format=QuantFormat.QDQ,
             per_channel=True, activation_type=QuantType.QInt8, weight_type=QuantType.QInt8,
+            nodes_to_exclude=head_nodes(onnx.load(str(prepared))),
         )  # fmt: skip
         metadata = read_metadata(source)
         write_metadata(partial, {**metadata, QUANTIZED_KEY: "int8"})
