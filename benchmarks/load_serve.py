@@ -50,6 +50,27 @@ def load_images(limit: int = 16) -> tuple[list[bytes], list[np.ndarray], str]:
     return payloads, arrays, f"{limit} synthetic 128 px scenes"
 
 
+def _latency_ms(detect, items: list, repeats: int) -> dict:
+    """p50 / p95 milliseconds of ``detect(item)``, one item at a time."""
+    times = []
+    for i in range(repeats):
+        start = time.perf_counter()
+        detect(items[i % len(items)])
+        times.append(time.perf_counter() - start)
+    return {q: 1000 * float(np.percentile(times, int(q[1:]))) for q in ("p50", "p95")}
+
+
+def _images_per_s(detect, items: list, batch: int) -> float:
+    """Images per second of ``detect(list of batch items)``, after one warm-up batch."""
+    chunk = [items[i % len(items)] for i in range(batch)]
+    detect(chunk)
+    rounds = max(2, 64 // batch)
+    start = time.perf_counter()
+    for _ in range(rounds):
+        detect(chunk)
+    return rounds * batch / (time.perf_counter() - start)
+
+
 def in_process(checkpoint: str, images: list[np.ndarray], payloads: list[bytes], max_batch: int,
                dtype: str, repeats: int = 20) -> dict:  # fmt: skip
     """The in-process detector's batch-1 latency and batched throughput on the images: from
@@ -63,40 +84,20 @@ def in_process(checkpoint: str, images: list[np.ndarray], payloads: list[bytes],
     detector = GraspDetector.from_checkpoint(checkpoint, device="cpu", dtype=dtype)
     for image in images[:3]:
         detector.detect(image)
-    times = []
-    for i in range(repeats):
-        start = time.perf_counter()
-        detector.detect(images[i % len(images)])
-        times.append(time.perf_counter() - start)
-    result = {"latency_ms": {"p50": 1000 * float(np.percentile(times, 50)),
-                             "p95": 1000 * float(np.percentile(times, 95))},
-              "threads": torch.get_num_threads(), "dtype": detector.dtype}  # fmt: skip
-    for batch in sorted({max_batch, 32}):
-        chunk = [images[i % len(images)] for i in range(batch)]
-        detector.detect(chunk)
-        start = time.perf_counter()
-        rounds = max(2, 64 // batch)
-        for _ in range(rounds):
-            detector.detect(chunk)
-        result[f"batch_{batch}_images_per_s"] = rounds * batch / (time.perf_counter() - start)
 
     def decode(payload: bytes) -> np.ndarray:
         bgr = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_COLOR)
         return np.ascontiguousarray(bgr[:, :, ::-1])
 
-    times = []
-    for i in range(repeats):
-        start = time.perf_counter()
-        detector.detect(decode(payloads[i % len(payloads)]))
-        times.append(time.perf_counter() - start)
-    result["png_latency_ms"] = {"p50": 1000 * float(np.percentile(times, 50)),
-                                "p95": 1000 * float(np.percentile(times, 95))}  # fmt: skip
-    chunk = [payloads[i % len(payloads)] for i in range(max_batch)]
-    start = time.perf_counter()
-    rounds = max(2, 64 // max_batch)
-    for _ in range(rounds):
-        detector.detect([decode(payload) for payload in chunk])
-    result[f"png_batch_{max_batch}_images_per_s"] = rounds * max_batch / (time.perf_counter() - start)
+    def from_png(batch):
+        return detector.detect([decode(payload) for payload in batch])
+
+    result = {"latency_ms": _latency_ms(detector.detect, images, repeats),
+              "threads": torch.get_num_threads(), "dtype": detector.dtype}  # fmt: skip
+    for batch in sorted({max_batch, 32}):
+        result[f"batch_{batch}_images_per_s"] = _images_per_s(detector.detect, images, batch)
+    result["png_latency_ms"] = _latency_ms(lambda p: detector.detect(decode(p)), payloads, repeats)
+    result[f"png_batch_{max_batch}_images_per_s"] = _images_per_s(from_png, payloads, max_batch)
     return result
 
 

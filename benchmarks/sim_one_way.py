@@ -23,7 +23,6 @@ from collections import Counter
 
 import numpy as np
 
-from sgdn.sim.oracle import gripper_pixels, oracle_grasps
 from sgdn.sim.policies import OraclePolicy, Proposal, _pose
 
 
@@ -33,11 +32,10 @@ class TurnedOracle(OraclePolicy):
     name = "oracle turned by pi"
 
     def propose(self, observation, rng) -> Proposal:
-        found = oracle_grasps(observation.mask, observation.depth, self.settings)
-        grasp = found.best(gripper_pixels(self.settings).base_px)
-        if grasp is None:
-            return Proposal(None, None, "the labeller found no feasible grasp")
-        return _pose(grasp.flipped(), observation)
+        proposal = super().propose(observation, rng)
+        if proposal.grasp is None:
+            return proposal
+        return _pose(proposal.grasp.flipped(), observation)
 
 
 def judge(label, grasp, radius: int = 2, tolerance_deg: float = 30.0) -> str:

@@ -68,9 +68,7 @@ def detector_from_args(args: argparse.Namespace, **overrides):
     name, on ``args.device``."""
     from sgdn.detect.detector import GraspDetector
 
-    if getattr(args, "model", None):
-        return GraspDetector.from_pretrained(args.model, device=args.device, **overrides)
-    return GraspDetector.from_checkpoint(args.checkpoint, device=args.device, **overrides)
+    return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **overrides)
 
 
 def model_source(args: argparse.Namespace) -> str:

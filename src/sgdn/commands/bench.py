@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 NAME = "bench"
 HELP = "Benchmark a checkpoint or a config: latency, images/s (network and end to end), memory."
@@ -62,27 +63,20 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
         raise ValueError(f"--device {args.device}: no CUDA device is available here")
     if args.overrides and not args.config:
         raise ValueError("config overrides go with --config (a checkpoint carries its config)")
-    if args.config:
-        from sgdn.config import load_config
+    # --config: its random weights, saved once, so every precision runs the same weights
+    checkpoint = args.checkpoint or _random_checkpoint(args, Path(tmp) / "random.pt")
 
-        def build(dtype):
-            return GraspDetector.from_config(
-                load_config(args.config, args.overrides), device=args.device, dtype=dtype,
-                channels_last=args.channels_last, compile=args.compile,
-            )  # fmt: skip
-    else:
-
-        def build(dtype):
-            return GraspDetector.from_checkpoint(
-                args.checkpoint, device=args.device, dtype=dtype,
-                channels_last=args.channels_last, compile=args.compile,
-            )  # fmt: skip
+    def build(dtype):
+        return GraspDetector.from_checkpoint(
+            checkpoint, device=args.device, dtype=dtype, channels_last=args.channels_last,
+            compile=args.compile,
+        )  # fmt: skip
 
     if args.dtype != "all":
-        if args.dtype == "int8" and not str(args.checkpoint).endswith(".onnx"):
-            return {"int8": _int8_detector(args, tmp)}
+        if args.dtype == "int8" and not str(checkpoint).endswith(".onnx"):
+            return {"int8": _int8_detector(args, checkpoint, tmp)}
         return {args.dtype: build(args.dtype)}
-    if str(args.checkpoint or "").endswith(".onnx"):
+    if str(checkpoint).endswith(".onnx"):
         return {"file": build("auto")}
     gpu = args.device.startswith("cuda")
     native_bf16 = torch.cuda.is_bf16_supported() if gpu else cpu_capabilities()["native_bf16"]
@@ -90,22 +84,19 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     if native_bf16:
         detectors["bf16"] = build("bf16")
     if not gpu and args.calibration:
-        detectors["int8"] = _int8_detector(args, tmp)
+        detectors["int8"] = _int8_detector(args, checkpoint, tmp)
     elif not gpu:
         print("int8: skipped (give --calibration SPEC to quantise, or an int8 .onnx checkpoint)")
     return detectors
 
 
-def _int8_detector(args: argparse.Namespace, tmp: str):
-    from pathlib import Path
-
+def _int8_detector(args: argparse.Namespace, checkpoint, tmp: str):
     from sgdn.data import open_dataset
     from sgdn.detect.detector import GraspDetector
     from sgdn.detect.export import export_checkpoint
 
     if not args.calibration:
         raise ValueError("--dtype int8 needs --calibration SPEC (the images that calibrate it)")
-    checkpoint = args.checkpoint or _random_checkpoint(args, Path(tmp) / "random.pt")
     path = Path(tmp) / "int8.onnx"
     calibration = open_dataset(args.calibration)
     export_checkpoint(
@@ -115,7 +106,8 @@ def _int8_detector(args: argparse.Namespace, tmp: str):
 
 
 def _random_checkpoint(args: argparse.Namespace, path):
-    """``--config``'s model with its random weights as a checkpoint (for speed only)."""
+    """``--config``'s model (with ``args.overrides``) and random weights as a checkpoint: the
+    weights every precision of a ``--config`` run shares (speed only)."""
     from sgdn.checkpoint import save_checkpoint
     from sgdn.config import load_config
     from sgdn.model import build_model
