@@ -253,3 +253,17 @@ def test_malloc_arenas_are_capped_unless_the_environment_says(monkeypatch):
     assert limit_malloc_arenas() is False  # the user's setting wins
     monkeypatch.delenv("MALLOC_ARENA_MAX")
     assert limit_malloc_arenas() is True  # glibc here
+
+
+def test_depth_alone_is_taken_for_the_crop_and_intrinsics_alone_are_refused():
+    import json
+
+    from sgdn.serve.requests import RequestError, parse_fields
+
+    depth = np.full((H, W), 0.6, np.float32)
+    request = parse_fields({"image": png(image()), "depth": npy(depth)})
+    assert request.intrinsics is None and request.depth.shape == (H, W)
+    intrinsics = json.dumps(dict(zip("fx fy cx cy".split(), INTRINSICS, strict=True)))
+    with pytest.raises(RequestError, match="got no 'depth'") as refused:
+        parse_fields({"image": png(image()), "intrinsics": intrinsics})
+    assert refused.value.status == 422
