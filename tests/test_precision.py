@@ -70,6 +70,7 @@ def test_int8_onnx_export_runs_with_the_same_api(checkpoint, images, tmp_path, c
     detection = int8.detect(images[0], top_k=3)
     assert detection.image_size == images[0].shape[:2]
     _heads_stay_float(out)
+    _convolutions_run_int8(out, float_convs=6)
     with pytest.raises(ValueError, match="int8 ONNX model; it cannot run bf16"):
         GraspDetector.from_checkpoint(out, dtype="bf16")
     with pytest.raises(ValueError, match="int8 runs a quantised ONNX model"):
@@ -119,6 +120,44 @@ def test_bench_of_a_config_takes_overrides_and_quantises_its_random_weights(tmp_
     assert report["input_size"] == 48 and report["model"]["num_angle_bins"] == 12
     assert main(["bench", "--checkpoint", "x.pt", "model.input_size=48"]) == 2
     assert "go with --config" in capsys.readouterr().err
+
+
+def test_int8_with_float_last_head_convs_quantises_the_first_ones(checkpoint, tmp_path, capsys):
+    import onnx
+
+    from sgdn.detect.export import export_checkpoint, head_nodes
+
+    out = tmp_path / "tiny.last.onnx"
+    args = ["export", "--checkpoint", checkpoint, "--format", "onnx", "--out", out, "--quantize",
+            "int8", "--calibration", "synth:8:3:96", "--calibration-images", "4",
+            "--float-heads", "last"]  # fmt: skip
+    assert main([str(a) for a in args]) == 0
+    assert "float heads: last" in capsys.readouterr().out
+    model = onnx.load(str(out))
+    last = set(head_nodes(model, last_conv_only=True))
+    assert (
+        sorted(n.op_type for n in model.graph.node if n.name in last)
+        == ["Conv"] * 3 + ["Resize"] * 3
+    )
+    _convolutions_run_int8(out, float_convs=3)
+    with pytest.raises(ValueError, match="--float-heads must be one of all, last"):
+        export_checkpoint(
+            checkpoint, "onnx", out, quantize="int8", calibration=[], float_heads="mid"
+        )
+
+
+def _convolutions_run_int8(path, float_convs: int):
+    """ONNX Runtime's optimised graph runs every convolution as ``QLinearConv`` except the
+    ``float_convs`` kept float (with int8 activations most convolutions stayed float on x86)."""
+    import onnx
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.optimized_model_filepath = str(Path(path).with_suffix(".optimised.onnx"))
+    onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    ops = [n.op_type for n in onnx.load(options.optimized_model_filepath).graph.node]
+    assert ops.count("QLinearConv") > 0
+    assert sum(op in ("Conv", "FusedConv") for op in ops) == float_convs, sorted(set(ops))
 
 
 def _heads_stay_float(path):

@@ -52,6 +52,17 @@ def add_dtype_argument(parser: argparse.ArgumentParser, extra: tuple[str, ...] =
     )  # fmt: skip
 
 
+def add_float_heads_argument(parser: argparse.ArgumentParser) -> None:
+    """``--float-heads``: what of the heads an int8 model keeps float (``sgdn export``, ``bench``;
+    the values of :data:`sgdn.detect.export.FLOAT_HEADS`, not imported: parsers stay light)."""
+    parser.add_argument(
+        "--float-heads", choices=["all", "last"], default="all",
+        help="int8: keep the heads float (all, the default: closest to fp32) or only each "
+        "head's last convolution (last: faster where the heads are wide, as in the paper "
+        "configuration)",
+    )  # fmt: skip
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """``--checkpoint FILE`` or ``--model NAME`` (a model shipped with sgdn): one is needed."""
     source = parser.add_mutually_exclusive_group(required=True)

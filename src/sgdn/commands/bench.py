@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sgdn.commands._options import add_float_heads_argument
+
 NAME = "bench"
 HELP = "Benchmark a checkpoint or a config: latency, images/s (network and end to end), memory."
 
@@ -23,6 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--calibration", metavar="SPEC", help="dataset whose images calibrate an int8 model"
     )
+    add_float_heads_argument(parser)
     parser.add_argument(
         "--channels-last", action="store_true", default=None, help="channels-last memory format"
     )
@@ -100,8 +103,9 @@ def _int8_detector(args: argparse.Namespace, checkpoint, tmp: str):
     path = Path(tmp) / "int8.onnx"
     calibration = open_dataset(args.calibration)
     export_checkpoint(
-        checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration
-    )
+        checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration,
+        float_heads=args.float_heads,
+    )  # fmt: skip
     return GraspDetector.from_checkpoint(path)
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from sgdn.commands._options import add_float_heads_argument
+
 NAME = "export"
 HELP = (
     "Export a checkpoint to ONNX (fp32 or int8) or TorchScript (images in; confidence, angle, "
@@ -30,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--calibration-images", type=int, default=200, help="images used to calibrate (200)"
     )
+    add_float_heads_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,14 +44,17 @@ def run(args: argparse.Namespace) -> int:
     calibration = open_dataset(args.calibration) if args.calibration else None
     report = export_checkpoint(
         args.checkpoint, args.format, args.out, args.opset, not args.legacy_onnx,
-        not args.no_check, args.quantize, calibration, args.calibration_images,
+        not args.no_check, args.quantize, calibration, args.calibration_images, args.float_heads,
     )  # fmt: skip
     if "max_abs_difference_fp32" in report:
         print(
             f"onnxruntime check at batch 3: max |difference| {report['max_abs_difference_fp32']:.2e}"
         )
     if args.quantize:
-        print(f"int8: calibrated on {report['calibration_images']} images of {args.calibration}")
+        print(
+            f"int8: calibrated on {report['calibration_images']} images of {args.calibration}; "
+            f"float heads: {report['float_heads']}"
+        )
     size = report["input_size"]
     print(
         f"wrote {report['path']} ({args.format}, {report['dtype']}): input images "

@@ -408,8 +408,10 @@ class GraspDetector:
             groups.setdefault((request.top_k, request.confidence_threshold), []).append(index)
         for (top_k, threshold), indices in groups.items():
             decoder = self._decoder(threshold)
-            picked = torch.tensor(indices, device=batch.device)
-            subset = type(outputs)(*(t.index_select(0, picked) for t in outputs))
+            subset = outputs
+            if len(indices) < len(requests):  # a copy only when settings differ in the batch
+                picked = torch.tensor(indices, device=batch.device)
+                subset = type(outputs)(*(t.index_select(0, picked) for t in outputs))
             for index, decodings in zip(indices, decoder.decode(subset, top_k), strict=True):
                 found[index] = decodings
         return [

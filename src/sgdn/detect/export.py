@@ -127,9 +127,13 @@ def read_metadata(path: str | Path) -> dict[str, str]:
     return dict(session.get_modelmeta().custom_metadata_map)
 
 
-def head_nodes(model) -> list[str]:
+FLOAT_HEADS = ("all", "last")  # what of the heads an int8 model keeps float (quantize_int8)
+
+
+def head_nodes(model, last_conv_only: bool = False) -> list[str]:
     """The names of the ONNX nodes of the three heads: those that lead to the outputs without
-    passing the decoder's ``Concat`` (its 304 maps). Empty when no ``Concat`` bounds them."""
+    passing the decoder's ``Concat`` (its 304 maps). Empty when no ``Concat`` bounds them.
+    ``last_conv_only``: only each head's last convolution and what follows it (the upsampling)."""
     producer = {name: node for node in model.graph.node for name in node.output}
     graph_inputs = {i.name for i in model.graph.input}
     found: set[str] = set()
@@ -142,17 +146,32 @@ def head_nodes(model) -> list[str]:
         if node is None or node.name in found or node.op_type == "Concat":
             continue
         found.add(node.name)
-        stack.extend(node.input)
+        if not (last_conv_only and node.op_type == "Conv"):
+            stack.extend(node.input)
     return sorted(found)
 
 
-def quantize_int8(source: str | Path, out: str | Path, calibration, num_images: int = 200) -> Path:
+def quantize_int8(
+    source: str | Path,
+    out: str | Path,
+    calibration,
+    num_images: int = 200,
+    float_heads: str = "all",
+) -> Path:
     """An int8 copy of the float ONNX model ``source`` at ``out``, calibrated on ``calibration``
     (an iterable of float32 ``[1, 3, S, S]`` network inputs, the first ``num_images`` used).
 
-    The backbone and decoder run in int8; the heads (:func:`head_nodes`) stay float: on the
-    demo model the best grasp then agrees with fp32's (5 px, 10 degrees) on 96.5 % of the test
-    scenes instead of 83.0 %, at the same speed (README "Precision on the CPU")."""
+    The backbone and decoder run in int8; ``float_heads="all"`` keeps the three heads
+    (:func:`head_nodes`) float: on the demo model the best grasp then agrees with fp32's (5 px,
+    10 degrees) on 96.5 % of the test scenes instead of 83.0 %, at the same speed.
+    ``"last"`` keeps only each head's last convolution and upsampling float: the paper
+    configuration's heavy first head convolutions (304 -> 256 maps at a quarter of the input)
+    then run int8 too (320 px, 2 threads: 131 against 198 ms), agreement 95.0 % on the demo
+    model (README "Precision on the CPU").
+
+    Activations are uint8 and weights int8 (U8S8), the pairing ONNX Runtime's x86 kernels fuse
+    into ``QLinearConv``: with int8 activations (S8S8) most convolutions stayed float between
+    ``DequantizeLinear`` nodes (``cpu_small`` at 320 px, 2 threads: 77.7 ms against 36.0 ms)."""
     import tempfile
 
     import onnx
@@ -185,8 +204,8 @@ def quantize_int8(source: str | Path, out: str | Path, calibration, num_images: 
         partial = Path(tmp) / "int8.onnx"
         quantize_static(
             str(prepared), str(partial), Reader(), quant_format=QuantFormat.QDQ,
-            per_channel=True, activation_type=QuantType.QInt8, weight_type=QuantType.QInt8,
-            nodes_to_exclude=head_nodes(onnx.load(str(prepared))),
+            per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+            nodes_to_exclude=head_nodes(onnx.load(str(prepared)), float_heads == "last"),
         )  # fmt: skip
         metadata = read_metadata(source)
         write_metadata(partial, {**metadata, QUANTIZED_KEY: "int8"})
@@ -217,10 +236,12 @@ def export_checkpoint(
     quantize: str | None = None,
     calibration=None,
     num_calibration: int = 200,
+    float_heads: str = "all",
 ) -> dict:
     """Export a checkpoint (``fmt`` ``"onnx"`` or ``"torchscript"``) with its config in the ONNX
     metadata; ``quantize="int8"`` quantises the ONNX model on ``num_calibration`` images of the
-    dataset ``calibration``. Returns what was written and checked."""
+    dataset ``calibration``, with ``float_heads`` (:data:`FLOAT_HEADS`) of the heads kept float.
+    Returns what was written and checked."""
     import json
 
     from sgdn.checkpoint import load_model
@@ -231,6 +252,10 @@ def export_checkpoint(
         raise ValueError(f"--quantize must be int8, got {quantize!r}")
     if quantize and (fmt != "onnx" or calibration is None):
         raise ValueError("--quantize int8 needs --format onnx and --calibration SPEC (its images)")
+    if float_heads not in FLOAT_HEADS:
+        raise ValueError(
+            f"--float-heads must be one of {', '.join(FLOAT_HEADS)}, got {float_heads!r}"
+        )
     check_writable(out)  # before the export, not after it
     model, cfg = load_model(checkpoint, device="cpu")
     size = cfg.model.input_size
@@ -246,7 +271,8 @@ def export_checkpoint(
         report["max_abs_difference_fp32"] = check_onnx(float_path, model, size)
     if quantize:
         inputs = calibration_inputs(cfg, model, calibration, num_calibration)
-        quantize_int8(float_path, target, inputs, num_calibration)
+        quantize_int8(float_path, target, inputs, num_calibration, float_heads)
         float_path.unlink()
         report["calibration_images"] = min(num_calibration, len(calibration))
+        report["float_heads"] = float_heads
     return report
