@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import os
 import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -82,6 +83,8 @@ def test_health_model_and_openapi(server):
         model
     )
     assert model["num_angle_bins"] == 12 and model["input_size"] == 64
+    # sgdn serve's idle OpenMP threads sleep unless the environment chose otherwise
+    assert model["omp_wait_policy"] == os.environ.get("OMP_WAIT_POLICY", "PASSIVE")
     assert "/v1/detect" in httpx.get(f"{server}/openapi.json").json()["paths"]
 
 
@@ -244,6 +247,59 @@ def test_batcher_runs_a_lone_request_at_once_and_waits_only_for_requests_on_thei
 
     asyncio.run(scenario())
     assert sizes == [1, 2]
+
+
+def test_a_request_whose_client_left_is_dropped_before_the_network():
+    import asyncio
+    import threading
+
+    from sgdn.serve.app import ClientGone, until_disconnected
+    from sgdn.serve.batcher import MicroBatcher
+
+    ran, release = [], threading.Event()
+
+    def detect(requests):
+        ran.extend(requests)
+        release.wait(10)  # the network is busy with the first request
+        return [f"detection of {r}" for r in requests]
+
+    class Gone:  # an ASGI request whose client has closed the connection
+        async def receive(self):
+            return {"type": "http.disconnect"}
+
+    async def scenario():
+        batcher = MicroBatcher(detect, max_batch=8, max_wait_ms=0)
+        await batcher.start()
+        busy = asyncio.create_task(batcher.submit("a"))
+        await asyncio.sleep(0.1)
+        with pytest.raises(ClientGone):
+            await until_disconnected(Gone(), batcher.submit("b"))
+        release.set()
+        assert (await busy).detection == "detection of a"
+        await batcher.stop()
+
+    asyncio.run(scenario())
+    assert ran == ["a"]  # "b" was queued behind "a" and dropped unrun
+
+
+def test_the_service_counts_clients_that_left_and_keeps_answering(server):
+    import socket
+    from urllib.parse import urlsplit
+
+    before = httpx.get(f"{server}/v1/model").json()["abandoned"]
+    request = httpx.Request("POST", f"{server}/v1/detect", files={"image": ("a.png", png(image(7)), "image/png")})  # fmt: skip
+    body = request.read()
+    head = "".join(f"{k}: {v}\r\n" for k, v in request.headers.items())
+    address = urlsplit(server)
+    for _ in range(3):  # send the whole request, then hang up without reading the answer
+        with socket.create_connection((address.hostname, address.port)) as connection:
+            connection.sendall(f"POST /v1/detect HTTP/1.1\r\n{head}\r\n".encode() + body)
+    deadline = time.time() + 30
+    while httpx.get(f"{server}/v1/model").json()["abandoned"] < before + 3:
+        assert time.time() < deadline, "the service did not notice the clients leave"
+        time.sleep(0.1)
+    answer = httpx.post(f"{server}/v1/detect", files={"image": ("a.png", png(image(8)), "image/png")})  # fmt: skip
+    assert answer.status_code == 200
 
 
 def test_malloc_arenas_are_capped_unless_the_environment_says(monkeypatch):

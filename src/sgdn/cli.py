@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
@@ -63,7 +64,18 @@ def _parse(parser: argparse.ArgumentParser, argv) -> argparse.Namespace:
     return args
 
 
+def _set_environment(argv: Sequence[str] | None) -> None:
+    """The named command's ``ENVIRONMENT`` defaults (variables the environment does not set),
+    set before any command's arguments load torch: OpenMP reads its settings once, then."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    for module in _command_modules():
+        if words and words[0] == module.NAME:
+            for name, value in getattr(module, "ENVIRONMENT", {}).items():
+                os.environ.setdefault(name, value)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    _set_environment(argv)
     parser = build_parser()
     args = _parse(parser, argv)
     if not getattr(args, "_run", None):

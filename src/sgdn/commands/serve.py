@@ -8,6 +8,10 @@ from sgdn.commands._options import add_dtype_argument, add_model_arguments, chec
 
 NAME = "serve"
 HELP = "Serve grasp detection over HTTP: POST /v1/detect, GET /v1/model, /healthz, /docs."
+# Idle OpenMP threads sleep instead of spinning, unless the environment says otherwise: between
+# network passes the service decodes requests on the same cores, and spinning threads took them
+# (demo model, 2 cores: 92 against 65 requests/s at concurrency 32; README "The grasp service")
+ENVIRONMENT = {"OMP_WAIT_POLICY": "PASSIVE"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

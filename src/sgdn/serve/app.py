@@ -19,8 +19,10 @@ its output folder.
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import json
+import os
 import time
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
@@ -69,6 +71,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "backend": detector.backend,
         "max_batch": settings.max_batch,
         "max_wait_ms": settings.max_wait_ms,
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
     }
 
 
@@ -76,17 +79,21 @@ def create_app(
     detector: GraspDetector | None,
     settings: ServeSettings = ServeSettings(),
     labelling: Any = None,
+    executor: Any = None,
 ) -> FastAPI:
     """The service around one loaded detector (or none), with the web app and, given a
-    :class:`sgdn.label.session.LabelSession`, its labelling routes (module docstring)."""
+    :class:`sgdn.label.session.LabelSession`, its labelling routes (module docstring).
+    ``executor``: the inference thread the detector was loaded in
+    (:func:`sgdn.serve.batcher.inference_executor`; default a new one)."""
     from sgdn.serve.webapp import add_webapp
 
     batcher = None
     info = None
     if detector is not None:
         batcher = MicroBatcher(
-            detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads
-        )
+            detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
+            executor,
+        )  # fmt: skip
         info = model_info(detector, settings)
 
     @asynccontextmanager
@@ -121,7 +128,8 @@ def create_app(
     async def model() -> dict:
         if batcher is None:
             raise RequestError(503, NO_MODEL)
-        return {**info, "batches": batcher.batches, "requests": batcher.requests}
+        counts = {"batches": batcher.batches, "requests": batcher.requests}
+        return {**info, **counts, "abandoned": batcher.abandoned}
 
     @app.post("/v1/detect")
     async def detect(request: Request) -> JSONResponse:
@@ -133,7 +141,10 @@ def create_app(
             detect_request = await run_in_threadpool(parse_fields, fields)
         decoded = time.perf_counter()
         try:
-            answer = await batcher.submit(detect_request)
+            answer = await until_disconnected(request, batcher.submit(detect_request))
+        except ClientGone:  # nobody reads the answer (a queued request was dropped unrun)
+            batcher.abandoned += 1
+            return JSONResponse({"error": "the client closed the connection"}, status_code=499)
         except Exception as error:  # one request's failure, reported to it alone
             message = f"internal error in this request: {type(error).__name__}: {error}"
             return JSONResponse({"error": message}, status_code=500)
@@ -205,6 +216,31 @@ class BodyLimit:
 
 class _TooLarge(Exception):
     pass
+
+
+class ClientGone(Exception):
+    """The client closed its connection before its answer was ready."""
+
+
+async def until_disconnected(request: Request, work: Any) -> Any:
+    """``await work`` unless the client disconnects first: then ``work`` is cancelled (a queued
+    detection is dropped before the network runs) and :class:`ClientGone` is raised. The body
+    must have been read: ASGI's ``receive`` then only ever says ``http.disconnect``."""
+
+    async def gone() -> None:
+        while (await request.receive())["type"] != "http.disconnect":
+            pass
+
+    task, watch = asyncio.ensure_future(work), asyncio.ensure_future(gone())
+    try:
+        await asyncio.wait({task, watch}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        watch.cancel()
+        if not task.done():
+            task.cancel()
+    if task.cancelled() or not task.done():
+        raise ClientGone
+    return task.result()
 
 
 async def read_fields(request: Request) -> dict[str, Any]:

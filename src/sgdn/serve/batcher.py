@@ -47,10 +47,20 @@ def _set_threads(threads: int | None) -> None:
         torch.set_num_threads(threads)
 
 
+def inference_executor(threads: int | None = None) -> ThreadPoolExecutor:
+    """The one thread that runs the network. Load the model in it too: PyTorch work in a
+    second thread gives OpenMP a second team of threads, and the network then ran slower
+    (demo model, 2 cores: 11.5 against 9.1 ms a detection, README "The grasp service")."""
+    return ThreadPoolExecutor(
+        1, thread_name_prefix="sgdn-inference", initializer=_set_threads, initargs=(threads,)
+    )
+
+
 class MicroBatcher:
     """``await batcher.submit(request) -> Answer``; :meth:`start` and :meth:`stop` in the app's
     lifespan. ``detect`` runs a list of requests (one network pass) and returns their
-    detections in order."""
+    detections in order, in ``executor`` (default: a new :func:`inference_executor`), which
+    :meth:`stop` shuts down."""
 
     def __init__(
         self,
@@ -58,6 +68,7 @@ class MicroBatcher:
         max_batch: int = 8,
         max_wait_ms: float = 5.0,
         threads: int | None = None,
+        executor: ThreadPoolExecutor | None = None,
     ) -> None:
         if max_batch < 1 or not max_wait_ms >= 0 or (threads is not None and threads < 1):
             raise ValueError(
@@ -69,11 +80,10 @@ class MicroBatcher:
         self.max_wait = float(max_wait_ms) / 1000.0
         self._queue: asyncio.Queue[_Pending] | None = None
         self._worker: asyncio.Task | None = None
-        self._executor = ThreadPoolExecutor(
-            1, thread_name_prefix="sgdn-inference", initializer=_set_threads, initargs=(threads,)
-        )
+        self._executor = executor or inference_executor(threads)
         self.batches = 0  # counters for /v1/model and the load benchmark
         self.requests = 0
+        self.abandoned = 0  # requests whose client left before its answer (set by the app)
         self._arriving = 0  # requests being read and decoded (event-loop thread only)
 
     @contextlib.contextmanager

@@ -43,20 +43,30 @@ class ServerSettings:
 
 
 def build_app(settings: ServerSettings):
-    """Load the model and make the application (the model loads before the port opens)."""
+    """Load the model and make the application (the model loads before the port opens, in the
+    thread that will run it, and answers one warm-up call there)."""
+    from sgdn.serve.batcher import inference_executor
+
+    executor = inference_executor(settings.service.threads)
+    detector = executor.submit(load_detector, settings).result()
+    return create_app(detector, settings.service, executor=executor)
+
+
+def load_detector(settings: ServerSettings):
+    """The service's detector, warmed up at batch 1 (and at the largest batch when compiled:
+    compile now, not on a client's first request)."""
+    import numpy as np
+
     from sgdn.detect.detector import GraspDetector
 
     detector = GraspDetector.from_checkpoint(
         settings.checkpoint, device=settings.device, dtype=settings.dtype,
         compile=settings.compile,
     )  # fmt: skip
-    if settings.compile:  # compile now, not on a client's first request
-        import numpy as np
-
-        size = detector.input_size
-        for batch in sorted({1, settings.service.max_batch}):
-            detector.detect([np.zeros((size, size, 3), np.uint8)] * batch)
-    return create_app(detector, settings.service)
+    size = detector.input_size
+    for batch in sorted({1, settings.service.max_batch} if settings.compile else {1}):
+        detector.detect([np.zeros((size, size, 3), np.uint8)] * batch)
+    return detector
 
 
 def app_from_environment():
