@@ -10,7 +10,9 @@
    (growth counted from after a warm-up at the largest concurrency).
 
 The in-process references are given twice: from decoded arrays (the network and its pre- and
-post-processing) and from the same PNG bytes the service receives (PNG decoding included).
+post-processing) and from the same PNG bytes the service receives (PNG decoding included); they
+are measured before the levels and again after them (the machine's speed drifts over minutes),
+and the ratios use the mean of the two.
 The load generator runs on the same machine as the server and takes part of its cores.
 
 Images: the Cornell samples (``../shared/data/cornell-samples``) when present, else synthetic
@@ -235,6 +237,8 @@ def main(argv=None) -> int:
                   f"{result['server_memory_mb']:.0f} MB")  # fmt: skip
         memory_after = resident_mb(process.pid)
         alive = process.poll() is None
+        # the reference again (the server idle): the machine's speed drifts over minutes
+        after = in_process(args.checkpoint, arrays, payloads, args.max_batch, args.dtype)
     finally:
         process.send_signal(signal.SIGTERM)
         process.wait(timeout=60)
@@ -242,26 +246,36 @@ def main(argv=None) -> int:
     top = max(levels)
     top_rate = next(r["requests_per_s"] for r in levels_out if r["concurrency"] == top)
     p95_c1 = next((r["latency_ms"]["p95"] for r in levels_out if r["concurrency"] == 1), float("nan"))
+    def mean(*keys):  # of the reference before and after the levels
+        def get(r):
+            return r[keys[0]] if len(keys) == 1 else r[keys[0]][keys[1]]
+
+        return (get(reference) + get(after)) / 2
+
     summary = {
-        "throughput_vs_in_process": top_rate / reference[f"batch_{args.max_batch}_images_per_s"],
-        "throughput_vs_in_process_png": top_rate / reference[f"png_batch_{args.max_batch}_images_per_s"],
-        "p95_vs_in_process_at_concurrency_1": p95_c1 / reference["latency_ms"]["p95"],
-        "p95_vs_in_process_png_at_concurrency_1": p95_c1 / reference["png_latency_ms"]["p95"],
+        "throughput_vs_in_process": top_rate / mean(f"batch_{args.max_batch}_images_per_s"),
+        "throughput_vs_in_process_png": top_rate / mean(f"png_batch_{args.max_batch}_images_per_s"),
+        "p95_vs_in_process_at_concurrency_1": p95_c1 / mean("latency_ms", "p95"),
+        "p95_vs_in_process_png_at_concurrency_1": p95_c1 / mean("png_latency_ms", "p95"),
+        "reference": "the mean of the in-process figures before and after the levels",
         "memory_growth": growth,
         "server_alive": alive,
         "total_5xx": sum(r["server_errors_5xx"] for r in levels_out),
         "total_lost": sum(r["lost"] for r in levels_out),
     }  # fmt: skip
+    print(f"in process after: batch 1 p95 {after['latency_ms']['p95']:.1f} ms (from PNG "
+          f"{after['png_latency_ms']['p95']:.1f}); " + ", ".join(
+              f"{k} {v:.1f}" for k, v in after.items() if k.endswith("per_s")))  # fmt: skip
     print(f"memory: {memory_before:.0f} MB at start, {memory_warm:.0f} MB warm, {memory_after:.0f} MB "
           f"after ({100 * growth:+.1f} %); server alive: {alive}")  # fmt: skip
-    print(f"throughput at concurrency {top} / in-process batch {args.max_batch}: "
+    print(f"throughput at concurrency {top} / in-process batch {args.max_batch} (mean of before and after): "
           f"{summary['throughput_vs_in_process']:.2f} (from arrays), "
           f"{summary['throughput_vs_in_process_png']:.2f} (from the same PNG bytes); p95 at "
           f"concurrency 1 / in-process p95: {summary['p95_vs_in_process_at_concurrency_1']:.2f} "
           f"(arrays), {summary['p95_vs_in_process_png_at_concurrency_1']:.2f} (PNG); 5xx "
           f"{summary['total_5xx']}, lost {summary['total_lost']}; the load generator runs on the "
           f"same {os.cpu_count()} cores")  # fmt: skip
-    report = {"machine": machine(), "images": kind, "settings": vars(args), "in_process": reference,
+    report = {"machine": machine(), "images": kind, "settings": vars(args), "in_process": reference, "in_process_after": after,
               "levels": levels_out, "memory_mb": {"start": memory_before, "warm": memory_warm,
               "after": memory_after}, "summary": summary}  # fmt: skip
     if args.json_out:

@@ -147,6 +147,25 @@ def test_fit_writes_the_run_directory_and_resumes_exactly(tmp_path):
     assert len(list(csv.DictReader((tmp_path / "b" / "metrics.csv").open()))) == 2
 
 
+def test_a_run_starts_from_another_runs_weights(tmp_path):
+    from sgdn.checkpoint import load_init_weights
+    from sgdn.model import build_model
+
+    data = dict(train_dataset=FakeScenes(4, seed=1), val_dataset=FakeScenes(2, seed=2))
+    first = fit(tiny_config(epochs=1), tmp_path / "a", progress=False, log=print, **data)
+    source = tmp_path / "a" / "checkpoints" / "last.pt"
+    cfg = tiny_config(epochs=1)
+    start = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, init_weights=str(source)))
+    fresh = load_init_weights(build_model(start.model), source, start.model)
+    assert torch.equal(_weights(fresh), _weights(first["model"]))
+    lines: list[str] = []
+    fit(start, tmp_path / "b", progress=False, log=lines.append, **data)
+    assert f"network weights from {source}" in lines
+    other = dataclasses.replace(start.model, num_angle_bins=6)
+    with pytest.raises(ValueError, match=r"init_weights .*tensor 'predictor.angle"):
+        fit(dataclasses.replace(start, model=other), tmp_path / "c", progress=False, **data)
+
+
 def test_training_is_deterministic_given_the_seed(tmp_path):
     data = dict(train_dataset=FakeScenes(4), val_dataset=FakeScenes(2, seed=3))
     cfg = tiny_config(epochs=1, val_every=5)

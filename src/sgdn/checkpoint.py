@@ -164,7 +164,9 @@ def load_model(
         cfg = checkpoint_config(state)
     except (TypeError, ValueError) as error:
         raise ValueError(f"{path}: the checkpoint's config is not valid ({error})") from None
-    model_cfg = dataclasses.replace(cfg.model, pretrained=None, backbone_weights=None)
+    model_cfg = dataclasses.replace(
+        cfg.model, pretrained=None, backbone_weights=None, init_weights=None
+    )
     model = build_model(model_cfg)
     weights = state["model"]
     if not isinstance(weights, dict):
@@ -173,6 +175,19 @@ def load_model(
     check_finite_weights(weights, f"{path}")
     model.load_state_dict(weights)
     return model.to(device).eval(), cfg
+
+
+def load_init_weights(model: nn.Module, path: str | Path, model_cfg) -> nn.Module:
+    """Start ``model`` (built from ``model_cfg``) from the network weights of the checkpoint
+    ``path`` (``model.init_weights``); the first tensor that does not fit is named."""
+    state = load_checkpoint(path, map_location="cpu")
+    weights = state.get("model")
+    if not isinstance(weights, dict):
+        raise ValueError(f"model.init_weights {path}: the checkpoint's model is not a state dict")
+    _check_matches(model, weights, model_cfg, f"model.init_weights {path}")
+    check_finite_weights(weights, f"model.init_weights {path}")
+    model.load_state_dict(weights)
+    return model
 
 
 def _check_matches(model: nn.Module, weights: dict, model_cfg, path) -> None:

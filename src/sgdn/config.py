@@ -48,6 +48,9 @@ class ModelConfig:
     # "efficientnet-lite0": the installed package's weights (backbone efficientnet_lite0; offline)
     pretrained: str | None = None
     backbone_weights: str | None = None  # local state-dict file for the backbone (offline)
+    # a checkpoint (sgdn train / demo) of the same network whose weights start this run, e.g.
+    # synthetic pretraining, then real fine-tuning; they replace pretrained / backbone_weights
+    init_weights: str | None = None
     # Backbone stages that keep their (pretrained) weights and batch-norm statistics, from the
     # input: 0 trains everything, 1 freezes the stem, n the stem and n - 1 stages after it
     frozen_stages: int = 0

@@ -38,6 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--backbone-weights", metavar="FILE", help="local backbone state dict (offline)"
     )
+    parser.add_argument(
+        "--init-weights", metavar="CKPT",
+        help="start from this checkpoint's network (same architecture), e.g. synthetic "
+        "pretraining then real fine-tuning (model.init_weights)",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument(
         "--overwrite", action="store_true",
@@ -68,6 +73,8 @@ def resolve_config(args: argparse.Namespace):
         )
     if args.backbone_weights:
         overrides.append(f"model.backbone_weights={args.backbone_weights}")
+    if args.init_weights:
+        overrides.append(f"model.init_weights={args.init_weights}")
     return load_config(path, overrides + list(args.overrides))
 
 

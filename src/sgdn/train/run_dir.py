@@ -134,7 +134,7 @@ class RunDirectory:
         stored = state["config"]["model"]
         current = dataclasses.asdict(cfg.model)
         differs = [
-            k for k in stored if k not in ("pretrained", "backbone_weights")
+            k for k in stored if k not in ("pretrained", "backbone_weights", "init_weights")
             and _plain(stored[k]) != _plain(current.get(k))
         ]  # fmt: skip
         if differs:

@@ -30,6 +30,7 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
+from sgdn.checkpoint import load_init_weights
 from sgdn.config import ExperimentConfig
 from sgdn.decoding import GraspDecoder
 from sgdn.geometry import DEFAULT_BASE_PX
@@ -281,6 +282,9 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
     if resume:
         start_epoch = run.restore(model, optimizer, scheduler, cfg)
         log(f"resuming {run.path} after epoch {start_epoch}")
+    elif cfg.model.init_weights:
+        load_init_weights(model, cfg.model.init_weights, cfg.model)
+        log(f"network weights from {cfg.model.init_weights}")
     trained = nn.parallel.DistributedDataParallel(model) if runtime.distributed else model
     if runtime.is_main:
         train_ids = [train_set.dataset.image_ids[i] for i in train_set.indices]
