@@ -117,6 +117,7 @@ def test_bench_of_a_config_takes_overrides_and_quantises_its_random_weights(tmp_
     assert main(args) == 0
     report = json.loads(out.read_text())
     assert "int8" in {r["dtype"] for r in report["results"]}
+    assert {r.get("float_heads") for r in report["results"] if r["dtype"] == "int8"} == {"all"}
     assert report["input_size"] == 48 and report["model"]["num_angle_bins"] == 12
     assert main(["bench", "--checkpoint", "x.pt", "model.input_size=48"]) == 2
     assert "go with --config" in capsys.readouterr().err

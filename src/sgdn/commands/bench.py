@@ -150,8 +150,11 @@ def run(args: argparse.Namespace) -> int:
             rows = benchmark(
                 detector, batch_sizes, (height, width), args.warmup, args.iterations, args.top_k
             )
+            built_int8 = detector.dtype == "int8" and args.calibration  # quantised here
+            extra = {"float_heads": args.float_heads} if built_int8 else {}
             results += [
-                {**row, "dtype": detector.dtype, "backend": detector.backend} for row in rows
+                {**row, "dtype": detector.dtype, "backend": detector.backend, **extra}
+                for row in rows
             ]
     print(format_results(results))
     if args.json_out:
