@@ -19,7 +19,7 @@ const HELP = [
 ];
 
 export function startViewer(app) {
-  const state = { file: null, name: "", blob: null, answer: null, maps: null, width: 0, height: 0, busy: false, again: false, camera: null, loads: 0 };
+  const state = { file: null, name: "", blob: null, answer: null, maps: null, width: 0, height: 0, busy: false, again: false, againLoads: 0, camera: null, loads: 0 };
   const stage = new Stage($("view-viewport"), $("view-stage"));
   window.sgdn = { mode: "view", state, stage, toClient: (x, y) => stage.toClient(x, y) };
   $("help-body").replaceChildren(helpTable(HELP));
@@ -82,11 +82,12 @@ export function startViewer(app) {
 
   // --- detection --------------------------------------------------------------------------------
 
-  async function detect() {
+  // `loads`: the load this detection was asked for in; a message of a later load stays (a
+  // detection asked for while another ran starts later, but keeps the count it was asked with)
+  async function detect(loads = state.loads) {
     if (!state.blob || !app.model) return;
-    if (state.busy) { state.again = true; return; }
+    if (state.busy) { state.again = true; state.againLoads = loads; return; }
     state.busy = true;
-    const loads = state.loads;
     try {
       const form = new FormData();
       form.append("image", state.blob, state.name);
@@ -109,7 +110,7 @@ export function startViewer(app) {
       showMessage(`${state.name}: ${error.message}`);
     } finally {
       state.busy = false;
-      if (state.again) { state.again = false; detect(); }
+      if (state.again) { state.again = false; detect(state.againLoads); }
     }
   }
 
@@ -329,14 +330,15 @@ export function startViewer(app) {
     $(id).addEventListener("input", () => {
       showValues();
       clearTimeout(timer);
-      timer = setTimeout(detect, 120);
+      const loads = state.loads;
+      timer = setTimeout(() => detect(loads), 120);
     });
   }
   $("heat-toggle").addEventListener("change", drawHeat);
   $("download-button").addEventListener("click", download);
   $("camera-button").addEventListener("click", () => (state.camera ? stopCamera() : startCamera()));
-  $("depth-input").addEventListener("change", detect);
-  $("intrinsics-input").addEventListener("change", detect);
+  $("depth-input").addEventListener("change", () => detect());
+  $("intrinsics-input").addEventListener("change", () => detect());
   $("view-viewport").addEventListener("pointermove", readout);
   $("view-viewport").addEventListener("wheel", (event) => {
     event.preventDefault();
