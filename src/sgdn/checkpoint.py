@@ -164,28 +164,34 @@ def load_model(
         cfg = checkpoint_config(state)
     except (TypeError, ValueError) as error:
         raise ValueError(f"{path}: the checkpoint's config is not valid ({error})") from None
-    model_cfg = dataclasses.replace(
-        cfg.model, pretrained=None, backbone_weights=None, init_weights=None
-    )
+    model_cfg = without_weight_sources(cfg.model)
     model = build_model(model_cfg)
-    weights = state["model"]
-    if not isinstance(weights, dict):
-        raise ValueError(f"{path}: the checkpoint's model is not a state dict")
-    _check_matches(model, weights, model_cfg, path)
-    check_finite_weights(weights, f"{path}")
-    model.load_state_dict(weights)
+    _load_weights(model, state, model_cfg, f"{path}")
     return model.to(device).eval(), cfg
+
+
+def without_weight_sources(model_cfg):
+    """``model_cfg`` building a randomly initialised network: no pretrained, backbone or
+    init weights loaded, for when a checkpoint's weights replace them all."""
+    return dataclasses.replace(model_cfg, pretrained=None, backbone_weights=None, init_weights=None)
 
 
 def load_init_weights(model: nn.Module, path: str | Path, model_cfg) -> nn.Module:
     """Start ``model`` (built from ``model_cfg``) from the network weights of the checkpoint
     ``path`` (``model.init_weights``); the first tensor that does not fit is named."""
     state = load_checkpoint(path, map_location="cpu")
-    weights = state.get("model")
+    return _load_weights(model, state, model_cfg, f"model.init_weights {path}")
+
+
+def _load_weights(model: nn.Module, state: dict, model_cfg, where: str) -> nn.Module:
+    """Load a checkpoint's state dict into ``model`` strictly, after checking that it is a
+    state dict that fits ``model_cfg``'s network and holds finite values (errors name
+    ``where``)."""
+    weights = state["model"]
     if not isinstance(weights, dict):
-        raise ValueError(f"model.init_weights {path}: the checkpoint's model is not a state dict")
-    _check_matches(model, weights, model_cfg, f"model.init_weights {path}")
-    check_finite_weights(weights, f"model.init_weights {path}")
+        raise ValueError(f"{where}: the checkpoint's model is not a state dict")
+    _check_matches(model, weights, model_cfg, where)
+    check_finite_weights(weights, where)
     model.load_state_dict(weights)
     return model
 

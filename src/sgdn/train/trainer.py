@@ -30,7 +30,7 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
-from sgdn.checkpoint import load_init_weights
+from sgdn.checkpoint import load_init_weights, without_weight_sources
 from sgdn.config import ExperimentConfig
 from sgdn.decoding import GraspDecoder
 from sgdn.geometry import DEFAULT_BASE_PX
@@ -270,7 +270,11 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
     train_src, val_src, train_idx, val_idx = sources
     cfg = resolve_gripper_base(cfg, val_src)
     train_set, val_set = target_datasets(cfg, train_src, val_src, train_idx, val_idx)
-    model = build_model(cfg.model).to(runtime.device)
+    # a network started from init weights need not load the pretrained ones first
+    built = (
+        without_weight_sources(cfg.model) if cfg.model.init_weights and not resume else cfg.model
+    )
+    model = build_model(built).to(runtime.device)
     if runtime.channels_last:
         model = model.to(memory_format=torch.channels_last)
     loss_fn = SGDNLoss(cfg.loss, cfg.model.num_angle_bins).to(runtime.device)
