@@ -246,11 +246,14 @@ def main(argv=None) -> int:
     top = max(levels)
     top_rate = next(r["requests_per_s"] for r in levels_out if r["concurrency"] == top)
     p95_c1 = next((r["latency_ms"]["p95"] for r in levels_out if r["concurrency"] == 1), float("nan"))
-    def mean(*keys):  # of the reference before and after the levels
-        def get(r):
-            return r[keys[0]] if len(keys) == 1 else r[keys[0]][keys[1]]
 
-        return (get(reference) + get(after)) / 2
+    def mean(*keys):  # of the reference before and after the levels
+        values = []
+        for figures in (reference, after):
+            for key in keys:
+                figures = figures[key]
+            values.append(figures)
+        return sum(values) / 2
 
     summary = {
         "throughput_vs_in_process": top_rate / mean(f"batch_{args.max_batch}_images_per_s"),
