@@ -12,7 +12,9 @@
 The in-process references are given twice: from decoded arrays (the network and its pre- and
 post-processing) and from the same PNG bytes the service receives (PNG decoding included); they
 are measured before the levels and again after them (the machine's speed drifts over minutes),
-and the ratios use the mean of the two.
+and the ratios use the mean of the two. At concurrency 1 the reference from PNG is also timed
+right after each good request, on the same image (``paired_reference_ms``): both are measured
+over the same seconds, and the p95 goal is read against it.
 The load generator runs on the same machine as the server and takes part of its cores.
 
 Images: the Cornell samples (``../shared/data/cornell-samples``) when present, else synthetic
@@ -73,23 +75,29 @@ def _images_per_s(detect, items: list, batch: int) -> float:
     return rounds * batch / (time.perf_counter() - start)
 
 
-def in_process(checkpoint: str, images: list[np.ndarray], payloads: list[bytes], max_batch: int,
-               dtype: str, repeats: int = 20) -> dict:  # fmt: skip
-    """The in-process detector's batch-1 latency and batched throughput on the images: from
-    decoded arrays, and from the same PNG bytes the service gets (``png_*``: decoding
-    included, as ``GraspDetector.detect(path)`` does it)."""
-    import cv2
-    import torch
-
+def load_reference(checkpoint: str, images: list[np.ndarray], dtype: str):
+    """The in-process detector (torch's default threads), warmed up."""
     from sgdn.detect.detector import GraspDetector
 
     detector = GraspDetector.from_checkpoint(checkpoint, device="cpu", dtype=dtype)
     for image in images[:3]:
         detector.detect(image)
+    return detector
 
-    def decode(payload: bytes) -> np.ndarray:
-        bgr = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_COLOR)
-        return np.ascontiguousarray(bgr[:, :, ::-1])
+
+def decode(payload: bytes) -> np.ndarray:
+    import cv2
+
+    bgr = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_COLOR)
+    return np.ascontiguousarray(bgr[:, :, ::-1])
+
+
+def in_process(detector, images: list[np.ndarray], payloads: list[bytes], max_batch: int,
+               repeats: int = 20) -> dict:  # fmt: skip
+    """The in-process detector's batch-1 latency and batched throughput on the images: from
+    decoded arrays, and from the same PNG bytes the service gets (``png_*``: decoding
+    included, as ``GraspDetector.detect(path)`` does it)."""
+    import torch
 
     def from_png(batch):
         return detector.detect([decode(payload) for payload in batch])
@@ -128,15 +136,24 @@ MALFORMED = [
 ]
 
 
+PAIR_GAP_S = 0.02  # after a paired reference detection: this process's OpenMP threads spin
+# for a while after parallel work (torch's default), and would take cores from the next request
+
+
 async def one_level(url: str, payloads: list[bytes], concurrency: int, seconds: float,
-                    malformed: float, disconnect: float, seed: int) -> dict:  # fmt: skip
+                    malformed: float, disconnect: float, seed: int, paired=None) -> dict:  # fmt: skip
+    """One concurrency level. ``paired`` (at concurrency 1): a reference ``detect(payload)``
+    timed right after each good request on the same image, so that the service and the
+    in-process detector are compared over the same seconds (``paired_reference_ms``)."""
     import httpx
 
     rng = random.Random(seed)
     latencies: list[float] = []
     statuses: dict[str, int] = {}
     counts = {"good_sent": 0, "good_ok": 0, "malformed_sent": 0, "malformed_4xx": 0,
-              "disconnects": 0, "transport_errors": 0}  # fmt: skip
+              "disconnects": 0, "transport_errors": 0, "paired_s": 0.0}  # fmt: skip
+    reference: list[float] = []
+    inside: list[dict] = []  # the answers' timing_ms: where the server spent its time
     deadline = time.perf_counter() + seconds
     limits = httpx.Limits(max_connections=concurrency + 4, max_keepalive_connections=concurrency + 4)
 
@@ -150,7 +167,8 @@ async def one_level(url: str, payloads: list[bytes], concurrency: int, seconds: 
                 statuses[str(response.status_code)] = statuses.get(str(response.status_code), 0) + 1
                 counts["malformed_4xx"] += 400 <= response.status_code < 500
                 continue
-            files = {"image": ("a.png", rng.choice(payloads), "image/png")}
+            payload = rng.choice(payloads)
+            files = {"image": ("a.png", payload, "image/png")}
             if draw < malformed + disconnect:  # a client that gives up before the answer
                 counts["disconnects"] += 1
                 try:
@@ -169,22 +187,40 @@ async def one_level(url: str, payloads: list[bytes], concurrency: int, seconds: 
             if response.status_code == 200:
                 counts["good_ok"] += 1
                 latencies.append(time.perf_counter() - start)
+                inside.append(response.json()["timing_ms"])
+                if paired is not None:
+                    start = time.perf_counter()
+                    paired(payload)
+                    reference.append(time.perf_counter() - start)
+                    await asyncio.sleep(PAIR_GAP_S)
+                    counts["paired_s"] += time.perf_counter() - start
 
     async with httpx.AsyncClient(timeout=120, limits=limits) as client:
         started = time.perf_counter()
         await asyncio.gather(*(worker(client) for _ in range(concurrency)))
         elapsed = time.perf_counter() - started
-    ms = 1000 * np.array(latencies) if latencies else np.array([np.nan])
-    return {
+    result = {
         "concurrency": concurrency,
         "seconds": elapsed,
-        "requests_per_s": counts["good_ok"] / elapsed,
-        "latency_ms": {q: float(np.percentile(ms, int(q[1:]))) for q in ("p50", "p95", "p99")},
+        "requests_per_s": counts["good_ok"] / (elapsed - counts["paired_s"]),  # service time
+        "latency_ms": _percentiles(latencies),
         "statuses": statuses,
         "lost": counts["good_sent"] - counts["good_ok"],
         "server_errors_5xx": sum(n for s, n in statuses.items() if s.startswith("5")),
         **counts,
     }
+    result["server_ms_p50"] = {
+        key: float(np.median([t[key] for t in inside])) if inside else float("nan")
+        for key in ("total", "decode", "queue", "batch", "batch_size")
+    }  # fmt: skip
+    if paired is not None:
+        result["paired_reference_ms"] = _percentiles(reference)
+    return result
+
+
+def _percentiles(seconds: list[float]) -> dict:
+    ms = 1000 * np.array(seconds) if seconds else np.array([np.nan])
+    return {q: float(np.percentile(ms, int(q[1:]))) for q in ("p50", "p95", "p99")}
 
 
 def machine() -> dict:
@@ -212,7 +248,8 @@ def main(argv=None) -> int:
     levels = [int(c) for c in args.concurrency.split(",")]
     payloads, arrays, kind = load_images()
     print(f"machine: {machine()}; images: {kind}")
-    reference = in_process(args.checkpoint, arrays, payloads, args.max_batch, args.dtype)
+    detector = load_reference(args.checkpoint, arrays, args.dtype)
+    reference = in_process(detector, arrays, payloads, args.max_batch)
     print(f"in process: batch 1 p50 {reference['latency_ms']['p50']:.1f} ms, p95 "
           f"{reference['latency_ms']['p95']:.1f} ms (from PNG: p50 "
           f"{reference['png_latency_ms']['p50']:.1f}, p95 {reference['png_latency_ms']['p95']:.1f}); "
@@ -226,26 +263,30 @@ def main(argv=None) -> int:
         memory_warm = resident_mb(process.pid)
         levels_out = []
         for index, level in enumerate(levels):
+            paired = (lambda p: detector.detect(decode(p))) if level == 1 else None
             result = asyncio.run(one_level(url, payloads, level, args.seconds, args.malformed,
-                                           args.disconnect, index + 1))  # fmt: skip
+                                           args.disconnect, index + 1, paired))  # fmt: skip
             result["server_memory_mb"] = resident_mb(process.pid)
             levels_out.append(result)
             print(f"concurrency {level:>3}: {result['requests_per_s']:6.1f} req/s, p50 "
                   f"{result['latency_ms']['p50']:7.1f} ms, p95 {result['latency_ms']['p95']:7.1f}, "
                   f"p99 {result['latency_ms']['p99']:7.1f}; statuses {result['statuses']}; lost "
                   f"{result['lost']}; 5xx {result['server_errors_5xx']}; memory "
-                  f"{result['server_memory_mb']:.0f} MB")  # fmt: skip
+                  f"{result['server_memory_mb']:.0f} MB; in the server (p50) "
+                  + ", ".join(f"{k} {v:.1f}" for k, v in result["server_ms_p50"].items()))  # fmt: skip
         memory_after = resident_mb(process.pid)
         alive = process.poll() is None
         # the reference again (the server idle): the machine's speed drifts over minutes
-        after = in_process(args.checkpoint, arrays, payloads, args.max_batch, args.dtype)
+        after = in_process(detector, arrays, payloads, args.max_batch)
     finally:
         process.send_signal(signal.SIGTERM)
         process.wait(timeout=60)
     growth = (memory_after - memory_warm) / memory_warm
     top = max(levels)
     top_rate = next(r["requests_per_s"] for r in levels_out if r["concurrency"] == top)
-    p95_c1 = next((r["latency_ms"]["p95"] for r in levels_out if r["concurrency"] == 1), float("nan"))
+    c1 = next((r for r in levels_out if r["concurrency"] == 1), None)
+    p95_c1 = c1["latency_ms"]["p95"] if c1 else float("nan")
+    paired_p95 = c1["paired_reference_ms"]["p95"] if c1 else float("nan")
 
     def mean(*keys):  # of the reference before and after the levels
         values = []
@@ -260,6 +301,7 @@ def main(argv=None) -> int:
         "throughput_vs_in_process_png": top_rate / mean(f"png_batch_{args.max_batch}_images_per_s"),
         "p95_vs_in_process_at_concurrency_1": p95_c1 / mean("latency_ms", "p95"),
         "p95_vs_in_process_png_at_concurrency_1": p95_c1 / mean("png_latency_ms", "p95"),
+        "p95_vs_paired_png_at_concurrency_1": p95_c1 / paired_p95,
         "reference": "the mean of the in-process figures before and after the levels",
         "memory_growth": growth,
         "server_alive": alive,
@@ -275,7 +317,9 @@ def main(argv=None) -> int:
           f"{summary['throughput_vs_in_process']:.2f} (from arrays), "
           f"{summary['throughput_vs_in_process_png']:.2f} (from the same PNG bytes); p95 at "
           f"concurrency 1 / in-process p95: {summary['p95_vs_in_process_at_concurrency_1']:.2f} "
-          f"(arrays), {summary['p95_vs_in_process_png_at_concurrency_1']:.2f} (PNG); 5xx "
+          f"(arrays), {summary['p95_vs_in_process_png_at_concurrency_1']:.2f} (PNG), "
+          f"{summary['p95_vs_paired_png_at_concurrency_1']:.2f} (PNG, paired: the reference "
+          f"timed after each request, p95 {paired_p95:.1f} ms); 5xx "
           f"{summary['total_5xx']}, lost {summary['total_lost']}; the load generator runs on the "
           f"same {os.cpu_count()} cores")  # fmt: skip
     report = {"machine": machine(), "images": kind, "settings": vars(args), "in_process": reference, "in_process_after": after,

@@ -85,6 +85,13 @@ def test_health_model_and_openapi(server):
     assert model["num_angle_bins"] == 12 and model["input_size"] == 64
     # sgdn serve's idle OpenMP threads sleep unless the environment chose otherwise
     assert model["omp_wait_policy"] == os.environ.get("OMP_WAIT_POLICY", "PASSIVE")
+    # no --threads: measured at start-up on a CPU of several cores, the fewest within 5 %
+    measured = {int(c): ms for c, ms in model.get("threads_measured_ms", {}).items()}
+    if measured:
+        fastest = min(measured.values())
+        assert model["threads"] == min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
+    else:
+        assert model["threads"] is None
     assert "/v1/detect" in httpx.get(f"{server}/openapi.json").json()["paths"]
 
 
@@ -247,6 +254,30 @@ def test_batcher_runs_a_lone_request_at_once_and_waits_only_for_requests_on_thei
 
     asyncio.run(scenario())
     assert sizes == [1, 2]
+
+
+@pytest.mark.parametrize(
+    ("ms_by_threads", "chosen"),
+    [({1: 2.0, 2: 15.0}, 1), ({1: 15.0, 2: 2.0}, 2), ({1: 20.0, 2: 20.0}, 1)],
+)
+def test_the_inference_threads_are_the_fewest_that_detect_about_fastest(ms_by_threads, chosen):
+    import torch
+
+    from sgdn.serve.batcher import choose_threads
+
+    def detect():  # as slow as the thread count it runs with says
+        time.sleep(ms_by_threads[torch.get_num_threads()] / 1000)
+
+    def in_a_thread():  # the inference thread's own count, as in the service
+        choice = choose_threads(detect, (2, 1), rounds=3, budget_s=0.0)
+        return choice, torch.get_num_threads()
+
+    with ThreadPoolExecutor(1) as thread:
+        choice, left_set = thread.submit(in_a_thread).result()
+    assert choice.threads == left_set == chosen
+    assert sorted(choice.measured_ms) == [1, 2]
+    for count, ms in choice.measured_ms.items():
+        assert ms == pytest.approx(ms_by_threads[count], abs=3.0)
 
 
 def test_a_request_whose_client_left_is_dropped_before_the_network():

@@ -27,8 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="processes, one model each (1)")
     parser.add_argument(
         "--threads", type=int, default=None,
-        help="torch CPU threads for inference (default: torch's, one per core); on a small CPU "
-        "that also decodes the requests, 1 can be faster (README)",
+        help="torch CPU threads for inference (default: measured at start-up, 1 or one per "
+        "core, whichever detects faster at batch 1; /v1/model shows the choice)",
     )  # fmt: skip
     add_dtype_argument(parser)
     parser.add_argument(

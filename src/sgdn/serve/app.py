@@ -47,7 +47,7 @@ class ServeSettings:
     max_batch: int = 8  # requests per network pass
     max_wait_ms: float = 5.0  # how long the first request of a batch waits for others
     max_body_mb: float = 20.0  # larger bodies get a 413
-    threads: int | None = None  # torch CPU threads of the inference thread (None: torch's)
+    threads: int | None = None  # torch CPU threads of the inference thread (None: measured)
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
 
 
@@ -71,6 +71,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "backend": detector.backend,
         "max_batch": settings.max_batch,
         "max_wait_ms": settings.max_wait_ms,
+        "threads": settings.threads,
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
     }
 
@@ -80,11 +81,13 @@ def create_app(
     settings: ServeSettings = ServeSettings(),
     labelling: Any = None,
     executor: Any = None,
+    facts: dict[str, Any] | None = None,
 ) -> FastAPI:
     """The service around one loaded detector (or none), with the web app and, given a
     :class:`sgdn.label.session.LabelSession`, its labelling routes (module docstring).
     ``executor``: the inference thread the detector was loaded in
-    (:func:`sgdn.serve.batcher.inference_executor`; default a new one)."""
+    (:func:`sgdn.serve.batcher.inference_executor`; default a new one); ``facts``: more of what
+    ``/v1/model`` tells (how the threads were chosen)."""
     from sgdn.serve.webapp import add_webapp
 
     batcher = None
@@ -94,7 +97,7 @@ def create_app(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
             executor,
         )  # fmt: skip
-        info = model_info(detector, settings)
+        info = {**model_info(detector, settings), **(facts or {})}
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):

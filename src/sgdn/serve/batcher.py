@@ -47,6 +47,47 @@ def _set_threads(threads: int | None) -> None:
         torch.set_num_threads(threads)
 
 
+@dataclass(frozen=True)
+class ThreadChoice:
+    """The inference thread's torch threads, and the batch-1 milliseconds each count took."""
+
+    threads: int
+    measured_ms: dict[int, float]
+
+
+def choose_threads(
+    detect: Callable[[], object], candidates: Sequence[int], rounds: int = 7, budget_s: float = 3.0
+) -> ThreadChoice:
+    """Run ``detect`` (one batch-1 detection) with each thread count in turn, in the calling
+    thread (the inference thread: OpenMP's count is per thread), and keep the fewest threads
+    within 5 % of the fastest median. A small network gains nothing from a second OpenMP thread
+    at batch 1 and pays for waking it on every layer (demo model, 2 cores, idle threads
+    sleeping: 11.1 against 16.8 ms a detection), and a free core decodes the next requests
+    meanwhile. At least 3 rounds, then rounds until ``budget_s`` is spent (a slow network
+    calibrates in a few seconds at start-up). Leaves torch set to the choice."""
+    import statistics
+
+    import torch
+
+    counts = sorted(set(int(c) for c in candidates))
+    times: dict[int, list[float]] = {c: [] for c in counts}
+    started = time.perf_counter()
+    for round_ in range(rounds + 1):  # round 0 warms each count up
+        for count in counts:
+            torch.set_num_threads(count)
+            start = time.perf_counter()
+            detect()
+            if round_:
+                times[count].append(1000.0 * (time.perf_counter() - start))
+        if round_ >= 3 and time.perf_counter() - started > budget_s:
+            break
+    medians = {c: statistics.median(t) for c, t in times.items()}
+    fastest = min(medians.values())
+    threads = min(c for c in counts if medians[c] <= 1.05 * fastest)
+    torch.set_num_threads(threads)
+    return ThreadChoice(threads, medians)
+
+
 def inference_executor(threads: int | None = None) -> ThreadPoolExecutor:
     """The one thread that runs the network. Load the model in it too: PyTorch work in a
     second thread gives OpenMP a second team of threads, and the network then ran slower

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 from sgdn.label.session import LabelSettings
 from sgdn.serve.app import ServeSettings, create_app
@@ -48,25 +48,41 @@ def build_app(settings: ServerSettings):
     from sgdn.serve.batcher import inference_executor
 
     executor = inference_executor(settings.service.threads)
-    detector = executor.submit(load_detector, settings).result()
-    return create_app(detector, settings.service, executor=executor)
+    detector, choice = executor.submit(load_detector, settings).result()
+    service = settings.service
+    facts = {}
+    if choice is not None:
+        service = replace(service, threads=choice.threads)
+        facts["threads_measured_ms"] = {str(c): ms for c, ms in choice.measured_ms.items()}
+    return create_app(detector, service, executor=executor, facts=facts)
 
 
 def load_detector(settings: ServerSettings):
     """The service's detector, warmed up at batch 1 (and at the largest batch when compiled:
-    compile now, not on a client's first request)."""
+    compile now, not on a client's first request), and, unless ``--threads`` says, the torch
+    threads of its inference thread measured at batch 1
+    (:func:`sgdn.serve.batcher.choose_threads`; None when not chosen: a GPU, ONNX Runtime, a
+    given count or one core). Run it in the inference thread."""
     import numpy as np
+    import torch
 
     from sgdn.detect.detector import GraspDetector
+    from sgdn.serve.batcher import choose_threads
 
     detector = GraspDetector.from_checkpoint(
         settings.checkpoint, device=settings.device, dtype=settings.dtype,
         compile=settings.compile,
     )  # fmt: skip
     size = detector.input_size
+    blank = np.zeros((size, size, 3), np.uint8)
     for batch in sorted({1, settings.service.max_batch} if settings.compile else {1}):
-        detector.detect([np.zeros((size, size, 3), np.uint8)] * batch)
-    return detector
+        detector.detect([blank] * batch)
+    most = torch.get_num_threads()
+    if settings.service.threads is not None or detector.device.type != "cpu" or most < 2:
+        return detector, None
+    if detector.backend != "torch":
+        return detector, None
+    return detector, choose_threads(lambda: detector.detect(blank), (1, most))
 
 
 def app_from_environment():
