@@ -256,6 +256,11 @@ def main(argv=None) -> int:
           + ", ".join(f"{k} {v:.1f}" for k, v in reference.items() if k.endswith("per_s")))  # fmt: skip
     process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms, args.dtype, args.threads)
     try:
+        import httpx
+
+        served = httpx.get(f"{url}/v1/model").json()  # threads chosen, precision, batching
+        print("service: " + ", ".join(f"{k} {served.get(k)}" for k in (
+            "dtype", "threads", "threads_measured_ms", "omp_wait_policy", "max_batch")))  # fmt: skip
         memory_before = resident_mb(process.pid)
         # warm up at the largest concurrency: the working set of full batches is allocated
         # once, before "warm" is read, so growth after it is what the run itself adds
@@ -322,7 +327,8 @@ def main(argv=None) -> int:
           f"timed after each request, p95 {paired_p95:.1f} ms); 5xx "
           f"{summary['total_5xx']}, lost {summary['total_lost']}; the load generator runs on the "
           f"same {os.cpu_count()} cores")  # fmt: skip
-    report = {"machine": machine(), "images": kind, "settings": vars(args), "in_process": reference, "in_process_after": after,
+    report = {"machine": machine(), "images": kind, "settings": vars(args), "service": served,
+              "in_process": reference, "in_process_after": after,
               "levels": levels_out, "memory_mb": {"start": memory_before, "warm": memory_warm,
               "after": memory_after}, "summary": summary}  # fmt: skip
     if args.json_out:
