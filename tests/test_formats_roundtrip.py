@@ -327,7 +327,7 @@ def test_train_messages_name_the_stop_reason():
     assert "stopped by the time budget train.max_minutes=6.5" in text and "(epochs)" not in text
     assert text.endswith("no validation ran")
     row = {"epoch": 4, "train_total": 1.0, "train_confidence": 0.5, "train_angle": 0.3}
-    row.update(train_width=0.2, lr=1e-3, samples_per_s=10.0, seconds=1.0)
+    row.update(train_width=0.2, train_direction=0.1, lr=1e-3, samples_per_s=10.0, seconds=1.0)
     assert _summary_line(row, 1000).startswith("epoch 4/1000  loss")
     assert _summary_line(row, 1000, "2.1/6.5 min").startswith("epoch 4 (time budget 2.1/6.5 min)")
 

@@ -100,3 +100,31 @@ def test_non_finite_term_is_named():
     with pytest.raises(FloatingPointError, match="non-finite angle loss"):
         check_finite(terms)
     check_finite({"confidence": torch.tensor(1.0), "total": torch.tensor(1.0)})
+
+
+def test_direction_term_asks_which_of_two_opposite_classes_a_one_way_grasp_is():
+    # K = 8: class 0 (theta 0) is opposite class 4 (pi). Pixel (0, 0): one-way at 0 with logits
+    # 2 vs 0; pixel (1, 2): one-way at pi with equal logits; pixel (2, 2): two-way (0 and pi),
+    # not counted; pixel (3, 3): no grasp, not counted whatever its logits.
+    targets = _targets(grasp_pixels=((0, 0), (1, 2), (2, 2)))
+    targets["angles"][0, 0, 1, 2] = math.pi
+    targets["angles"][0, 1, 2, 2] = math.pi
+    outputs = _outputs()
+    outputs.angle[0, 0, 0, 0] = 2.0
+    outputs.angle[0, 0, 1, 2] = outputs.angle[0, 4, 1, 2] = 1.0
+    outputs.angle[0, 0, 2, 2] = 9.0  # two-way pixel: no direction to prefer, not counted
+    outputs.angle[0, 0, 3, 3] = 9.0
+    want = (math.log1p(math.exp(-2.0)) + math.log(2)) / 2
+    terms = SGDNLoss(LossConfig(), K)(outputs, targets)
+    assert terms["direction"].item() == pytest.approx(want, rel=1e-6)
+    weighted = SGDNLoss(LossConfig(direction_weight=2.0), K)(outputs, targets)
+    assert weighted["total"].item() == pytest.approx(terms["total"].item() + 2 * want, rel=1e-6)
+    # only two-way grasps: nothing to tell apart, 0 with a gradient
+    outputs = _outputs(requires_grad=True)
+    two_way = _targets(grasp_pixels=((2, 2),))
+    two_way["angles"][0, 1, 2, 2] = math.pi
+    terms = SGDNLoss(LossConfig(direction_weight=1.0), K)(outputs, two_way)
+    assert terms["direction"].item() == 0.0
+    terms["total"].backward()
+    with pytest.raises(ValueError, match="k must be even"):
+        SGDNLoss(LossConfig(direction_weight=1.0), 9)

@@ -73,6 +73,9 @@ class LossConfig:
     angle_pixels: str = "grasp"  # "grasp": labelled pixels only; "all": every pixel (target 0)
     width_pixels: str = "grasp"  # "grasp" or "all" (width target 0 off-grasp)
     positive_weight: float = 1.0  # class weight of "graspable" in the confidence term
+    # weight of the direction term: where a label tells theta from theta + pi (a one-way grasp
+    # pixel), a 2-class cross-entropy between the two opposite angle classes (0: the paper)
+    direction_weight: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("angle_pixels", "width_pixels"):
@@ -80,7 +83,7 @@ class LossConfig:
                 raise ValueError(
                     f"loss.{name} must be 'grasp' or 'all', got {getattr(self, name)!r}"
                 )
-        for name in ("confidence_weight", "angle_weight", "width_weight"):
+        for name in ("confidence_weight", "angle_weight", "width_weight", "direction_weight"):
             value = getattr(self, name)
             _check(_finite(value) and value >= 0, f"loss.{name} must be >= 0, got {value}")
         _check(

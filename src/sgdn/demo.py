@@ -35,6 +35,8 @@ DEMO_OVERRIDES = (
     "train.epochs=1000",
     "train.val_every=2",
     "loss.positive_weight=4.0",
+    # one-way grasps (objects against walls): tell theta from theta + pi (README "Training")
+    "loss.direction_weight=0.3",
     "train.num_workers=0",
     "train.device=auto",
 )

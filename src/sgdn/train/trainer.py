@@ -182,7 +182,7 @@ def _summary_line(row: dict, epochs: int, budget: str = "") -> str:
     text = (
         f"epoch {count}  loss {row['train_total']:.4f} "
         f"(confidence {row['train_confidence']:.4f} angle {row['train_angle']:.4f} "
-        f"width {row['train_width']:.4f})"
+        f"width {row['train_width']:.4f} direction {row['train_direction']:.4f})"
     )
     if row.get("val_total") is not None:
         text += f"  val loss {row['val_total']:.4f}  val acc {100 * row['val_accuracy']:.1f}%"
