@@ -64,7 +64,8 @@ class LossConfig:
     vs not); angle is a sigmoid (multi-label) cross-entropy and width a mean squared error on
     the encoded width, both only where a grasp is labelled (their targets are undefined
     elsewhere). Each term is a mean over the pixels (and for angle, classes) it covers; the
-    total is the weighted sum.
+    total is the weighted sum. Beyond the paper, ``direction_weight`` adds a term that asks
+    which of two opposite angle classes a one-way grasp is (:mod:`sgdn.model.losses`).
     """
 
     confidence_weight: float = 1.0

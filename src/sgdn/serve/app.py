@@ -5,7 +5,9 @@
   "score"}], "poses": [...] (with depth and intrinsics), "no_grasp", "model", "timing_ms",
   "angles", "image_size", "affine", "pose_errors"}``: the grasp keys of PRED.json, in the
   image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`);
-* ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching;
+* ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching, the
+  inference thread's torch threads (``threads``; None: torch's default) and, when they were
+  measured at start-up, ``threads_measured_ms``;
 * ``GET /healthz``: ``{"status": "ok"}``; the OpenAPI page is ``/docs``;
 * ``GET /``: the web app (:mod:`sgdn.serve.webapp`): detections on your images; with a
   labelling session (``sgdn label``) also ``/label`` and the ``/v1/label/...`` routes.
