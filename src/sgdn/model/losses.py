@@ -94,14 +94,13 @@ class SGDNLoss(nn.Module):
         angle_target = expand_angle_targets(
             targets["angles"], targets["any_angle"], self.num_angle_bins
         )
-        angle_bce = F.binary_cross_entropy_with_logits(
-            outputs.angle.float(), angle_target, reduction="none"
-        )
+        angle_logits = outputs.angle.float()
+        angle_bce = F.binary_cross_entropy_with_logits(angle_logits, angle_target, reduction="none")
         angle = _masked_mean(angle_bce, grasp if self.cfg.angle_pixels == "grasp" else None)
         if self.num_angle_bins % 2:  # no opposite class: nothing to tell apart
-            direction = outputs.angle.float().sum() * 0.0
+            direction = angle_logits.sum() * 0.0
         else:
-            direction = direction_loss(outputs.angle.float(), angle_target, grasp)
+            direction = direction_loss(angle_logits, angle_target, grasp)
         width_target = encode_width(torch.nan_to_num(targets["width"].float())).unsqueeze(1)
         width_se = (outputs.width.float() - width_target).square()
         width = _masked_mean(width_se, grasp if self.cfg.width_pixels == "grasp" else None)

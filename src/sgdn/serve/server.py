@@ -78,9 +78,8 @@ def load_detector(settings: ServerSettings):
     for batch in sorted({1, settings.service.max_batch} if settings.compile else {1}):
         detector.detect([blank] * batch)
     most = torch.get_num_threads()
-    if settings.service.threads is not None or detector.device.type != "cpu" or most < 2:
-        return detector, None
-    if detector.backend != "torch":
+    given = settings.service.threads is not None
+    if given or detector.device.type != "cpu" or detector.backend != "torch" or most < 2:
         return detector, None
     return detector, choose_threads(lambda: detector.detect(blank), (1, most))
 
