@@ -283,7 +283,7 @@ def test_label_with_mouse_and_keyboard_then_reload_and_load_with_sgdn(
 
     url, _, out = label_servers["hand"]
     page.goto(f"{url}/label#0")
-    page.wait_for_function("sgdn.state.image !== null && !sgdn.state.loading")
+    page.wait_for_function("window.sgdn && sgdn.state.image !== null && !sgdn.state.loading")
     assert page.locator("#progress-text").text_content() == "0 / 3 labelled"
     base_px = page.evaluate("sgdn.state.session.gripper.base_px")
 
@@ -326,7 +326,7 @@ def test_label_with_mouse_and_keyboard_then_reload_and_load_with_sgdn(
 
     # reload: the same grasps, drawn again from what was saved
     page.reload()
-    page.wait_for_function("sgdn.state.image !== null && !sgdn.state.loading")
+    page.wait_for_function("window.sgdn && sgdn.state.image !== null && !sgdn.state.loading")
     assert page.evaluate("sgdn.state.doc") == doc
     assert page.locator("#label-svg g.grasp").count() == 2
     drawn = page.eval_on_selector_all("#label-svg g.grasp", "gs => gs.map(g => +g.dataset.theta)")
@@ -368,10 +368,10 @@ def test_label_with_mouse_and_keyboard_then_reload_and_load_with_sgdn(
 
     # next and previous image from the keyboard
     page.keyboard.press("n")
-    page.wait_for_function("sgdn.state.index === 1 && sgdn.state.image !== null")
+    page.wait_for_function("window.sgdn && sgdn.state.index === 1 && sgdn.state.image !== null")
     assert page.locator("#label-svg g.grasp").count() == 0
     page.keyboard.press("p")
-    page.wait_for_function("sgdn.state.index === 0 && sgdn.state.image !== null")
+    page.wait_for_function("window.sgdn && sgdn.state.index === 0 && sgdn.state.image !== null")
     assert page.locator("#label-svg g.grasp").count() == 2
 
 
@@ -380,7 +380,7 @@ def test_label_bad_input_gets_a_message_and_no_label_is_lost(label_servers, page
     foreign = FOREIGN
     # another tool's cLabel.txt: said, kept, and renamed on the first save only
     page.goto(f"{url}/label#0")
-    page.wait_for_function("sgdn.state.image !== null && !sgdn.state.loading")
+    page.wait_for_function("window.sgdn && sgdn.state.image !== null && !sgdn.state.loading")
     message = page.locator("#message-text").text_content()
     assert "cLabel.txt in the output folder is not a label sgdn can read" in message
     assert (out / "cLabel.txt").read_text() == foreign
@@ -418,10 +418,10 @@ def test_label_bad_input_gets_a_message_and_no_label_is_lost(label_servers, page
         "document.getElementById('message-text').textContent.includes('cannot label d.png')"
     )
     page.keyboard.press("n")
-    page.wait_for_function("sgdn.state.index === 2 && sgdn.state.image !== null")
+    page.wait_for_function("window.sgdn && sgdn.state.index === 2 && sgdn.state.image !== null")
     page.keyboard.press("p")
     page.keyboard.press("p")
-    page.wait_for_function("sgdn.state.index === 0 && sgdn.state.image !== null")
+    page.wait_for_function("window.sgdn && sgdn.state.index === 0 && sgdn.state.image !== null")
     assert page.locator("#label-svg g.grasp").count() == 2
 
 
