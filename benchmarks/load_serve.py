@@ -45,7 +45,11 @@ def load_images(limit: int = 16) -> tuple[list[bytes], list[np.ndarray], str]:
     paths = sorted(CORNELL.rglob("pcd*r.png"))[:limit]
     if paths:
         payloads = [p.read_bytes() for p in paths]
-        return payloads, [cv2.imread(str(p))[:, :, ::-1].copy() for p in paths], f"{len(paths)} Cornell photos"
+        return (
+            payloads,
+            [cv2.imread(str(p))[:, :, ::-1].copy() for p in paths],
+            f"{len(paths)} Cornell photos",
+        )
     from sgdn.data.synth import SynthConfig, SynthDataset
 
     scenes = SynthDataset(limit, 99, SynthConfig(image_size=128))
@@ -118,10 +122,12 @@ def resident_mb(pid: int) -> float:
     return float("nan")
 
 
-def start_server(checkpoint: str, max_batch: int, max_wait_ms: float, dtype: str, threads=None):
+def start_server(checkpoint: str, max_batch: int, max_wait_ms: float, dtype: str, threads=None,
+                 http: str = "auto", loop: str = "auto"):  # fmt: skip
     from sgdn.serve.process import start_server as start
 
-    flags = ["--max-batch", str(max_batch), "--max-wait-ms", str(max_wait_ms), "--dtype", dtype]
+    flags = ["--max-batch", str(max_batch), "--max-wait-ms", str(max_wait_ms), "--dtype", dtype,
+             "--http", http, "--loop", loop]  # fmt: skip
     if threads is not None:
         flags += ["--threads", str(threads)]
     return start(checkpoint, *flags, timeout=300, quiet=True)
@@ -155,7 +161,9 @@ async def one_level(url: str, payloads: list[bytes], concurrency: int, seconds: 
     reference: list[float] = []
     inside: list[dict] = []  # the answers' timing_ms: where the server spent its time
     deadline = time.perf_counter() + seconds
-    limits = httpx.Limits(max_connections=concurrency + 4, max_keepalive_connections=concurrency + 4)
+    limits = httpx.Limits(
+        max_connections=concurrency + 4, max_keepalive_connections=concurrency + 4
+    )
 
     async def worker(client: httpx.AsyncClient) -> None:
         while time.perf_counter() < deadline:
@@ -242,7 +250,11 @@ def main(argv=None) -> int:
     parser.add_argument("--max-batch", type=int, default=8)
     parser.add_argument("--max-wait-ms", type=float, default=5.0)
     parser.add_argument("--threads", type=int, default=None, help="the service's --threads")
-    parser.add_argument("--dtype", default="auto", help="the service's and the reference's precision")
+    parser.add_argument(
+        "--dtype", default="auto", help="the service's and the reference's precision"
+    )
+    parser.add_argument("--http", default="auto", help="the service's --http (HTTP parser)")
+    parser.add_argument("--loop", default="auto", help="the service's --loop (event loop)")
     parser.add_argument("--json", dest="json_out")
     args = parser.parse_args(argv)
     levels = [int(c) for c in args.concurrency.split(",")]
@@ -254,13 +266,15 @@ def main(argv=None) -> int:
           f"{reference['latency_ms']['p95']:.1f} ms (from PNG: p50 "
           f"{reference['png_latency_ms']['p50']:.1f}, p95 {reference['png_latency_ms']['p95']:.1f}); "
           + ", ".join(f"{k} {v:.1f}" for k, v in reference.items() if k.endswith("per_s")))  # fmt: skip
-    process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms, args.dtype, args.threads)
+    process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms, args.dtype,
+                                args.threads, args.http, args.loop)  # fmt: skip
     try:
         import httpx
 
         served = httpx.get(f"{url}/v1/model").json()  # threads chosen, precision, batching
         print("service: " + ", ".join(f"{k} {served.get(k)}" for k in (
-            "dtype", "threads", "threads_measured_ms", "omp_wait_policy", "max_batch")))  # fmt: skip
+            "dtype", "threads", "threads_measured_ms", "omp_wait_policy", "max_batch", "http",
+            "loop")))  # fmt: skip
         memory_before = resident_mb(process.pid)
         # warm up at the largest concurrency: the working set of full batches is allocated
         # once, before "warm" is read, so growth after it is what the run itself adds

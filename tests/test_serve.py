@@ -92,6 +92,8 @@ def test_health_model_and_openapi(server):
         assert model["threads"] == min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
     else:
         assert model["threads"] is None
+    # uvicorn's compiled HTTP parser and event loop, which make test installs
+    assert (model["http"], model["loop"]) == ("httptools", "uvloop")
     assert "/v1/detect" in httpx.get(f"{server}/openapi.json").json()["paths"]
 
 
@@ -209,7 +211,11 @@ def test_concurrent_requests_are_batched_and_all_answered(server, local):
 
 
 def test_graceful_shutdown_finishes_requests_in_flight(checkpoint):
-    process, url = start_server(checkpoint, "--max-wait-ms", "1500", "--max-batch", "4")
+    # also: the pure-Python parser and loop still serve (where httptools / uvloop are missing)
+    flags = ("--max-wait-ms", "1500", "--max-batch", "4", "--http", "h11", "--loop", "asyncio")
+    process, url = start_server(checkpoint, *flags)
+    model = httpx.get(f"{url}/v1/model").json()
+    assert (model["http"], model["loop"]) == ("h11", "asyncio")
     with ThreadPoolExecutor(1) as pool:
         files = {"image": ("a.png", png(image(5)), "image/png")}
         pending = pool.submit(httpx.post, f"{url}/v1/detect", files=files, timeout=60)
@@ -354,3 +360,15 @@ def test_depth_alone_is_taken_for_the_crop_and_intrinsics_alone_are_refused():
     with pytest.raises(RequestError, match="got no 'depth'") as refused:
         parse_fields({"image": png(image()), "intrinsics": intrinsics})
     assert refused.value.status == 422
+
+
+def test_server_settings_refuse_unknown_parsers_and_loops():
+    from sgdn.serve.server import ServerSettings, protocols
+
+    with pytest.raises(ValueError, match="http must be one of"):
+        ServerSettings("model.pt", http="gunicorn")
+    with pytest.raises(ValueError, match="loop one of"):
+        ServerSettings("model.pt", loop="trio")
+    assert protocols(ServerSettings("model.pt", http="h11", loop="asyncio")) == {
+        "http": "h11", "loop": "asyncio"
+    }  # fmt: skip

@@ -38,6 +38,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--compile", action="store_true",
         help="torch.compile the network before serving (minutes at start, faster after)",
     )  # fmt: skip
+    parser.add_argument(
+        "--http", choices=("auto", "httptools", "h11"), default="auto",
+        help="uvicorn's HTTP parser (auto: httptools when installed, else h11)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--loop", choices=("auto", "uvloop", "asyncio"), default="auto",
+        help="uvicorn's event loop (auto: uvloop when installed, else asyncio)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     settings = ServerSettings(
         checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,
+        http=args.http, loop=args.loop,
     )  # fmt: skip
     serve(settings)
     return 0

@@ -7,7 +7,8 @@
   image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`);
 * ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching, the
   inference thread's torch threads (``threads``; None: torch's default) and, when they were
-  measured at start-up, ``threads_measured_ms``;
+  measured at start-up, ``threads_measured_ms``; from ``sgdn serve`` also uvicorn's ``http``
+  parser and event ``loop``;
 * ``GET /healthz``: ``{"status": "ok"}``; the OpenAPI page is ``/docs``;
 * ``GET /``: the web app (:mod:`sgdn.serve.webapp`): detections on your images; with a
   labelling session (``sgdn label``) also ``/label`` and the ``/v1/label/...`` routes.

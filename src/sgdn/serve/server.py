@@ -29,6 +29,8 @@ class ServerSettings:
     dtype: str = "auto"  # precision (sgdn.runtime.DTYPES)
     compile: bool = False  # torch.compile, then a warm-up call before the port opens
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
+    http: str = "auto"  # uvicorn's HTTP parser: auto (httptools when installed), httptools, h11
+    loop: str = "auto"  # uvicorn's event loop: auto (uvloop when installed), uvloop, asyncio
     service: ServeSettings = field(default_factory=ServeSettings)
 
     def __post_init__(self) -> None:
@@ -40,6 +42,39 @@ class ServerSettings:
             raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
         if not self.service.max_body_mb > 0:
             raise ValueError(f"max body must be > 0 MB, got {self.service.max_body_mb}")
+        if self.http not in HTTP or self.loop not in LOOPS:
+            raise ValueError(
+                f"http must be one of {HTTP} and loop one of {LOOPS}, got {self.http!r}, "
+                f"{self.loop!r}"
+            )
+        for name in (self.http, self.loop):
+            if name in IMPLEMENTATIONS and not _installed(IMPLEMENTATIONS[name]):
+                raise ValueError(f"{name} is not installed: pip install {name}")
+
+
+HTTP = ("auto", "httptools", "h11")
+LOOPS = ("auto", "uvloop", "asyncio")
+IMPLEMENTATIONS = {"httptools": "httptools", "uvloop": "uvloop"}  # choice -> module
+
+
+def _installed(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+def protocols(settings: ServerSettings) -> dict[str, str]:
+    """The HTTP parser and event loop uvicorn runs with, ``auto`` resolved as uvicorn resolves
+    it: the compiled ones (httptools, uvloop; ``pip install sgdn`` brings both on Linux and
+    macOS) when installed. With them the demo model's median round trip at concurrency 1 was
+    1.4-4.8 ms shorter on 2 cores (README "The grasp service")."""
+    http = settings.http
+    if http == "auto":
+        http = "httptools" if _installed("httptools") else "h11"
+    loop = settings.loop
+    if loop == "auto":
+        loop = "uvloop" if _installed("uvloop") else "asyncio"
+    return {"http": http, "loop": loop}
 
 
 def build_app(settings: ServerSettings):
@@ -50,7 +85,7 @@ def build_app(settings: ServerSettings):
     executor = inference_executor(settings.service.threads)
     detector, choice = executor.submit(load_detector, settings).result()
     service = settings.service
-    facts = {}
+    facts = dict(protocols(settings))
     if choice is not None:
         service = replace(service, threads=choice.threads)
         facts["threads_measured_ms"] = {str(c): ms for c, ms in choice.measured_ms.items()}
@@ -116,7 +151,7 @@ def serve(settings: ServerSettings) -> None:
     limit_malloc_arenas()
     options = {
         "host": settings.host, "port": settings.port, "log_level": "info",
-        "timeout_graceful_shutdown": settings.graceful_seconds,
+        "timeout_graceful_shutdown": settings.graceful_seconds, **protocols(settings),
     }  # fmt: skip
     if settings.workers == 1:
         uvicorn.run(build_app(settings), **options)
