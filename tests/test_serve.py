@@ -216,12 +216,25 @@ def test_graceful_shutdown_finishes_requests_in_flight(checkpoint):
     process, url = start_server(checkpoint, *flags)
     model = httpx.get(f"{url}/v1/model").json()
     assert (model["http"], model["loop"]) == ("h11", "asyncio")
+    files = {"image": ("a.png", png(image(5)), "image/png")}
+    built = httpx.Request("POST", f"{url}/v1/detect", files=files)
+    body, kind = built.read(), built.headers["content-type"]
+
+    def slowly():  # the body in two halves, a second apart: in flight when SIGTERM comes
+        yield body[: len(body) // 2]
+        time.sleep(1.0)
+        yield body[len(body) // 2 :]
+
     with ThreadPoolExecutor(1) as pool:
-        files = {"image": ("a.png", png(image(5)), "image/png")}
-        pending = pool.submit(httpx.post, f"{url}/v1/detect", files=files, timeout=60)
-        time.sleep(0.5)  # the request waits in the batcher
+        post = pool.submit(
+            httpx.post, f"{url}/v1/detect", content=slowly(), headers={"content-type": kind},
+            timeout=60,
+        )  # fmt: skip
+        time.sleep(0.5)  # half of the body sent
         process.send_signal(signal.SIGTERM)
-        assert pending.result().status_code == 200
+        answer = post.result()
+        assert answer.status_code == 200, answer.text
+        assert answer.json()["timing_ms"]["decode"] > 400  # it was still being read
     # uvicorn re-raises the signal once it has shut down gracefully
     assert process.wait(timeout=30) in (0, -signal.SIGTERM)
 

@@ -3,9 +3,10 @@
 Requests wait in a queue; a single worker takes the first, then every request already queued
 and, while other requests are still being read and decoded (:meth:`MicroBatcher.arrival`),
 those that arrive within ``max_wait_ms`` (up to ``max_batch``), and runs them as one batch on
-one inference thread. A lone request does not wait: with nothing on its way there is nothing to
-batch it with. Under load the queue fills while a batch runs, so batches form by themselves (:meth:`sgdn.detect.detector.GraspDetector.detect_requests`), so the event loop keeps
-accepting and decoding requests meanwhile. A batch that fails is retried one request at a
+one inference thread (:meth:`sgdn.detect.detector.GraspDetector.detect_requests`), so the
+event loop keeps accepting and decoding requests meanwhile. A lone request does not wait: with
+nothing on its way there is nothing to batch it with. Under load the queue fills while a batch
+runs, so batches form by themselves. A batch that fails is retried one request at a
 time, so one bad request cannot fail the others; a request whose client has gone is dropped
 from its batch's answers.
 """
