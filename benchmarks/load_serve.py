@@ -123,11 +123,11 @@ def resident_mb(pid: int) -> float:
 
 
 def start_server(checkpoint: str, max_batch: int, max_wait_ms: float, dtype: str, threads=None,
-                 http: str = "auto", loop: str = "auto"):  # fmt: skip
+                 http: str = "auto", loop: str = "auto", more: str = ""):  # fmt: skip
     from sgdn.serve.process import start_server as start
 
     flags = ["--max-batch", str(max_batch), "--max-wait-ms", str(max_wait_ms), "--dtype", dtype,
-             "--http", http, "--loop", loop]  # fmt: skip
+             "--http", http, "--loop", loop, *more.split()]  # fmt: skip
     if threads is not None:
         flags += ["--threads", str(threads)]
     return start(checkpoint, *flags, timeout=300, quiet=True)
@@ -255,6 +255,9 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--http", default="auto", help="the service's --http (HTTP parser)")
     parser.add_argument("--loop", default="auto", help="the service's --loop (event loop)")
+    parser.add_argument(
+        "--server-args", default="", help="more flags for sgdn serve: --server-args='--flag value'"
+    )
     parser.add_argument("--json", dest="json_out")
     args = parser.parse_args(argv)
     levels = [int(c) for c in args.concurrency.split(",")]
@@ -267,7 +270,7 @@ def main(argv=None) -> int:
           f"{reference['png_latency_ms']['p50']:.1f}, p95 {reference['png_latency_ms']['p95']:.1f}); "
           + ", ".join(f"{k} {v:.1f}" for k, v in reference.items() if k.endswith("per_s")))  # fmt: skip
     process, url = start_server(args.checkpoint, args.max_batch, args.max_wait_ms, args.dtype,
-                                args.threads, args.http, args.loop)  # fmt: skip
+                                args.threads, args.http, args.loop, args.server_args)  # fmt: skip
     try:
         import httpx
 
