@@ -27,6 +27,16 @@ def test_cli_without_command_prints_help(capsys):
     assert "eval-predictions" in capsys.readouterr().out
 
 
+def test_the_command_line_parser_builds_without_torch():
+    """``sgdn --help`` (and a mistyped flag) answer without loading torch (about 2 s here)."""
+    import subprocess
+    import sys
+
+    code = "import sys, sgdn.cli; sgdn.cli.build_parser(); print('torch' in sys.modules)"
+    said = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert said.stdout.strip() == "False"
+
+
 def test_read_number_lines_handles_crlf_separators_and_names_the_line(tmp_path):
     from sgdn.io import read_number_lines
 

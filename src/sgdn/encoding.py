@@ -25,9 +25,13 @@ is only built on the device by :func:`expand_angle_targets`.
 from __future__ import annotations
 
 import math
+import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+if TYPE_CHECKING:
+    import torch
 
 WIDTH_SCALE = 150.0
 """Width scale of the paper: targets are ``width_px / WIDTH_SCALE``."""
@@ -46,6 +50,13 @@ def decode_width(encoded):
     return encoded * WIDTH_SCALE
 
 
+def _is_tensor(value) -> bool:
+    """Whether ``value`` is a torch tensor, without importing torch (a value cannot be one
+    before torch is imported; the command line builds its parser without it)."""
+    torch = sys.modules.get("torch")
+    return torch is not None and isinstance(value, torch.Tensor)
+
+
 def _check_bins(num_bins: int) -> None:
     if int(num_bins) != num_bins or num_bins < 2:
         raise ValueError(f"the number of angle classes must be an integer >= 2, got {num_bins}")
@@ -59,7 +70,9 @@ def angle_to_bin(theta, num_bins: int):
     """
     _check_bins(num_bins)
     scale = num_bins / (2.0 * math.pi)
-    if isinstance(theta, torch.Tensor):
+    if _is_tensor(theta):
+        import torch
+
         return torch.remainder(torch.round(theta.float() * scale), num_bins).long()
     index = np.mod(np.round(np.asarray(theta, dtype=np.float64) * scale), num_bins).astype(np.int64)
     return int(index) if np.ndim(index) == 0 else index
@@ -69,7 +82,9 @@ def bin_to_angle(index, num_bins: int):
     """Centre angle in ``[0, 2*pi)`` of class ``index``; the inverse of :func:`angle_to_bin`."""
     _check_bins(num_bins)
     step = 2.0 * math.pi / num_bins
-    if isinstance(index, torch.Tensor):
+    if _is_tensor(index):
+        import torch
+
         return torch.remainder(index, num_bins).to(torch.float32) * step
     out = np.mod(np.asarray(index), num_bins) * step
     return float(out) if np.ndim(out) == 0 else out
@@ -83,6 +98,8 @@ def expand_angle_targets(
     ``angles`` is ``[B, S, H, W]`` (radians, NaN = empty slot), ``any_angle`` is ``[B, H, W]``.
     Every class of an angle present at a pixel is 1; pixels with ``any_angle`` get all ones.
     """
+    import torch
+
     if angles.dim() != 4:
         raise ValueError(f"angles must be [B, S, H, W], got shape {tuple(angles.shape)}")
     batch, slots, height, width = angles.shape
