@@ -137,11 +137,14 @@ def test_fit_writes_the_run_directory_and_resumes_exactly(tmp_path):
     assert lines[0].startswith("training sgdn: resnet18, k = 12, 64 px, on cpu (float32)")
     assert len(lines) == 3 and lines[1].startswith("epoch 1/2  loss ") and "val acc" in lines[1]
 
-    # an interrupted run (1 epoch), resumed to 2 epochs, ends with the same weights
+    # an interrupted run (1 epoch), resumed to 2 epochs, ends with the same weights; resuming
+    # reads no weight file but the checkpoint (here: backbone weights that are gone)
     fit(tiny_config(epochs=1), tmp_path / "b", progress=False, log=lines.append, **data)
-    resumed = fit(
-        tiny_config(), tmp_path / "b", resume=True, progress=False, log=lines.append, **data
+    gone = tiny_config()
+    gone = dataclasses.replace(
+        gone, model=dataclasses.replace(gone.model, backbone_weights=str(tmp_path / "gone.pt"))
     )
+    resumed = fit(gone, tmp_path / "b", resume=True, progress=False, log=lines.append, **data)
     assert torch.equal(_weights(resumed["model"]), _weights(straight["model"]))
     assert [r["epoch"] for r in resumed["history"]] == [1, 2]
     assert len(list(csv.DictReader((tmp_path / "b" / "metrics.csv").open()))) == 2

@@ -270,10 +270,9 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
     train_src, val_src, train_idx, val_idx = sources
     cfg = resolve_gripper_base(cfg, val_src)
     train_set, val_set = target_datasets(cfg, train_src, val_src, train_idx, val_idx)
-    # a network started from init weights need not load the pretrained ones first
-    built = (
-        without_weight_sources(cfg.model) if cfg.model.init_weights and not resume else cfg.model
-    )
+    # a resumed network, or one started from init weights, need not load pretrained ones first
+    # (so a run resumes offline, without the weight files it started from)
+    built = without_weight_sources(cfg.model) if resume or cfg.model.init_weights else cfg.model
     model = build_model(built).to(runtime.device)
     if runtime.channels_last:
         model = model.to(memory_format=torch.channels_last)
