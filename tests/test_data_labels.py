@@ -110,6 +110,19 @@ def test_overlap_unions_angles_and_overflow_is_counted():
     assert dropped_same == 0 and len(_angles_at(same, 10, 10)) == 2
 
 
+def test_a_full_pixel_never_keeps_half_of_a_two_way_grasp():
+    from sgdn.data.labels import LabelBuilder
+
+    builder = LabelBuilder((4, 4))
+    builder.add([1], [1], [0.3], 10.0)  # one-way
+    builder.add([1], [1], [1.0, 1.0 + math.pi], 10.0)  # two-way: 3 of 4 slots used
+    builder.add([1, 2], [1, 2], [2.0, 2.0 + math.pi], 10.0)  # no room for both at (1, 1)
+    label = builder.finish()
+    assert _angles_at(label, 1, 1) == pytest.approx(sorted([0.3, 1.0, 1.0 + math.pi]), abs=1e-6)
+    assert _angles_at(label, 2, 2) == pytest.approx([2.0, 2.0 + math.pi], abs=1e-6)
+    assert builder.num_dropped == 2  # both directions of the grasp that did not fit
+
+
 def test_targets_round_trip_and_sizes():
     rects = np.array([[30.0, 20.0, 0.3, 35.0, 12.0], [50.0, 40.0, 2.0, 60.0, 20.0]])
     label = label_from_rectangles(rects, (64, 80))

@@ -71,7 +71,8 @@ class LabelBuilder:
     of per-pixel rules (module docstring): a pixel's width is the mean of the widths added to
     it; angles are wrapped into ``[0, 2*pi)`` and an angle within :data:`SAME_ANGLE_TOL` (on the
     circle) of one the pixel holds is the same angle; a pixel keeps its first ``slots`` distinct
-    angles and counts the rest in :attr:`num_dropped`.
+    angles and counts the rest in :attr:`num_dropped`. The angles of one :meth:`add` (a two-way
+    grasp's ``theta`` and ``theta + pi``) are kept or dropped together.
 
     Works on a compact table of the touched pixels only (a label has a few thousand grasp
     pixels in an image of hundreds of thousands), scattered into the dense label once in
@@ -119,8 +120,7 @@ class LabelBuilder:
         if angles is None:
             self._any_angle[entry] = True
             return
-        for angle in angles:
-            self._add_angles(entry, np.full(entry.shape, wrap_angle(float(angle))))
+        self._add_together(entry, [wrap_angle(float(a)) for a in angles])
 
     def add_records(self, pixels, widths, free, angle_pixels, angle_values) -> None:
         """Add per-line records, in order: line ``i`` labels flat pixel ``pixels[i]`` with width
@@ -143,6 +143,21 @@ class LabelBuilder:
         for k in range(int(rank.max()) + 1 if rank.size else 0):
             pick = order[rank == k]
             self._add_angles(angle_entry[pick], angles[pick])
+
+    def _add_together(self, entry: np.ndarray, angles: list[float]) -> None:
+        """Put every angle of ``angles`` that an entry lacks into its free slots, at the entries
+        with room for all of them; elsewhere none (counted as dropped): a full pixel must not
+        keep ``theta`` of a two-way grasp without ``theta + pi``, or it would read one-way."""
+        slots = self._angles[:, entry]  # [S, P]
+        missing = np.stack(
+            [~np.any(circular_difference(slots, a) < SAME_ANGLE_TOL, axis=0) for a in angles]
+        )  # [A, P]; NaN slots compare False
+        fits = missing.sum(axis=0) <= np.isnan(slots).sum(axis=0)
+        self.num_dropped += int(np.count_nonzero(missing[:, ~fits]))
+        for angle, lacking in zip(angles, missing, strict=True):
+            pick = entry[lacking & fits]
+            if pick.size:
+                self._add_angles(pick, np.full(pick.shape, angle))
 
     def _add_angles(self, entry: np.ndarray, angles: np.ndarray) -> None:
         """Put ``angles[i]`` (wrapped) into a free slot of the distinct ``entry[i]`` unless the
