@@ -8,6 +8,7 @@ import io
 import json
 import os
 import signal
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -220,8 +221,11 @@ def test_graceful_shutdown_finishes_requests_in_flight(checkpoint):
     built = httpx.Request("POST", f"{url}/v1/detect", files=files)
     body, kind = built.read(), built.headers["content-type"]
 
+    half_sent = threading.Event()
+
     def slowly():  # the body in two halves, a second apart: in flight when SIGTERM comes
         yield body[: len(body) // 2]
+        half_sent.set()  # httpx asks for the next chunk: the first is on its way
         time.sleep(1.0)
         yield body[len(body) // 2 :]
 
@@ -230,7 +234,8 @@ def test_graceful_shutdown_finishes_requests_in_flight(checkpoint):
             httpx.post, f"{url}/v1/detect", content=slowly(), headers={"content-type": kind},
             timeout=60,
         )  # fmt: skip
-        time.sleep(0.5)  # half of the body sent
+        assert half_sent.wait(30)
+        time.sleep(0.2)
         process.send_signal(signal.SIGTERM)
         answer = post.result()
         assert answer.status_code == 200, answer.text
