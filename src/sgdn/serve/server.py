@@ -42,19 +42,20 @@ class ServerSettings:
             raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
         if not self.service.max_body_mb > 0:
             raise ValueError(f"max body must be > 0 MB, got {self.service.max_body_mb}")
-        if self.http not in HTTP or self.loop not in LOOPS:
+        http, loop = ("auto", *PROTOCOLS["http"]), ("auto", *PROTOCOLS["loop"])
+        if self.http not in http or self.loop not in loop:
             raise ValueError(
-                f"http must be one of {HTTP} and loop one of {LOOPS}, got {self.http!r}, "
+                f"http must be one of {http} and loop one of {loop}, got {self.http!r}, "
                 f"{self.loop!r}"
             )
-        for name in (self.http, self.loop):
-            if name in IMPLEMENTATIONS and not _installed(IMPLEMENTATIONS[name]):
+        for name, (compiled, _) in zip((self.http, self.loop), PROTOCOLS.values(), strict=True):
+            if name == compiled and not _installed(compiled):
                 raise ValueError(f"{name} is not installed: pip install {name}")
 
 
-HTTP = ("auto", "httptools", "h11")
-LOOPS = ("auto", "uvloop", "asyncio")
-IMPLEMENTATIONS = {"httptools": "httptools", "uvloop": "uvloop"}  # choice -> module
+PROTOCOLS = {"http": ("httptools", "h11"), "loop": ("uvloop", "asyncio")}
+"""uvicorn's choices: (compiled, pure Python); ``auto`` takes the compiled one when installed
+(its module has the choice's name)."""
 
 
 def _installed(module: str) -> bool:
@@ -68,13 +69,11 @@ def protocols(settings: ServerSettings) -> dict[str, str]:
     it: the compiled ones (httptools, uvloop; ``pip install sgdn`` brings both on Linux and
     macOS) when installed. With them the demo model's median round trip at concurrency 1 was
     1.4-4.8 ms shorter on 2 cores (README "The grasp service")."""
-    http = settings.http
-    if http == "auto":
-        http = "httptools" if _installed("httptools") else "h11"
-    loop = settings.loop
-    if loop == "auto":
-        loop = "uvloop" if _installed("uvloop") else "asyncio"
-    return {"http": http, "loop": loop}
+    chosen = {"http": settings.http, "loop": settings.loop}
+    for key, (compiled, pure) in PROTOCOLS.items():
+        if chosen[key] == "auto":
+            chosen[key] = compiled if _installed(compiled) else pure
+    return chosen
 
 
 def build_app(settings: ServerSettings):
