@@ -4,6 +4,9 @@ Both decode through ``GraspDecoder.from_config`` of the checkpoint's config, who
 base ``d`` (original-image pixels) is resolved once when training starts. The scenes here are
 at a non-default size and scale, where a base kept in network-input pixels and scaled back
 gives a different (wrong) jaw, so a second convention anywhere would change the score.
+Validation scores the width head's openings as they are (``sgdn eval --opening network``);
+``sgdn eval``'s default also widens them where the depth shows the object
+(:mod:`sgdn.detect.opening`).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ def _train_then_eval(tmp_path, data: str, *overrides: str) -> tuple[float, dict,
     args = ["eval", "--checkpoint", str(checkpoint), "--data", data, "--split", "image-wise"]
     args += ["--json", str(out), "--predictions-out", str(predictions), "--batch-size", "4"]
     args += ["--dtype", "fp32"]  # validation runs the network in fp32
+    args += ["--opening", "network"]  # and scores the width head's openings, not widened
     assert main(args) == 0
     config = load_checkpoint(checkpoint)["config"]
     return validation, json.loads(out.read_text()), json.loads(predictions.read_text()), config

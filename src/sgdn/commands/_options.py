@@ -63,6 +63,17 @@ def add_float_heads_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_opening_argument(parser: argparse.ArgumentParser) -> None:
+    """``--opening``: where a grasp's width comes from (the values of
+    :data:`sgdn.detect.opening.OPENINGS`, not imported: parsers stay light)."""
+    parser.add_argument(
+        "--opening", choices=["depth", "network"], default="depth",
+        help="grasp opening: the width head's, widened to clear the object where the depth "
+        "shows it wider along the closing line (depth, the default; no depth, no change), or "
+        "the width head's alone (network)",
+    )  # fmt: skip
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """``--checkpoint FILE`` or ``--model NAME`` (a model shipped with sgdn): one is needed."""
     source = parser.add_mutually_exclusive_group(required=True)
@@ -79,6 +90,8 @@ def detector_from_args(args: argparse.Namespace, **overrides):
     name, on ``args.device``."""
     from sgdn.detect.detector import GraspDetector
 
+    if getattr(args, "opening", None) is not None:
+        overrides.setdefault("opening", args.opening)
     return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **overrides)
 
 

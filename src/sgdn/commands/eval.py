@@ -15,6 +15,7 @@ from sgdn.commands._options import (
     add_dtype_argument,
     add_metric_arguments,
     add_model_arguments,
+    add_opening_argument,
     detector_from_args,
     metric_settings_from_args,
     model_source,
@@ -45,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
     add_dtype_argument(parser)
+    add_opening_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         checkpoint=model_source(args),
         num_angle_bins=detector.num_angle_bins,
         crop=detector.crop,
+        opening=detector.opening,
         num_dropped_predictions=0,
         num_dropped_ground_truth=dataset.num_dropped_rectangles,
         device=str(detector.device),

@@ -12,7 +12,12 @@ from __future__ import annotations
 
 import argparse
 
-from sgdn.commands._options import add_dtype_argument, add_model_arguments, detector_from_args
+from sgdn.commands._options import (
+    add_dtype_argument,
+    add_model_arguments,
+    add_opening_argument,
+    detector_from_args,
+)
 
 NAME = "predict"
 HELP = "Detect grasps in images; write per-image JSON (grasps, 7D poses) and overlay PNGs."
@@ -38,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
     parser.add_argument("--no-overlay", action="store_true", help="skip the PNG overlays")
     add_dtype_argument(parser)
+    add_opening_argument(parser)
     parser.add_argument(
         "--gripper-base-m", type=float, default=None,
         help="the gripper's base d in metres: with depth, grasps take it instead of the "

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from sgdn.commands._options import add_dtype_argument, add_model_arguments, checkpoint_path
+from sgdn.commands._options import (
+    add_dtype_argument,
+    add_model_arguments,
+    add_opening_argument,
+    checkpoint_path,
+)
 
 NAME = "serve"
 HELP = "Serve grasp detection over HTTP: POST /v1/detect, GET /v1/model, /healthz, /docs."
@@ -31,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "core, whichever detects faster at batch 1; /v1/model shows the choice)",
     )  # fmt: skip
     add_dtype_argument(parser)
+    add_opening_argument(parser)
     parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
     )
@@ -56,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     settings = ServerSettings(
         checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,
-        http=args.http, loop=args.loop,
+        http=args.http, loop=args.loop, opening=args.opening,
     )  # fmt: skip
     serve(settings)
     return 0

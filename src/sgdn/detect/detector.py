@@ -29,6 +29,7 @@ from sgdn.data.warp import warp_image
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
 from sgdn.detect.onnx_runtime import CONFIG_KEY, OnnxNetwork
+from sgdn.detect.opening import OPENINGS, clear_object
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
@@ -140,7 +141,10 @@ class GraspDetector:
     --compile``), never in a one-shot command. ``gripper``
     (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
     base at their depth, and refuses poses that need more than its stroke (see there which
-    ``d`` wins).
+    ``d`` wins). ``opening`` says where a grasp's width comes from: ``"depth"`` (default) the
+    width head's, widened where an image's depth shows the object under the grasp to be wider
+    along the closing line (:func:`sgdn.detect.opening.clear_object`; no depth, no change),
+    ``"network"`` the width head's alone.
 
     Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
     setting from the model's config, as its validation did.
@@ -160,8 +164,12 @@ class GraspDetector:
         channels_last: bool | None = None,
         gripper: GripperSize | None = None,
         compile: bool = False,
+        opening: str = "depth",
         **decoder_settings: Any,
     ):
+        if opening not in OPENINGS:
+            raise ValueError(f"opening must be one of {OPENINGS}, got {opening!r}")
+        self.opening = opening
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.backend = "onnxruntime" if isinstance(model, OnnxNetwork) else "torch"
@@ -223,7 +231,7 @@ class GraspDetector:
         """The detector of an experiment config: its model (random weights when ``model`` is
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
-        them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``,
+        them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
         ``confidence_threshold``, ``min_distance``, ``base_px``.
         """
         decoder_keys = ("confidence_threshold", "min_distance", "base_px")
@@ -427,8 +435,11 @@ class GraspDetector:
     def _result(self, request, outputs, index: int, affine, found) -> Detection:
         decoder = self._decoder(request.confidence_threshold)
         mapped = [decoder.to_original(d, affine) for d in found]
+        grasps = [grasp for grasp, _ in mapped]
+        if self.opening == "depth":
+            grasps = clear_object(grasps, request.depth, request.rgb.shape[:2])
         result = Detection(
-            [grasp for grasp, _ in mapped], [angles for _, angles in mapped],
+            grasps, [angles for _, angles in mapped],
             request.rgb.shape[:2], affine,
         )  # fmt: skip
         if request.intrinsics is not None and request.depth is not None:

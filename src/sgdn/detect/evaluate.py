@@ -44,7 +44,8 @@ def detect_dataset(
         chunk = ids[start : start + batch_size]
         samples = [dataset[position[i]] for i in chunk]
         images = [s.image for s in samples]
-        depths = [s.depth for s in samples] if detector.crop == "object" else None
+        uses_depth = detector.crop == "object" or detector.opening == "depth"
+        depths = [s.depth for s in samples] if uses_depth else None
         begin = time.perf_counter()
         results = detector.detect(images, depth=depths, top_k=top_k)
         seconds += time.perf_counter() - begin

@@ -71,6 +71,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "config_digest": digest,
         "device": str(detector.device),
         "dtype": detector.dtype,
+        "opening": detector.opening,
         "backend": detector.backend,
         "max_batch": settings.max_batch,
         "max_wait_ms": settings.max_wait_ms,

@@ -28,6 +28,7 @@ class ServerSettings:
     workers: int = 1  # processes, each with its own copy of the model
     dtype: str = "auto"  # precision (sgdn.runtime.DTYPES)
     compile: bool = False  # torch.compile, then a warm-up call before the port opens
+    opening: str = "depth"  # grasp widths: sgdn.detect.opening.OPENINGS
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     http: str = "auto"  # uvicorn's HTTP parser: auto (httptools when installed), httptools, h11
     loop: str = "auto"  # uvicorn's event loop: auto (uvloop when installed), uvloop, asyncio
@@ -105,7 +106,7 @@ def load_detector(settings: ServerSettings):
 
     detector = GraspDetector.from_checkpoint(
         settings.checkpoint, device=settings.device, dtype=settings.dtype,
-        compile=settings.compile,
+        compile=settings.compile, opening=settings.opening,
     )  # fmt: skip
     size = detector.input_size
     blank = np.zeros((size, size, 3), np.uint8)

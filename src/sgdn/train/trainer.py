@@ -130,7 +130,9 @@ def evaluate(
 
     ``dataset`` is the original (untransformed) dataset: ``image_ids[index]`` names the image
     of each batch item and ``ground_truth(image_id)`` is in original pixels. ``decoder`` maps
-    each image's best grasp back through the inverse of the batch's ``affine``.
+    each image's best grasp back through the inverse of the batch's ``affine``. Openings are
+    the width head's (``sgdn eval --opening network`` scores the same): validation measures
+    the network, and does not widen them from depth as the detector does by default.
     """
     model.eval()
     sums = torch.zeros(len(TERMS), dtype=torch.float64)
