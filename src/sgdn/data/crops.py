@@ -200,15 +200,6 @@ def depth_foreground(depth: np.ndarray, height_m: float = 0.01) -> np.ndarray | 
     return None if found is None else _full_size(found[0], depth.shape)
 
 
-def _least_squares(design: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """``argmin |design @ c - values|`` from the normal equations (6 unknowns: a 6 x 6 solve,
-    about 20 times faster than an SVD of the tall matrix), by SVD when they are singular."""
-    try:
-        return np.linalg.solve(design.T @ design, design.T @ values)
-    except np.linalg.LinAlgError:
-        return np.linalg.lstsq(design, values, rcond=None)[0]
-
-
 def _depth_mask(depth: np.ndarray, height_m: float = 0.01):
     """:func:`depth_foreground` at the working size and the factors to it, or None."""
     import cv2
@@ -226,7 +217,7 @@ def _depth_mask(depth: np.ndarray, height_m: float = 0.01):
     for tolerance in (0.1, 0.05, 0.02, 0.01):  # from everything down to the table alone
         if np.count_nonzero(inliers) < design.shape[1]:
             return None
-        coef = _least_squares(fit_rows[inliers], fit_values[inliers])
+        coef, *_ = np.linalg.lstsq(fit_rows[inliers], fit_values[inliers], rcond=None)
         inliers = np.abs(fit_values - fit_rows @ coef) < tolerance
     surface = design @ coef.astype(np.float32)
     above = np.zeros(small.shape, bool)
