@@ -40,11 +40,11 @@ def detect_dataset(
         raise ValueError(f"{len(unknown)} image ids are not in the dataset, e.g. {unknown[:3]}")
     predictions: dict[str, list[TriangleGrasp]] = {}
     seconds = 0.0
+    uses_depth = detector.crop == "object" or detector.opening == "depth"
     for start in range(0, len(ids), batch_size):
         chunk = ids[start : start + batch_size]
         samples = [dataset[position[i]] for i in chunk]
         images = [s.image for s in samples]
-        uses_depth = detector.crop == "object" or detector.opening == "depth"
         depths = [s.depth for s in samples] if uses_depth else None
         begin = time.perf_counter()
         results = detector.detect(images, depth=depths, top_k=top_k)

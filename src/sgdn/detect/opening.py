@@ -81,14 +81,14 @@ def clear_object(
     grasps = list(grasps)
     if depth is None or not grasps:
         return grasps
-    depth = np.asarray(depth)
+    depth = np.asarray(depth, np.float32)
     if image_size is not None and tuple(depth.shape[:2]) != tuple(image_size[:2]):
         raise ValueError(
             f"depth map shape {depth.shape} does not match the image {tuple(image_size[:2])}"
         )
     from sgdn.data.crops import depth_foreground
 
-    mask = depth_foreground(np.asarray(depth, np.float32))
+    mask = depth_foreground(depth)
     if mask is None:
         return grasps
     widened = []
