@@ -10,7 +10,7 @@ import pytest
 
 from sgdn.cli import main
 from sgdn.data.sample import GraspLabel
-from sgdn.sim.oracle import layout_is_one_way, reversible_pixels
+from sgdn.sim.oracle import layout_is_one_way, oracle_grasps, reversible_pixels
 from sgdn.sim.report import wilson_interval
 from sgdn.sim.runner import demo_metrics, prepare_scene, run_trials
 from sgdn.sim.settings import SimSettings
@@ -65,6 +65,8 @@ def test_one_way_scenes_hold_only_one_directional_labels():
     world.close()
     assert layout_is_one_way(seed, settings) and attempts >= 1
     assert observation.mask is not None and observation.mask.max() >= 1
+    # in the rendered scene too, the oracle finds grasps and none of them can be turned by pi
+    assert oracle_grasps(observation.mask, observation.depth, settings).one_way
     label = GraspLabel.empty(2, 3)
     label.confidence[:] = 1
     label.angles[0] = 0.5

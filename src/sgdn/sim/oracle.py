@@ -10,7 +10,8 @@ object's mask (the least torque when lifting).
 A layout is **one-way** when the synthetic generator's own labels for it (the labels the demo
 model learns from) hold grasps and every one of them is one-directional: the single finger
 and the two-finger base cannot be swapped anywhere, so a policy that ignores the grasp's
-direction fails on it (:func:`layout_is_one_way`).
+direction fails on it (:func:`layout_is_one_way`). A one-way trial also asks it of the rendered
+scene (:attr:`OracleGrasps.one_way`, :func:`sgdn.sim.runner.prepare_scene`).
 
 Pixels: ``x`` = column, ``y`` = row; ``theta`` radians counter-clockwise on screen towards
 the single finger; widths in pixels.

@@ -2,10 +2,14 @@
 
 Trial ``i`` of a run seeded ``seed`` uses the scene seed :func:`sgdn.data.synth.scene_seed`
 ``(seed, i)``; a one-way trial tries the layouts ``scene_seed(that, k)`` for ``k = 0, 1, ...``
-until one is one-directional (:func:`sgdn.sim.oracle.layout_is_one_way`) and the oracle has a
-feasible grasp in it. Camera noise and
-the policy's own randomness come from generators spawned from the scene seed, so a trial's
-result does not depend on which process runs it or in which order.
+until one is one-directional twice: in the generator's label of the layout
+(:func:`sgdn.sim.oracle.layout_is_one_way`) and in the rendered scene, where the oracle must
+find feasible grasps and none that also fits turned by ``pi``
+(:attr:`sgdn.sim.oracle.OracleGrasps.one_way`: the render's perspective and depth let the
+oracle turn about 7 in 10 of the label-one-way layouts, which are then not one-way for the
+simulated gripper). Camera noise and the policy's own randomness come from generators spawned
+from the scene seed, so a trial's result does not depend on which process runs it or in which
+order.
 
 Parallel trials run in worker processes (``forkserver`` where the platform has it, else
 ``spawn``); a model policy given as a checkpoint path loads its own copy in each worker, one
@@ -47,9 +51,7 @@ def prepare_scene(trial_seed: int, settings: SimSettings) -> tuple[World, Observ
             continue
         world = World(build_scene(seed, settings), settings)
         observation = observe(world, _generators(seed)[0])
-        if attempts == 1 or len(
-            oracle_grasps(observation.mask, observation.depth, settings).grasps
-        ):
+        if attempts == 1 or oracle_grasps(observation.mask, observation.depth, settings).one_way:
             return world, observation, seed, attempt + 1
         world.close()
     raise RuntimeError(

@@ -111,7 +111,7 @@ class SceneSettings:
     wall_height_m: float = 0.12  # walls are taller than any object, as in the synthetic depth
     tray: bool = True  # walls just outside the view: the labels count the image border blocked
     max_clutter: int = 2  # small loose pieces per "all" scene (obstacles, not targets)
-    one_way_attempts: int = 200  # layouts tried per one-way trial (about 1 in 15 is one-way)
+    one_way_attempts: int = 1000  # layouts tried per one-way trial (about 1 in 50 is one-way)
 
     def __post_init__(self) -> None:
         if self.kind not in SCENE_KINDS:
