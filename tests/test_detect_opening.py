@@ -126,3 +126,36 @@ def test_real_jacquard_ball_is_cleared_from_its_depth():
         grasp = TriangleGrasp(x, y, angle, 1.0, 40.0, 1.0)
         (cleared,) = clear_object([grasp], sample.depth, sample.image.shape[:2])
         assert 0.55 * opening <= cleared.width <= opening, (dataset.image_ids[k], opening)
+
+
+def test_the_table_is_found_once_per_image_for_crop_and_openings(monkeypatch):
+    import sgdn.data.crops as crops
+
+    depth = box_on_table()
+    calls = []
+    found_once = crops._depth_mask
+    monkeypatch.setattr(
+        crops, "_depth_mask", lambda *a, **k: calls.append(1) or found_once(*a, **k)
+    )
+    detector = GraspDetector(BrightSpotModel(), input_size=64, crop="object")
+    shared = detector.detect([spot_image(), spot_image()], depth=[depth, depth])
+    assert len(calls) == 2  # one table fit per image, used by the object crop and the openings
+    crop = crops.eval_affine(spot_image(), 64, "object", depth=depth)
+    alone = clear_object(detector.detect(spot_image()).grasps, depth, depth.shape)  # found anew
+    for detection in shared:
+        assert np.allclose(detection.affine, crop)
+        assert detection.best.width == 40 == alone[0].width  # the box, as in the test above
+
+
+def test_table_surface_fit_matches_least_squares_and_survives_a_singular_system():
+    from sgdn.data.crops import _fit_surface
+
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(-0.5, 0.5, (2, 500))
+    rows = np.stack([np.ones_like(x), x, y, x * x, y * y, x * y], axis=1)
+    values = rows @ np.array([0.7, 0.02, -0.01, 0.003, 0.001, -0.002]) + rng.normal(0, 1e-3, 500)
+    expected = np.linalg.lstsq(rows, values, rcond=None)[0]
+    assert np.allclose(_fit_surface(rows, values), expected, rtol=0, atol=1e-12)
+    flat = np.repeat(rows[:1], 10, axis=0)  # ten copies of one row: the 6 x 6 system is singular
+    least_norm = np.linalg.lstsq(flat, np.full(10, 0.7), rcond=None)[0]
+    assert np.allclose(_fit_surface(flat, np.full(10, 0.7)), least_norm)

@@ -13,6 +13,8 @@ Pixels are ``(x, y)`` = (column, row); the affines map original to network-input
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from sgdn.data.affine import similarity_affine
@@ -43,7 +45,10 @@ def label_center(sample: Sample) -> tuple[float, float] | None:
 
 
 def object_center(
-    image: np.ndarray, depth: np.ndarray | None = None, min_fraction: float = 0.0005
+    image: np.ndarray,
+    depth: np.ndarray | None = None,
+    min_fraction: float = 0.0005,
+    foreground: TableForeground | None = None,
 ) -> tuple[float, float]:
     """Object centre ``(x, y)`` estimated from the image alone (no label): label-free crops.
 
@@ -52,11 +57,14 @@ def object_center(
     from the dominant support colour inside the support region (:func:`colour_foreground`).
     The centre is the area-weighted centroid of the foreground blobs that the support
     surrounds. Depth wins when it finds at least :data:`DEPTH_MIN_FRACTION` of the image; with
-    less than ``min_fraction`` of the image found either way, the image centre.
+    less than ``min_fraction`` of the image found either way, the image centre. ``foreground``:
+    :func:`table_foreground` of ``depth`` when the caller has it already (not found again).
     """
     height, width = image.shape[:2]
     found = None
-    if depth is not None and depth.shape[:2] == (height, width):
+    if foreground is not None and foreground.shape == (height, width):
+        found = foreground.small, foreground.scales
+    elif depth is not None and depth.shape[:2] == (height, width):
         found = _depth_mask(depth)
     if found is None or np.count_nonzero(found[0]) < DEPTH_MIN_FRACTION * found[0].size:
         found = _colour_mask(image)  # no depth, or nothing clearly above the table
@@ -196,8 +204,41 @@ def depth_foreground(depth: np.ndarray, height_m: float = 0.01) -> np.ndarray | 
     objects and a floor beyond the table's edge drop out. Foreground: the regions above it that
     the table surrounds. None without enough valid depth.
     """
+    found = table_foreground(depth, height_m)
+    return None if found is None else found.full()
+
+
+@dataclass(frozen=True)
+class TableForeground:
+    """:func:`depth_foreground` of one depth map, found once and shared by its users (the
+    ``object`` crop, openings cleared from depth): ``small`` the mask at the working size,
+    ``scales`` ``(x, y)`` its size over the depth's, ``shape`` the depth's ``(H, W)``."""
+
+    small: np.ndarray
+    scales: tuple[float, float]
+    shape: tuple[int, int]
+
+    def full(self) -> np.ndarray:
+        """The mask at the depth map's size, ``bool [H, W]``."""
+        return _full_size(self.small, self.shape)
+
+
+def table_foreground(depth: np.ndarray, height_m: float = 0.01) -> TableForeground | None:
+    """The pixels above the table of ``depth`` (:func:`depth_foreground`), or None."""
+    depth = np.asarray(depth, np.float32)
     found = _depth_mask(depth, height_m)
-    return None if found is None else _full_size(found[0], depth.shape)
+    return None if found is None else TableForeground(found[0], found[1], depth.shape[:2])
+
+
+def _fit_surface(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Least-squares coefficients of ``rows @ coef ~ values`` from the normal equations: a
+    6 x 6 system instead of an SVD of the tall matrix (the centred quadratic in coordinates of
+    [-0.5, 0.5] is well conditioned, so float64 gives the same fit), the SVD where it is not
+    (condition number over 1e10: too few or collinear inliers)."""
+    gram = rows.T @ rows
+    if np.linalg.cond(gram) < 1e10:
+        return np.linalg.solve(gram, rows.T @ values)
+    return np.linalg.lstsq(rows, values, rcond=None)[0]
 
 
 def _depth_mask(depth: np.ndarray, height_m: float = 0.01):
@@ -217,7 +258,7 @@ def _depth_mask(depth: np.ndarray, height_m: float = 0.01):
     for tolerance in (0.1, 0.05, 0.02, 0.01):  # from everything down to the table alone
         if np.count_nonzero(inliers) < design.shape[1]:
             return None
-        coef, *_ = np.linalg.lstsq(fit_rows[inliers], fit_values[inliers], rcond=None)
+        coef = _fit_surface(fit_rows[inliers], fit_values[inliers])
         inliers = np.abs(fit_values - fit_rows @ coef) < tolerance
     surface = design @ coef.astype(np.float32)
     above = np.zeros(small.shape, bool)
@@ -256,6 +297,7 @@ def eval_affine(
     sample: Sample | None = None,
     depth: np.ndarray | None = None,
     long_side: int | None = None,
+    foreground: TableForeground | None = None,
 ) -> np.ndarray:
     """The evaluation affine (original pixel -> network-input pixel) for ``image``.
 
@@ -263,13 +305,15 @@ def eval_affine(
     and of ``depth`` where given: no label) or ``"label"`` (mean of the labelled pixels of
     ``sample``: only on explicit request, it uses the ground truth). The image is resized by
     :func:`image_scale` ``(image.shape, scale, long_side)`` before cropping (e.g. 0.3125 for
-    1024 px Jacquard images into 320). No rotation, zoom or flip.
+    1024 px Jacquard images into 320). No rotation, zoom or flip. ``foreground``: the depth's
+    :func:`table_foreground` when the caller has found it already.
     """
     scale = image_scale(image.shape, scale, long_side)
     if crop == "center":
         center = ((image.shape[1] - 1) / 2.0, (image.shape[0] - 1) / 2.0)
     elif crop == "object":
-        center = clamp_center(object_center(image, depth), image.shape, size, scale)
+        found = object_center(image, depth, foreground=foreground)
+        center = clamp_center(found, image.shape, size, scale)
     elif crop == "label":
         if sample is None:
             raise ValueError("crop='label' needs the sample (its label or rectangles)")

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from sgdn.checkpoint import load_model
-from sgdn.data.crops import eval_affine
+from sgdn.data.crops import TableForeground, eval_affine, table_foreground
 from sgdn.data.warp import warp_image
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
@@ -321,18 +321,23 @@ class GraspDetector:
     # -- stages ------------------------------------------------------------------------------
 
     def preprocess(
-        self, images: Sequence[np.ndarray], depths: Sequence[np.ndarray | None] | None = None
+        self,
+        images: Sequence[np.ndarray],
+        depths: Sequence[np.ndarray | None] | None = None,
+        foregrounds: Sequence[TableForeground | None] | None = None,
     ) -> tuple[torch.Tensor, list[np.ndarray]]:
         """Crop/resize RGB uint8 images to a float batch ``[B, 3, S, S]`` in [0, 1] on the device,
         and the affines (original -> input pixels). ``depths`` (metres, one per image or None)
-        help the ``"object"`` crop find the table plane."""
+        help the ``"object"`` crop find the table plane; ``foregrounds`` are their
+        :func:`~sgdn.data.crops.table_foreground` where the caller has found them already."""
         affines, warped = [], []
         depths = [None] * len(images) if depths is None else list(depths)
-        for image, depth in zip(images, depths, strict=True):
+        foregrounds = [None] * len(images) if foregrounds is None else list(foregrounds)
+        for image, depth, found in zip(images, depths, foregrounds, strict=True):
             affine = np.asarray(
                 eval_affine(
                     image, self.input_size, self.crop, self.scale, depth=depth,
-                    long_side=self.long_side,
+                    long_side=self.long_side, foreground=found,
                 ),
                 np.float64,
             )  # fmt: skip
@@ -408,7 +413,10 @@ class GraspDetector:
         service batches concurrent requests this way); images are ``uint8 [H, W, 3]`` RGB."""
         if not requests:
             return []
-        batch, affines = self.preprocess([r.rgb for r in requests], [r.depth for r in requests])
+        foregrounds = [self._foreground(r) for r in requests]  # found once, used twice
+        batch, affines = self.preprocess(
+            [r.rgb for r in requests], [r.depth for r in requests], foregrounds
+        )
         outputs = self.network(batch)
         found: list[list[GraspDecoding]] = [[] for _ in requests]
         groups: dict[tuple, list[int]] = {}  # one decode (one device transfer) per setting
@@ -423,21 +431,31 @@ class GraspDetector:
             for index, decodings in zip(indices, decoder.decode(subset, top_k), strict=True):
                 found[index] = decodings
         return [
-            self._result(request, outputs, index, affines[index], found[index])
+            self._result(request, outputs, index, affines[index], found[index], foregrounds[index])
             for index, request in enumerate(requests)
         ]
+
+    def _foreground(self, request: DetectRequest) -> TableForeground | None:
+        """The table foreground of a request's depth, when the crop or the openings use it and
+        the depth has the image's size (else each user decides on its own, as without it)."""
+        depth = request.depth
+        if depth is None or (self.crop != "object" and self.opening != "depth"):
+            return None
+        if np.shape(depth)[:2] != request.rgb.shape[:2]:
+            return None
+        return table_foreground(depth)
 
     def _decoder(self, threshold: float | None) -> GraspDecoder:
         if threshold is None:
             return self.decoder
         return replace(self.decoder, confidence_threshold=float(threshold))
 
-    def _result(self, request, outputs, index: int, affine, found) -> Detection:
+    def _result(self, request, outputs, index: int, affine, found, foreground=None) -> Detection:
         decoder = self._decoder(request.confidence_threshold)
         mapped = [decoder.to_original(d, affine) for d in found]
         grasps = [grasp for grasp, _ in mapped]
         if self.opening == "depth":
-            grasps = clear_object(grasps, request.depth, request.rgb.shape[:2])
+            grasps = clear_object(grasps, request.depth, request.rgb.shape[:2], foreground)
         result = Detection(
             grasps, [angles for _, angles in mapped],
             request.rgb.shape[:2], affine,

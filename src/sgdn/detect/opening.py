@@ -21,6 +21,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from sgdn.data.crops import TableForeground, table_foreground
 from sgdn.geometry import TriangleGrasp
 
 OPENINGS = ("depth", "network")
@@ -72,12 +73,16 @@ def cross_section(mask: np.ndarray, x: float, y: float, theta: float, gap: int =
 
 
 def clear_object(
-    grasps: Sequence[TriangleGrasp], depth: np.ndarray | None, image_size=None
+    grasps: Sequence[TriangleGrasp],
+    depth: np.ndarray | None,
+    image_size=None,
+    foreground: TableForeground | None = None,
 ) -> list[TriangleGrasp]:
     """``grasps`` (pixels of the depth image) with each width at least the cross-section of
     the object under it (module docstring); unchanged without usable depth (no table plane
     found) or where a grasp's centre is not on the object. ``image_size`` ``(height, width)``
-    of the image the grasps are in, when given, must be the depth's."""
+    of the image the grasps are in, when given, must be the depth's. ``foreground``: the
+    depth's :func:`sgdn.data.crops.table_foreground` when the caller has found it already."""
     grasps = list(grasps)
     if depth is None or not grasps:
         return grasps
@@ -86,11 +91,11 @@ def clear_object(
         raise ValueError(
             f"depth map shape {depth.shape} does not match the image {tuple(image_size[:2])}"
         )
-    from sgdn.data.crops import depth_foreground
-
-    mask = depth_foreground(depth)
-    if mask is None:
+    if foreground is None or foreground.shape != depth.shape[:2]:
+        foreground = table_foreground(depth)
+    if foreground is None:
         return grasps
+    mask = foreground.full()
     widened = []
     for grasp in grasps:
         extent = cross_section(mask, grasp.x, grasp.y, grasp.theta)
