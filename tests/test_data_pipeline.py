@@ -69,3 +69,33 @@ def test_default_collate_with_workers_and_indices(tmp_path):
     assert torch.equal(again["image"], batch["image"][0])
     with pytest.raises(IndexError):
         GraspTargetDataset(dataset, build_eval_transform(64), indices=[5])
+
+
+FORK_AFTER_CV2 = """
+import cv2, numpy as np, torch
+from sgdn.data import open_dataset
+from sgdn.data.pipeline import GraspTargetDataset
+from sgdn.data.transforms import build_eval_transform
+cv2.setNumThreads(2)
+cv2.resize(np.zeros((2000, 2000, 3), np.uint8), (1500, 1500))  # cv2's thread pool has run
+data = GraspTargetDataset(open_dataset("cornell:" + {root!r}), build_eval_transform(64))
+(batch,) = list(torch.utils.data.DataLoader(data, batch_size=3, num_workers=2))
+assert cv2.getNumThreads() == 2, cv2.getNumThreads()  # the parent's own count is kept
+print(tuple(batch["image"].shape))
+"""
+
+
+def test_forked_workers_after_cv2_ran_in_the_parent_do_not_hang(tmp_path):
+    """A user's own DataLoader forked after cv2 ran multi-threaded: its workers set cv2 to one
+    thread, which waited forever on the parent's pool threads before the pool was stopped
+    around forks (in a subprocess, so a hang fails the test instead of stopping the suite)."""
+    import subprocess
+    import sys
+
+    root = str(write_cornell_fixture(tmp_path / "c"))
+    run = subprocess.run(
+        [sys.executable, "-c", FORK_AFTER_CV2.format(root=root)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip() == "(3, 3, 64, 64)"

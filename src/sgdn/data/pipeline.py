@@ -16,6 +16,8 @@ make augmentation reproducible and different per epoch and worker.
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 
@@ -30,12 +32,31 @@ Transform = Callable[[Sample, np.random.Generator], Sample]
 _CV2_THREADS_SET_IN: int | None = None  # the process id whose cv2 thread count was set
 
 
+def _cv2_pool_down_before_fork() -> None:
+    """Before a fork (DataLoader workers): cv2's thread pool stopped, so that the child, which
+    inherits no pool threads, can set its own thread count (setting it in a child forked from a
+    process whose pool has run waits forever on the parent's threads). Restored after."""
+    cv2 = sys.modules.get("cv2")
+    if cv2 is None:
+        return
+    _POOL_BEFORE_FORK.append(cv2.getNumThreads())
+    cv2.setNumThreads(1)
+
+
+def _cv2_pool_back_after_fork() -> None:
+    cv2 = sys.modules.get("cv2")
+    if cv2 is not None and _POOL_BEFORE_FORK:
+        cv2.setNumThreads(_POOL_BEFORE_FORK.pop())
+
+
+_POOL_BEFORE_FORK: list[int] = []
+os.register_at_fork(before=_cv2_pool_down_before_fork, after_in_parent=_cv2_pool_back_after_fork)
+
+
 def _single_threaded_cv2_in_worker() -> None:
     """In a DataLoader worker, run cv2 on one thread (many workers share the cores; torch
     already limits its own threads there). Once per process; the main process is left alone."""
     global _CV2_THREADS_SET_IN
-    import os
-
     if _CV2_THREADS_SET_IN == os.getpid() or torch.utils.data.get_worker_info() is None:
         return
     import cv2

@@ -134,14 +134,8 @@ class SeededItems(Dataset):
 
 def make_loader(dataset, runtime: Runtime, cfg: ExperimentConfig, sampler=None, drop_last=False):
     """A DataLoader of ``train.batch_size`` with ``train.num_workers`` persistent workers."""
-    workers = int(cfg.train.num_workers)
-    if workers > 0:
-        # forked workers set cv2 to one thread (sgdn.data.pipeline); doing that in a child of
-        # a process whose cv2 thread pool has run hangs, so shrink the pool before the fork
-        import cv2
-
-        cv2.setNumThreads(1)
-    return DataLoader(
+    workers = int(cfg.train.num_workers)  # forked workers run cv2 on one thread each, safely
+    return DataLoader(  # (sgdn.data.pipeline stops cv2's pool around every fork)
         dataset,
         batch_size=cfg.train.batch_size,
         sampler=sampler,
