@@ -140,6 +140,8 @@ def test_the_table_is_found_once_per_image_for_crop_and_openings(monkeypatch):
     detector = GraspDetector(BrightSpotModel(), input_size=64, crop="object")
     shared = detector.detect([spot_image(), spot_image()], depth=[depth, depth])
     assert len(calls) == 2  # one table fit per image, used by the object crop and the openings
+    GraspDetector(BrightSpotModel(), input_size=64, crop="center").detect(spot_image(), depth=depth)
+    assert len(calls) == 3  # centre crop: the openings alone fit it, once
     crop = crops.eval_affine(spot_image(), 64, "object", depth=depth)
     alone = clear_object(detector.detect(spot_image()).grasps, depth, depth.shape)  # found anew
     for detection in shared:

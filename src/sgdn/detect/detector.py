@@ -413,7 +413,7 @@ class GraspDetector:
         service batches concurrent requests this way); images are ``uint8 [H, W, 3]`` RGB."""
         if not requests:
             return []
-        foregrounds = [self._foreground(r) for r in requests]  # found once, used twice
+        foregrounds = [self._foreground(r) for r in requests]  # the crop's, reused for openings
         batch, affines = self.preprocess(
             [r.rgb for r in requests], [r.depth for r in requests], foregrounds
         )
@@ -436,10 +436,11 @@ class GraspDetector:
         ]
 
     def _foreground(self, request: DetectRequest) -> TableForeground | None:
-        """The table foreground of a request's depth, when the crop or the openings use it and
-        the depth has the image's size (else each user decides on its own, as without it)."""
+        """The table foreground of a request's depth, when the ``object`` crop needs it and the
+        depth has the image's size; openings cleared from depth reuse it. Otherwise None: the
+        openings then find it themselves, only where there are grasps to widen."""
         depth = request.depth
-        if depth is None or (self.crop != "object" and self.opening != "depth"):
+        if depth is None or self.crop != "object":
             return None
         if np.shape(depth)[:2] != request.rgb.shape[:2]:
             return None
