@@ -16,6 +16,14 @@ checkpoint is picked on the held-out objects: the last one is scored.
     python benchmarks/real_photos.py --out runs/rp --only "base;all stages" --data joint --epochs 30
 
 Recipes are compared at the same number of epochs (``--epochs``), not by wall-clock time.
+
+Cross-validation (``--folds K``): each recipe is trained K times, holding out fold i of K
+(``data.num_folds=K data.fold=i``: whole objects dealt into folds of near-equal image counts),
+and the K held-out scores are pooled, so every sample image is scored once by a model that never
+saw its object: 53 Cornell photos instead of 16, and no single lucky split. ``--parallel N``
+runs N folds side by side (each training uses one torch thread).
+
+    python benchmarks/real_photos.py --out runs/cv --folds 4 --parallel 2 --only "base;all stages"
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import shlex
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,6 +68,15 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         ["model.frozen_stages=0", "data.split_seed=1"],
     ),
     "frozen-3": ("stem and first two stages frozen", ["model.frozen_stages=3"]),
+    "scale 0.7": ("more pixels per object: 0.7 of the 640 px image", ["data.augment.scale=0.7"]),
+    "region 0.3": (
+        "region labels twice as thick along the closing direction",
+        ["data.region_opening_fraction=0.3"],
+    ),
+    "synthetic 60": (
+        "plus 60 domain-randomised synthetic scenes in training",
+        ["data.extra_train=synth:60:1:480:tabletop"],
+    ),
     "batch 8": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
     "angle weight 4": ("angle loss weight 4", ["loss.angle_weight=4"]),
     "no pretraining": (
@@ -78,23 +96,28 @@ def run(command: list[str], log: Path) -> None:
         raise SystemExit(f"failed ({done.returncode}): see {log}")
 
 
-def one_row(recipe: str, data: str, args) -> dict:
+def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
+    """Train one recipe on one split (fold ``fold`` of ``args.folds``, or the seed-0 split) and
+    score its last checkpoint on the held-out objects with both crops."""
     spec, data_overrides = DATA[data]
     _, overrides = RECIPES[recipe]
-    slug = recipe.replace(", ", "-").replace(" ", "-")
-    run_dir = Path(args.out) / f"{slug}-{data}"
-    log = Path(args.out) / f"{slug}-{data}.log"
+    slug = recipe.replace(", ", "-").replace(" ", "-") + f"-{data}"
+    fold_overrides = []
+    if fold is not None:
+        slug += f"-fold{fold}of{args.folds}"
+        fold_overrides = [f"data.num_folds={args.folds}", f"data.fold={fold}"]
+    run_dir = Path(args.out) / slug
+    log = Path(args.out) / f"{slug}.log"
     sgdn = [sys.executable, "-m", "sgdn"]
     train = [
         *sgdn, "train", "--config", CONFIG, "--data", spec, "--split", "object-wise",
         "--out", str(run_dir), "--no-progress", "--overwrite",
         f"train.epochs={args.epochs}", f"train.val_every={args.epochs}",
-        *data_overrides, *overrides,
+        *data_overrides, *overrides, *fold_overrides,
     ]  # fmt: skip
     start = time.time()
     run(train, log)
-    seconds = time.time() - start
-    row = {"recipe": recipe, "data": data, "train_command": train, "train_seconds": seconds}
+    row = {"fold": fold, "train_command": train, "train_seconds": time.time() - start}
     for crop in ("object", "center"):
         out = run_dir / f"eval-{crop}.json"
         evaluate = [
@@ -109,6 +132,22 @@ def one_row(recipe: str, data: str, args) -> dict:
     return row
 
 
+def one_row(recipe: str, data: str, args) -> dict:
+    """A table row: one split, or the pooled score of every fold."""
+    row = {"recipe": recipe, "data": data, "folds": args.folds}
+    if not args.folds:
+        return row | train_and_score(recipe, data, args, None)
+    with ThreadPoolExecutor(args.parallel) as pool:
+        parts = list(pool.map(lambda i: train_and_score(recipe, data, args, i), range(args.folds)))
+    row["per_fold"] = parts
+    row["train_seconds"] = sum(p["train_seconds"] for p in parts)
+    for crop in ("object", "center"):
+        correct = sum(p[crop]["num_correct"] for p in parts)
+        images = sum(p[crop]["num_images"] for p in parts)
+        row[crop] = {"accuracy": correct / images, "num_correct": correct, "num_images": images}
+    return row
+
+
 def table(rows: list[dict], epochs: int) -> str:
     lines = [
         "| recipe | change | data (held-out objects) | top-1, object crop | top-1, centre crop |",
@@ -119,17 +158,28 @@ def table(rows: list[dict], epochs: int) -> str:
             f"{100 * row[c]['accuracy']:.1f} % ({row[c]['num_correct']}/{row[c]['num_images']})"
             for c in ("object", "center")
         ]
+        data = row["data"] + (f", {row['folds']} folds" if row.get("folds") else "")
         lines.append(
-            f"| {row['recipe']} | {RECIPES[row['recipe']][0]} | {row['data']} | "
-            f"{cells[0]} | {cells[1]} |"
+            f"| {row['recipe']} | {RECIPES[row['recipe']][0]} | {data} | {cells[0]} | {cells[1]} |"
         )
+    folds = {row.get("folds") for row in rows} - {None}
+    split = (
+        f"{'/'.join(map(str, sorted(folds)))}-fold object-wise cross-validation (every image "
+        "scored once, by the model of the fold that held its object out)"
+        if folds
+        else "object-wise split (test fraction 0.25, seed 0 unless the row says)"
+    )
     lines.append(
-        f"\n{epochs} epochs each; object-wise split (test fraction 0.25, seed 0 unless the row says; Cornell "
-        "objects from benchmarks/cornell_samples_objects.txt); rectangle metric top-1 with "
+        f"\n{epochs} epochs each; {split}; Cornell "
+        "objects from benchmarks/cornell_samples_objects.txt; rectangle metric top-1 with "
         "--angle-mode symmetric --iou raster --jaw half-opening; last checkpoint. Produced by "
         "`python benchmarks/real_photos.py`."
     )
     return "\n".join(lines)
+
+
+def _key(row: dict) -> tuple:
+    return row["recipe"], row["data"], row.get("folds")
 
 
 def main() -> int:
@@ -140,18 +190,20 @@ def main() -> int:
     parser.add_argument(
         "--data", default="cornell", help="cornell, jacquard, joint, or several: cornell,joint"
     )
+    parser.add_argument("--folds", type=int, default=None, help="K-fold object-wise CV")
+    parser.add_argument("--parallel", type=int, default=1, help="folds trained side by side")
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     results = Path(args.out) / "results.json"
     done = json.loads(results.read_text()) if results.exists() else []
     for recipe in args.only.split(";"):
         for data in args.data.split(","):
-            if any(r["recipe"] == recipe and r["data"] == data for r in done):
+            if any(_key(r) == (recipe, data, args.folds) for r in done):
                 continue  # kept from an earlier, interrupted call
             row = one_row(recipe, data, args)
             # read again: another call may have added rows meanwhile
             done = json.loads(results.read_text()) if results.exists() else []
-            done = [r for r in done if (r["recipe"], r["data"]) != (recipe, data)] + [row]
+            done = [r for r in done if _key(r) != _key(row)] + [row]
             results.write_text(json.dumps(done, indent=1))
             (Path(args.out) / "results.md").write_text(table(done, args.epochs) + "\n")
     print(table(done, args.epochs))

@@ -10,7 +10,15 @@ import pytest
 
 from sgdn.data import open_dataset
 from sgdn.data.cornell import read_pcd_depth
-from sgdn.data.splits import make_split, object_wise_split, read_split, write_split
+from sgdn.data.splits import (
+    deal_folds,
+    image_wise_split,
+    make_split,
+    object_wise_split,
+    read_split,
+    split_of,
+    write_split,
+)
 from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.data.writers import write_dataset
 
@@ -141,6 +149,44 @@ def test_object_wise_keeps_objects_together():
     assert not test_objects & {objects[ids.index(i)] for i in split.train}
     assert len(split.test) >= 3
     assert object_wise_split(ids, objects, 0.25, seed=4) == split
+
+
+def test_folds_are_balanced_and_every_image_is_tested_once():
+    # hand-dealt: sizes 4, 4, 3, 2, 1 into 2 folds, largest first -> folds of 4+3 and 4+2+1
+    assert deal_folds([4, 4, 3, 2, 1], 2) == [0, 1, 0, 1, 1]
+    ids = [f"i{k}" for k in range(12)]
+    objects = ["a", "a", "a", "b", "b", "c", "c", "c", "d", "d", "e", "e"]
+    tested, sizes = [], []
+    for fold in range(3):
+        split = object_wise_split(ids, objects, seed=1, fold=(fold, 3))
+        held = {objects[ids.index(i)] for i in split.test}
+        assert not held & {objects[ids.index(i)] for i in split.train}
+        assert sorted(split.train + split.test) == sorted(ids) and split.fold == (fold, 3)
+        tested += split.test
+        sizes.append(len(split.test))
+    assert sorted(tested) == sorted(ids)
+    assert sorted(sizes) == [3, 4, 5]  # objects of 3, 3, 2, 2, 2 images: 3 | 3 | 2+2, then 2 -> a 3
+    images = [image_wise_split(ids, seed=2, fold=(f, 5)).test for f in range(5)]
+    assert sorted(sum(images, [])) == sorted(ids) and {len(t) for t in images} == {2, 3}
+    with pytest.raises(ValueError, match="fold must be in"):
+        object_wise_split(ids, objects, fold=(3, 3))
+    with pytest.raises(ValueError, match="num_folds must be between 2 and"):
+        object_wise_split(ids, objects, fold=(0, 6))  # five objects
+
+
+def test_folds_come_from_the_data_config(tmp_path):
+    from sgdn.config import DataConfig
+
+    data = open_dataset(
+        f"sgdn:{write_dataset(SynthDataset(6, seed=1, cfg=SMALL), tmp_path, 'sgdn')}"
+    )
+    folds = [split_of(data, DataConfig(split="image-wise", num_folds=3, fold=f)) for f in range(3)]
+    assert sorted(sum((s.test for s in folds), [])) == sorted(data.image_ids)
+    assert all(len(s.test) == 2 for s in folds)
+    with pytest.raises(ValueError, match="data.fold must be in"):
+        DataConfig(num_folds=3, fold=3)
+    with pytest.raises(ValueError, match="data.num_folds must be an integer >= 2"):
+        DataConfig(num_folds=1)
 
 
 def test_sgdn_image_size_follows_exif_orientation_as_opencv_decodes(tmp_path):

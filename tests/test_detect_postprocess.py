@@ -109,3 +109,57 @@ def test_negative_width_output_is_clamped():
     out.width[0, 0, 2, 2] = -0.5
     (grasp,) = best_grasps(out)
     assert grasp.width == 0.0
+
+
+def test_smoothing_keeps_constant_maps_and_mass_and_zero_is_the_raw_map():
+    from sgdn.decoding import grasp_probability, smoothed_probability
+
+    logits = torch.randn(2, 2, 12, 15)
+    assert torch.equal(smoothed_probability(logits, 0.0), grasp_probability(logits))
+    flat = torch.zeros(1, 2, 9, 9)  # p = 0.5 everywhere
+    assert torch.allclose(smoothed_probability(flat, 1.5), torch.full((1, 9, 9), 0.5))
+    spike = blank(height=31, width=31).confidence
+    spike[0, 0, 15, 15], spike[0, 1, 15, 15] = 0.0, 20.0  # p = 1 at the centre only
+    raw, smooth = grasp_probability(spike), smoothed_probability(spike, 2.0)
+    assert smooth.sum().item() == pytest.approx(raw.sum().item(), rel=1e-5)  # kernel sums to 1
+    # the centre keeps the Gaussian's own weight: (1 / sum_t exp(-t^2 / 8), t = -6..6)^2
+    weight = 1 / sum(math.exp(-(t**2) / 8) for t in range(-6, 7))
+    background = raw[0, 0, 0].item()
+    assert smooth[0, 15, 15].item() == pytest.approx(weight**2 + background * (1 - weight**2))
+    with pytest.raises(ValueError, match="sigma must be >= 0"):
+        smoothed_probability(logits, -1.0)
+
+
+def test_smoothing_picks_a_confident_neighbourhood_over_one_stray_pixel():
+    from sgdn.decoding import GraspDecoder
+
+    out = blank(height=32, width=40)
+    put(out, 0, 5, 5, 0.95, theta=0.0, width_px=10.0)  # one stray pixel, the raw maximum
+    for row in range(18, 25):  # a 7 x 7 block of confident pixels centred on (21, 30)
+        for col in range(27, 34):
+            put(out, 0, row, col, 0.8, theta=math.radians(90), width_px=50.0)
+    raw = decode_best(out, 0.5)[0].grasp
+    assert (raw.x, raw.y) == (5.0, 5.0)
+    smooth = decode_best(out, 0.5, sigma=2.0)[0].grasp
+    assert (smooth.x, smooth.y) == (30.0, 21.0) and smooth.width == pytest.approx(50.0, abs=1e-3)
+    assert smooth.score < 0.8  # the smoothed map's value there
+    peaks = peak_decodings(out, top_k=2, min_distance=3, threshold=0.3, sigma=2.0)[0]
+    assert [(d.col, d.row) for d in peaks] == [(30, 21)]  # the stray pixel falls under 0.3
+    decoder = GraspDecoder(confidence_threshold=0.5, sigma=2.0)
+    assert decoder.decode(out)[0][0].grasp == smooth
+    with pytest.raises(ValueError, match="sigma must be >= 0"):
+        GraspDecoder(sigma=-0.5)
+
+
+def test_decoder_and_detector_take_sigma_from_the_config():
+    from sgdn.config import load_config
+    from sgdn.decoding import GraspDecoder
+    from sgdn.detect.detector import GraspDetector
+
+    cfg = load_config(None, ["train.confidence_sigma=1.5", "model.backbone=resnet18"])
+    assert GraspDecoder.from_config(cfg).sigma == 1.5
+    assert GraspDecoder.from_config(load_config(None)).sigma == 0.0  # the paper: the raw map
+    detector = GraspDetector.from_config(cfg, sigma=0.5)
+    assert detector.decoder.sigma == 0.5
+    with pytest.raises(ValueError, match="train.confidence_sigma must be >= 0"):
+        load_config(None, ["train.confidence_sigma=-1"])

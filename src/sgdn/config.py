@@ -109,6 +109,9 @@ class TrainConfig:
     seed: int = 0
     val_every: int = 10  # epochs between validations (and always after the last epoch)
     confidence_threshold: float = 0.5  # validation: best pixel must exceed this probability
+    # Gaussian sigma (network-input pixels) smoothing the grasp-probability map before grasp
+    # points are picked, in validation and detection (sgdn.decoding); 0: the raw map (paper)
+    confidence_sigma: float = 0.0
     num_workers: int = 4  # DataLoader workers per process (0: load in the main process)
     device: str = "auto"  # "auto" (cuda if available), "cpu", "cuda", "cuda:1", ...
     amp: str = "auto"  # "auto" (bf16 on a supporting GPU), "bf16" or "off"; CPU is always off
@@ -121,6 +124,11 @@ class TrainConfig:
     checkpoint_every: int = 1  # epochs between writes of last.pt
 
     def __post_init__(self) -> None:
+        sigma = self.confidence_sigma
+        _check(
+            _finite(sigma) and sigma >= 0,
+            f"train.confidence_sigma must be >= 0 pixels, got {sigma}",
+        )
         if self.amp not in ("auto", "bf16", "off"):
             raise ValueError(f"train.amp must be 'auto', 'bf16' or 'off', got {self.amp!r}")
         if self.batch_size < 1 or self.epochs < 1:
@@ -208,6 +216,10 @@ class DataConfig:
     split: str = "image-wise"  # "image-wise", "object-wise" or "none" (all train, all validate)
     split_seed: int = 0
     test_fraction: float = 0.25  # paper: 75 % train, 25 % test
+    # Cross-validation: objects (object-wise) or images (image-wise) dealt into num_folds folds
+    # and fold `fold` held out, instead of test_fraction (sgdn.data.splits); None: no folds
+    num_folds: int | None = None
+    fold: int = 0
     # Online augmentation (crop centred on the labels, rotation, zoom); its crop_size is the
     # network input side and must equal model.input_size.
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -241,6 +253,15 @@ class DataConfig:
         _check(
             _finite(self.test_fraction) and 0 < self.test_fraction < 1,
             f"data.test_fraction must be in (0, 1), got {self.test_fraction}",
+        )
+        folds = self.num_folds
+        _check(
+            folds is None or (isinstance(folds, int) and folds >= 2),
+            f"data.num_folds must be an integer >= 2 (or null: no folds), got {folds}",
+        )
+        _check(
+            folds is None or 0 <= self.fold < folds,
+            f"data.fold must be in [0, data.num_folds={folds}), got {self.fold}",
         )
         _check(
             self.eval_crop in ("center", "object", "label"),

@@ -16,7 +16,10 @@ images of ``H x W`` network-input pixels:
 The functions below give grasps in **network-input pixel coordinates**: ``x`` = column,
 ``y`` = row (pixel centres at integer coordinates), ``theta`` radians counter-clockwise on
 screen towards the single-finger apex, ``width`` in pixels, ``score`` = the grasp probability
-at the point. :class:`GraspDecoder` maps them back to the original image through the inverse
+at the point. With ``sigma > 0`` the grasp-probability map is first smoothed by a Gaussian of
+``sigma`` network-input pixels (:func:`smoothed_probability`): points and scores are then those
+of the smoothed map, so a point is picked for a neighbourhood of confident pixels rather than
+for one stray pixel (on held-out real objects a better grasp point: README "Real photos"). :class:`GraspDecoder` maps them back to the original image through the inverse
 of the crop's affine (:func:`sgdn.data.affine.map_grasp`) and gives them the gripper's base
 ``d`` in original-image pixels: the one value a model was validated with
 (``data.gripper_base_px`` of its config, resolved when training starts).
@@ -27,6 +30,7 @@ most ``B x top_k`` values per field, so decoding costs a fraction of the network
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -89,6 +93,25 @@ def grasp_probability(confidence_logits: torch.Tensor) -> torch.Tensor:
     """Grasp probability ``[B, H, W]``: softmax channel 1 of ``[B, 2, H, W]`` logits."""
     logits = confidence_logits.float()
     return torch.sigmoid(logits[:, 1] - logits[:, 0])
+
+
+def smoothed_probability(confidence_logits: torch.Tensor, sigma: float = 0.0) -> torch.Tensor:
+    """Grasp probability ``[B, H, W]`` (:func:`grasp_probability`) smoothed by a normalised
+    Gaussian of standard deviation ``sigma`` pixels, truncated at ``ceil(3 sigma)`` and applied
+    as two 1-D convolutions on the tensor's device; borders are padded by replication, so a
+    constant map stays constant. ``sigma = 0``: the probability unchanged."""
+    prob = grasp_probability(confidence_logits)
+    if sigma < 0:
+        raise ValueError(f"smoothing sigma must be >= 0 pixels, got {sigma}")
+    if sigma == 0:
+        return prob
+    radius = int(math.ceil(3 * sigma))
+    steps = torch.arange(-radius, radius + 1, dtype=prob.dtype, device=prob.device)
+    kernel = torch.exp(-(steps**2) / (2 * sigma**2))
+    kernel = kernel / kernel.sum()
+    x = F.pad(prob[:, None], (radius, radius, radius, radius), mode="replicate")
+    x = F.conv2d(x, kernel.view(1, 1, 1, -1))
+    return F.conv2d(x, kernel.view(1, 1, -1, 1))[:, 0]
 
 
 def _gather_points(
@@ -160,17 +183,21 @@ def _decodings(
 
 
 def decode_best(
-    outputs: Any, confidence_threshold: float = 0.5, base: float = DEFAULT_BASE_PX
+    outputs: Any,
+    confidence_threshold: float = 0.5,
+    base: float = DEFAULT_BASE_PX,
+    sigma: float = 0.0,
 ) -> list[GraspDecoding | None]:
     """The best grasp per image (paper section V-B), with every likely direction at its point.
 
-    Candidates are pixels whose grasp probability exceeds ``confidence_threshold``; the most
-    confident one is the grasp point (ties: the first in row-major order); its angle is the most
-    probable class there, its width the decoded width. An image without candidate gives
-    ``None``: an explicit "no grasp", never an exception and never a made-up grasp.
+    Candidates are pixels whose grasp probability (smoothed by ``sigma`` pixels, module
+    docstring) exceeds ``confidence_threshold``; the most confident one is the grasp point
+    (ties: the first in row-major order); its angle is the most probable class there, its width
+    the decoded width. An image without candidate gives ``None``: an explicit "no grasp", never
+    an exception and never a made-up grasp.
     """
     confidence, _, _ = _check_outputs(outputs)
-    prob = grasp_probability(confidence).flatten(1)
+    prob = smoothed_probability(confidence, sigma).flatten(1)
     score, index = prob.max(dim=1)
     decoded = _decodings(
         score[:, None], index[:, None], outputs, confidence_threshold, base, confidence.shape[3]
@@ -189,7 +216,7 @@ def best_grasps(
 
 
 def peak_points(
-    outputs: Any, top_k: int, min_distance: int = 5, threshold: float = 0.5
+    outputs: Any, top_k: int, min_distance: int = 5, threshold: float = 0.5, sigma: float = 0.0
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Peak scores and flat pixel indices ``[B, min(top_k, H*W)]`` on the device, by
     descending score; slots without a peak have score -1 (see :func:`peak_decodings`)."""
@@ -198,7 +225,7 @@ def peak_points(
     if min_distance < 0:
         raise ValueError(f"min_distance must be >= 0 pixels, got {min_distance}")
     confidence, _, _ = _check_outputs(outputs)
-    prob = grasp_probability(confidence)
+    prob = smoothed_probability(confidence, sigma)
     window = 2 * int(min_distance) + 1
     pooled = F.max_pool2d(prob[:, None], window, stride=1, padding=int(min_distance))[:, 0]
     peaks = (prob == pooled) & (prob > threshold)
@@ -212,15 +239,17 @@ def peak_decodings(
     min_distance: int = 5,
     threshold: float = 0.5,
     base: float = DEFAULT_BASE_PX,
+    sigma: float = 0.0,
 ) -> list[list[GraspDecoding]]:
-    """Up to ``top_k`` grasps per image at local maxima of the grasp probability.
+    """Up to ``top_k`` grasps per image at local maxima of the grasp probability (smoothed by
+    ``sigma`` pixels, module docstring).
 
     A pixel is a peak when its probability exceeds ``threshold`` and equals the maximum of its
     ``(2 * min_distance + 1)`` square window (max-pool peak picking, on the device); peaks are
     returned by descending score. Plateaus of exactly equal values may give several adjacent
     peaks. Images without a peak give an empty list.
     """
-    score, index = peak_points(outputs, top_k, min_distance, threshold)
+    score, index = peak_points(outputs, top_k, min_distance, threshold, sigma)
     width = outputs.confidence.shape[3]
     return _decodings(score, index, outputs, threshold, base, width)
 
@@ -260,7 +289,9 @@ class GraspDecoder:
     * ``confidence_threshold``: a grasp pixel's probability must exceed it (else "no grasp");
     * ``min_distance``: multi-grasp peaks are at least this many network-input pixels apart;
     * ``base_px``: the triangle base ``d`` of every grasp, in **original-image** pixels (the
-      rectangle metric's jaw): the gripper's, not the network's.
+      rectangle metric's jaw): the gripper's, not the network's;
+    * ``sigma``: the grasp-probability map is smoothed by a Gaussian of this many network-input
+      pixels before points are picked (0: off; module docstring).
 
     Build it with :meth:`from_config` so that validation, ``sgdn eval``, ``sgdn predict``, the
     demo and the benchmarks decode a model the same way.
@@ -269,15 +300,18 @@ class GraspDecoder:
     confidence_threshold: float = 0.5
     min_distance: int = 5
     base_px: float = DEFAULT_BASE_PX
+    sigma: float = 0.0
 
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> GraspDecoder:
-        """The decoder of an experiment: ``train.confidence_threshold`` and
-        ``data.gripper_base_px`` (``None`` in configs written before it was resolved at the start
-        of training: the paper's 40 px), unless given in ``overrides``."""
+        """The decoder of an experiment: ``train.confidence_threshold``,
+        ``train.confidence_sigma`` and ``data.gripper_base_px`` (``None`` in configs written
+        before it was resolved at the start of training: the paper's 40 px), unless given in
+        ``overrides``."""
         base = cfg.data.gripper_base_px
         settings = {
             "confidence_threshold": cfg.train.confidence_threshold,
+            "sigma": float(cfg.train.confidence_sigma),
             "base_px": DEFAULT_BASE_PX if base is None else float(base),
         }
         settings.update(overrides)
@@ -288,6 +322,8 @@ class GraspDecoder:
             raise ValueError(
                 f"confidence threshold must be in [0, 1), got {self.confidence_threshold}"
             )
+        if not (math.isfinite(self.sigma) and self.sigma >= 0):
+            raise ValueError(f"smoothing sigma must be >= 0 pixels, got {self.sigma}")
         if self.min_distance < 0 or not self.base_px > 0:
             raise ValueError(
                 f"need min_distance >= 0 and base_px > 0, got {self.min_distance}, {self.base_px}"
@@ -298,10 +334,11 @@ class GraspDecoder:
         pixels, best first; an empty list is "no grasp"."""
         if top_k < 1:
             raise ValueError(f"top_k must be >= 1, got {top_k}")
-        threshold = self.confidence_threshold
+        threshold, sigma = self.confidence_threshold, self.sigma
         if top_k == 1:
-            return [[d] if d is not None else [] for d in decode_best(outputs, threshold)]
-        return peak_decodings(outputs, top_k, self.min_distance, threshold)
+            best = decode_best(outputs, threshold, sigma=sigma)
+            return [[d] if d is not None else [] for d in best]
+        return peak_decodings(outputs, top_k, self.min_distance, threshold, sigma=sigma)
 
     def to_original(
         self, decoding: GraspDecoding, affine: np.ndarray

@@ -40,6 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--predictions-out", help="write the predictions as PRED.json")
     parser.add_argument("--threshold", type=float, default=None, help="grasp probability")
     parser.add_argument(
+        "--sigma", type=float, default=None,
+        help="smooth the grasp-probability map by a Gaussian of this many network-input pixels "
+        "before picking grasps (default: the checkpoint's train.confidence_sigma; 0: off)",
+    )  # fmt: skip
+    parser.add_argument(
         "--crop", choices=["center", "object"], default=None,
         help="label-free evaluation crop (default: the checkpoint's data.eval_crop)",
     )  # fmt: skip
@@ -64,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
     kwargs = {"dtype": args.dtype}
     if args.threshold is not None:
         kwargs["confidence_threshold"] = args.threshold
+    if args.sigma is not None:
+        kwargs["sigma"] = args.sigma
     if args.crop is not None:
         kwargs["crop"] = args.crop
     detector = detector_from_args(args, **kwargs)

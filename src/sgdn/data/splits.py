@@ -10,6 +10,12 @@
   public code calls "object-wise": the first 75 % of the images in id order train, the rest
   test (neighbouring Cornell images tend to show the same object, but not always).
 
+Folds (cross-validation, ``num_folds`` K and ``fold`` i): instead of one test fraction, the
+images (image-wise) or whole objects (object-wise), shuffled with ``seed``, are dealt into K
+folds of near-equal image counts (objects with the most images first, each to the fold with the
+fewest images so far); fold i is the test set and the other K - 1 train. Over i = 0 .. K - 1 every image is
+tested exactly once, by a model that never saw it (or its object).
+
 A split is written as two plain-text files ``<name>-train.txt`` and ``<name>-test.txt``, one
 image id per line (the naming of the SGDN authors' lists), so a result can name its split.
 """
@@ -35,6 +41,7 @@ class Split:
     kind: str = "image-wise"
     seed: int = 0
     approximate: bool = False  # True for the contiguous "object-wise" approximation
+    fold: tuple[int, int] | None = None  # (i, K): fold i of K is the test set
 
     def indices(self, dataset) -> tuple[list[int], list[int]]:
         """Positions of the train and test ids in ``dataset.image_ids``."""
@@ -47,8 +54,43 @@ class Split:
         return [where[i] for i in self.train], [where[i] for i in self.test]
 
 
-def image_wise_split(image_ids, test_fraction: float = 0.25, seed: int = 0) -> Split:
+def deal_folds(sizes, num_folds: int, seed: int = 0) -> list[int]:
+    """The fold of each group (an image, or an object with ``sizes[j]`` images): largest groups
+    first (equal sizes in the order of a ``seed`` permutation), each to the fold with the fewest
+    images so far (the lowest index on ties)."""
+    sizes = list(sizes)
+    if not 2 <= num_folds <= len(sizes):
+        raise ValueError(
+            f"num_folds must be between 2 and the number of groups ({len(sizes)}), got {num_folds}"
+        )
+    filled = [0] * num_folds
+    fold_of = [0] * len(sizes)
+    order = sorted(np.random.default_rng(seed).permutation(len(sizes)), key=lambda j: -sizes[j])
+    for j in order:
+        target = int(np.argmin(filled))
+        fold_of[j] = target
+        filled[target] += sizes[j]
+    return fold_of
+
+
+def _check_fold(fold: tuple[int, int]) -> None:
+    index, count = fold
+    if not 0 <= index < count:
+        raise ValueError(f"fold must be in [0, num_folds={count}), got {index}")
+
+
+def image_wise_split(
+    image_ids, test_fraction: float = 0.25, seed: int = 0, fold: tuple[int, int] | None = None
+) -> Split:
     ids = list(image_ids)
+    if fold is not None:
+        _check_fold(fold)
+        fold_of = deal_folds([1] * len(ids), fold[1], seed)
+        test = {i for i, f in zip(ids, fold_of, strict=True) if f == fold[0]}
+        return Split(
+            [i for i in ids if i not in test], [i for i in ids if i in test],
+            "image-wise", seed, fold=fold,
+        )  # fmt: skip
     _check_fraction(test_fraction, len(ids))
     order = np.random.default_rng(seed).permutation(len(ids))
     num_test = max(1, int(round(test_fraction * len(ids))))
@@ -64,8 +106,10 @@ def object_wise_split(
     test_fraction: float = 0.25,
     seed: int = 0,
     contiguous: bool = False,
+    fold: tuple[int, int] | None = None,
 ) -> Split:
-    """Object-wise split (module docstring); ``object_ids[i]`` belongs to ``image_ids[i]``."""
+    """Object-wise split (module docstring); ``object_ids[i]`` belongs to ``image_ids[i]``;
+    ``fold`` (i, K): the objects of fold i of K are held out instead of ``test_fraction``."""
     ids, objects = list(image_ids), list(object_ids)
     _check_fraction(test_fraction, len(ids))
     if any(o is None for o in objects):
@@ -76,14 +120,23 @@ def object_wise_split(
                 "is impossible (for Cornell, provide z.txt). Ask for the contiguous "
                 "approximation explicitly (--contiguous) if that is what you want."
             )
+        if fold is not None:
+            raise ValueError("folds need every image's object id (no contiguous approximation)")
         ordered = sorted(ids)
         cut = len(ordered) - max(1, int(round(test_fraction * len(ordered))))
         return Split(ordered[:cut], ordered[cut:], "object-wise", seed, approximate=True)
     unique = sorted(set(objects))
-    order = np.random.default_rng(seed).permutation(len(unique))
     per_object: dict[str, int] = {}
     for o in objects:
         per_object[o] = per_object.get(o, 0) + 1
+    if fold is not None:
+        _check_fold(fold)
+        fold_of = deal_folds([per_object[o] for o in unique], fold[1], seed)
+        held = {o for o, f in zip(unique, fold_of, strict=True) if f == fold[0]}
+        train = [i for i, o in zip(ids, objects, strict=True) if o not in held]
+        test = [i for i, o in zip(ids, objects, strict=True) if o in held]
+        return Split(train, test, "object-wise", seed, fold=fold)
+    order = np.random.default_rng(seed).permutation(len(unique))
     test_objects: set[str] = set()
     num_test = 0
     for k in order:
@@ -107,30 +160,34 @@ def make_split(
     seed: int = 0,
     contiguous=False,
     object_ids: dict[str, str] | None = None,
+    fold: tuple[int, int] | None = None,
 ) -> Split:
     """Split a :class:`~sgdn.data.dataset.GraspDataset` (``image_ids``; ``object_id(image_id)``,
     None when unknown, for object-wise). ``object_ids`` (image id -> object id, e.g. from
-    :func:`read_object_ids`) names the objects of the images it lists, before the dataset's."""
+    :func:`read_object_ids`) names the objects of the images it lists, before the dataset's.
+    ``fold`` (i, K): fold i of K is the test set (module docstring)."""
     if kind == "image-wise":
-        return image_wise_split(dataset.image_ids, test_fraction, seed)
+        return image_wise_split(dataset.image_ids, test_fraction, seed, fold)
     if kind == "none":
         return Split(list(dataset.image_ids), list(dataset.image_ids), "none", seed)
     if kind == "object-wise":
         known = object_ids or {}
         objects = [known.get(i) or dataset.object_id(i) for i in dataset.image_ids]
-        return object_wise_split(dataset.image_ids, objects, test_fraction, seed, contiguous)
+        return object_wise_split(dataset.image_ids, objects, test_fraction, seed, contiguous, fold)
     raise ValueError(f"split kind must be one of {SPLIT_KINDS}, got {kind!r}")
 
 
 def split_of(dataset, data_cfg, kind: str | None = None) -> Split:
     """The split an experiment's ``data`` section makes of ``dataset`` (:class:`sgdn.config.
-    DataConfig`: ``split``, ``test_fraction``, ``split_seed``, ``object_ids``); ``kind``
+    DataConfig`: ``split``, ``test_fraction``, ``split_seed``, ``object_ids``, ``num_folds`` and
+    ``fold``); ``kind``
     replaces its ``split``, e.g. to score an image-wise model on its object-wise held-out
     images."""
     kind = data_cfg.split if kind is None else kind
     objects = read_object_ids(data_cfg.object_ids) if data_cfg.object_ids else None
+    fold = (data_cfg.fold, data_cfg.num_folds) if data_cfg.num_folds else None
     return make_split(
-        dataset, kind, data_cfg.test_fraction, data_cfg.split_seed, object_ids=objects
+        dataset, kind, data_cfg.test_fraction, data_cfg.split_seed, object_ids=objects, fold=fold
     )
 
 

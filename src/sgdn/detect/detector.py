@@ -232,9 +232,9 @@ class GraspDetector:
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
         them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
-        ``confidence_threshold``, ``min_distance``, ``base_px``.
+        ``confidence_threshold``, ``min_distance``, ``base_px``, ``sigma``.
         """
-        decoder_keys = ("confidence_threshold", "min_distance", "base_px")
+        decoder_keys = ("confidence_threshold", "min_distance", "base_px", "sigma")
         decoder = GraspDecoder.from_config(
             cfg, **{k: overrides.pop(k) for k in decoder_keys if k in overrides}
         )
