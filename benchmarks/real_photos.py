@@ -24,6 +24,10 @@ saw its object: 53 Cornell photos instead of 16, and no single lucky split. ``--
 runs N folds side by side (each training uses one torch thread).
 
     python benchmarks/real_photos.py --out runs/cv --folds 4 --parallel 2 --only "base;all stages"
+
+``--rescore`` scores the checkpoints an earlier call trained again instead of training anew
+(a fold without its ``last.pt`` still trains), e.g. with other decoding: ``--sigma S`` passes
+``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``).
 """
 
 from __future__ import annotations
@@ -115,15 +119,18 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
         f"train.epochs={args.epochs}", f"train.val_every={args.epochs}",
         *data_overrides, *overrides, *fold_overrides,
     ]  # fmt: skip
+    checkpoint = run_dir / "checkpoints" / "last.pt"
     start = time.time()
-    run(train, log)
+    if not (args.rescore and checkpoint.is_file()):
+        run(train, log)
     row = {"fold": fold, "train_command": train, "train_seconds": time.time() - start}
+    decoding = [] if args.sigma is None else ["--sigma", str(args.sigma)]
     for crop in ("object", "center"):
         out = run_dir / f"eval-{crop}.json"
         evaluate = [
-            *sgdn, "eval", "--checkpoint", str(run_dir / "checkpoints" / "last.pt"),
+            *sgdn, "eval", "--checkpoint", str(checkpoint),
             "--data", spec, "--split", "object-wise", *METRIC, "--crop", crop,
-            "--json", str(out),
+            *decoding, "--json", str(out),
         ]  # fmt: skip
         run(evaluate, log)
         result = json.loads(out.read_text())
@@ -134,7 +141,7 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
 
 def one_row(recipe: str, data: str, args) -> dict:
     """A table row: one split, or the pooled score of every fold."""
-    row = {"recipe": recipe, "data": data, "folds": args.folds}
+    row = {"recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma}
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
     with ThreadPoolExecutor(args.parallel) as pool:
@@ -172,7 +179,8 @@ def table(rows: list[dict], epochs: int) -> str:
     lines.append(
         f"\n{epochs} epochs each; {split}; Cornell "
         "objects from benchmarks/cornell_samples_objects.txt; rectangle metric top-1 with "
-        "--angle-mode symmetric --iou raster --jaw half-opening; last checkpoint. Produced by "
+        "--angle-mode symmetric --iou raster --jaw half-opening; last checkpoint, decoded with "
+        "its train.confidence_sigma unless rescored (--sigma, in results.json). Produced by "
         "`python benchmarks/real_photos.py`."
     )
     return "\n".join(lines)
@@ -192,13 +200,15 @@ def main() -> int:
     )
     parser.add_argument("--folds", type=int, default=None, help="K-fold object-wise CV")
     parser.add_argument("--parallel", type=int, default=1, help="folds trained side by side")
+    parser.add_argument("--rescore", action="store_true", help="score existing checkpoints")
+    parser.add_argument("--sigma", type=float, default=None, help="sgdn eval --sigma")
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     results = Path(args.out) / "results.json"
     done = json.loads(results.read_text()) if results.exists() else []
     for recipe in args.only.split(";"):
         for data in args.data.split(","):
-            if any(_key(r) == (recipe, data, args.folds) for r in done):
+            if not args.rescore and any(_key(r) == (recipe, data, args.folds) for r in done):
                 continue  # kept from an earlier, interrupted call
             row = one_row(recipe, data, args)
             # read again: another call may have added rows meanwhile

@@ -48,6 +48,21 @@ def test_export_stores_float16_and_loads_back(tmp_path):
     assert not (tmp_path / "big-fp16.pt").exists()
 
 
+def test_export_can_store_another_decoding_with_the_same_weights(tmp_path):
+    from sgdn.checkpoint import checkpoint_config, load_checkpoint
+
+    source = _small_checkpoint(tmp_path / "small-fp32.pt")
+    pretrained.export_pretrained(source, tmp_path / "a.pt")
+    pretrained.export_pretrained(tmp_path / "a.pt", tmp_path / "b.pt", {"confidence_sigma": 1.5})
+    a, b = load_checkpoint(tmp_path / "a.pt"), load_checkpoint(tmp_path / "b.pt")
+    assert checkpoint_config(b).train.confidence_sigma == 1.5
+    assert checkpoint_config(b).train.lr == checkpoint_config(a).train.lr
+    assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+    with pytest.raises(ValueError, match="confidence_sigma must be >= 0"):
+        pretrained.export_pretrained(source, tmp_path / "c.pt", {"confidence_sigma": -1})
+    assert not (tmp_path / "c.pt").exists()
+
+
 def test_unknown_and_damaged_models_are_refused(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="known models"):
         pretrained.entry("no-such-model")

@@ -30,6 +30,7 @@ train:
   lr_gamma: 0.3
   val_every: 5
   confidence_threshold: 0.05  # report the best pixel unless it is clearly not a grasp
+  confidence_sigma: 3.0  # pick the best neighbourhood, not the best pixel (README "Real photos")
   num_workers: 2
   num_threads: 1  # a shared 2-core CPU: one torch thread per process is several times faster
   device: cpu
