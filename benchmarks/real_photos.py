@@ -65,6 +65,10 @@ DATA = {
 # name -> (what changes, overrides of configs/tabletop_small.yaml)
 RECIPES: dict[str, tuple[str, list[str]]] = {
     "base": ("tabletop_small as shipped: stem and first three backbone stages frozen", []),
+    "before 2026-12-18": (
+        "the config before: region labels 0.15 of the opening, raw grasp map",
+        ["data.region_opening_fraction=0.15", "train.confidence_sigma=0"],
+    ),
     "base, split seed 1": ("as shipped, other held-out objects", ["data.split_seed=1"]),
     "all stages": ("every backbone stage fine-tunes", ["model.frozen_stages=0"]),
     "all stages, split seed 1": (
@@ -73,9 +77,18 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
     ),
     "frozen-3": ("stem and first two stages frozen", ["model.frozen_stages=3"]),
     "scale 0.7": ("more pixels per object: 0.7 of the 640 px image", ["data.augment.scale=0.7"]),
+    "scale 0.85": ("more pixels per object: 0.85 of the 640 px image", ["data.augment.scale=0.85"]),
     "region 0.3": (
         "region labels twice as thick along the closing direction",
         ["data.region_opening_fraction=0.3"],
+    ),
+    "region 0.5": (
+        "region labels half the opening thick along the closing direction",
+        ["data.region_opening_fraction=0.5"],
+    ),
+    "region 0.3, scale 0.7": (
+        "region labels 0.3 of the opening thick, 0.7 of the 640 px image",
+        ["data.region_opening_fraction=0.3", "data.augment.scale=0.7"],
     ),
     "synthetic 60": (
         "plus 60 domain-randomised synthetic scenes in training",
@@ -141,7 +154,10 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
 
 def one_row(recipe: str, data: str, args) -> dict:
     """A table row: one split, or the pooled score of every fold."""
-    row = {"recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma}
+    row = {
+        "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
+        "epochs": args.epochs,
+    }  # fmt: skip
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
     with ThreadPoolExecutor(args.parallel) as pool:
@@ -155,7 +171,7 @@ def one_row(recipe: str, data: str, args) -> dict:
     return row
 
 
-def table(rows: list[dict], epochs: int) -> str:
+def table(rows: list[dict]) -> str:
     lines = [
         "| recipe | change | data (held-out objects) | top-1, object crop | top-1, centre crop |",
         "|---|---|---|---|---|",
@@ -177,7 +193,8 @@ def table(rows: list[dict], epochs: int) -> str:
         else "object-wise split (test fraction 0.25, seed 0 unless the row says)"
     )
     lines.append(
-        f"\n{epochs} epochs each; {split}; Cornell "
+        f"\n{'/'.join(map(str, sorted({r.get('epochs', 20) for r in rows})))} epochs each "
+        f"(results.json); {split}; Cornell "
         "objects from benchmarks/cornell_samples_objects.txt; rectangle metric top-1 with "
         "--angle-mode symmetric --iou raster --jaw half-opening; last checkpoint, decoded with "
         "its train.confidence_sigma unless rescored (--sigma, in results.json). Produced by "
@@ -215,8 +232,8 @@ def main() -> int:
             done = json.loads(results.read_text()) if results.exists() else []
             done = [r for r in done if _key(r) != _key(row)] + [row]
             results.write_text(json.dumps(done, indent=1))
-            (Path(args.out) / "results.md").write_text(table(done, args.epochs) + "\n")
-    print(table(done, args.epochs))
+            (Path(args.out) / "results.md").write_text(table(done) + "\n")
+    print(table(done))
     return 0
 
 

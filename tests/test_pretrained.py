@@ -145,3 +145,5 @@ def test_tabletop_small_was_trained_with_the_shipped_config():
     assert asdict(shipped.train)["epochs"] == config.train.epochs
     assert asdict(shipped.train)["lr_milestones"] == config.train.lr_milestones
     assert asdict(shipped.data.augment) == asdict(config.data.augment)
+    assert shipped.data.region_opening_fraction == config.data.region_opening_fraction
+    assert shipped.train.confidence_sigma == config.train.confidence_sigma
