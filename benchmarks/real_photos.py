@@ -133,10 +133,11 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
         *data_overrides, *overrides, *fold_overrides,
     ]  # fmt: skip
     checkpoint = run_dir / "checkpoints" / "last.pt"
-    start = time.time()
+    start, seconds = time.time(), None  # None: an earlier call's checkpoint, rescored
     if not (args.rescore and checkpoint.is_file()):
         run(train, log)
-    row = {"fold": fold, "train_command": train, "train_seconds": time.time() - start}
+        seconds = time.time() - start
+    row = {"fold": fold, "train_command": train, "train_seconds": seconds}
     decoding = [] if args.sigma is None else ["--sigma", str(args.sigma)]
     for crop in ("object", "center"):
         out = run_dir / f"eval-{crop}.json"
@@ -163,7 +164,7 @@ def one_row(recipe: str, data: str, args) -> dict:
     with ThreadPoolExecutor(args.parallel) as pool:
         parts = list(pool.map(lambda i: train_and_score(recipe, data, args, i), range(args.folds)))
     row["per_fold"] = parts
-    row["train_seconds"] = sum(p["train_seconds"] for p in parts)
+    row["train_seconds"] = sum(p["train_seconds"] or 0.0 for p in parts)
     for crop in ("object", "center"):
         correct = sum(p[crop]["num_correct"] for p in parts)
         images = sum(p[crop]["num_images"] for p in parts)
