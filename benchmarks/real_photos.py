@@ -63,31 +63,19 @@ DATA = {
 }
 
 # name -> (what changes, overrides of configs/tabletop_small.yaml)
-# Overrides of configs/tabletop_small.yaml as it is now (region labels 0.3 of the opening, grasp
-# map smoothed by 3 px); OLD gives back the labels of the config before 2026-12-18 (0.15), which
-# the README's single-split tables were measured with (and the raw map: "before 2026-12-18").
-OLD = ["data.region_opening_fraction=0.15"]
 RECIPES: dict[str, tuple[str, list[str]]] = {
     "base": ("tabletop_small as shipped: stem and first three backbone stages frozen", []),
-    "before 2026-12-18": (
-        "the config before: region labels 0.15 of the opening, raw grasp map",
-        [*OLD, "train.confidence_sigma=0"],
+    "before 2026-12-18": ("the config before: the raw grasp map", ["train.confidence_sigma=0"]),
+    "region 0.3": (
+        "region labels twice as thick along the closing direction",
+        ["data.region_opening_fraction=0.3"],
     ),
-    "region 0.15": ("region labels 0.15 of the opening thick (the config before)", OLD),
     "region 0.5": (
         "region labels half the opening thick along the closing direction",
         ["data.region_opening_fraction=0.5"],
     ),
     "all stages": ("every backbone stage fine-tunes", ["model.frozen_stages=0"]),
-    "all stages, region 0.15": (
-        "every backbone stage fine-tunes, region labels 0.15",
-        ["model.frozen_stages=0", *OLD],
-    ),
     "scale 0.7": ("more pixels per object: 0.7 of the 640 px image", ["data.augment.scale=0.7"]),
-    "scale 0.7, region 0.15": (
-        "0.7 of the 640 px image, region labels 0.15",
-        ["data.augment.scale=0.7", *OLD],
-    ),
     "base, split seed 1": ("as shipped, other held-out objects", ["data.split_seed=1"]),
     "all stages, split seed 1": (
         "every stage fine-tunes, other held-out objects",

@@ -40,7 +40,6 @@ data:
   test_fraction: 0.25
   eval_crop: object
   cache_dir: ~/.cache/sgdn/resized
-  region_opening_fraction: 0.3  # region labels 0.3 of the opening thick (0.15: 30/53, 0.3: 39/53, README)
   augment:
     crop_size: 160
     long_side: 640
