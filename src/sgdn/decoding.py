@@ -19,8 +19,9 @@ screen towards the single-finger apex, ``width`` in pixels, ``score`` = the gras
 at the point. With ``sigma > 0`` the grasp-probability map is first smoothed by a Gaussian of
 ``sigma`` network-input pixels (:func:`smoothed_probability`): points and scores are then those
 of the smoothed map, so a point is picked for a neighbourhood of confident pixels rather than
-for one stray pixel (on held-out real objects a better grasp point: README "Real photos"). :class:`GraspDecoder` maps them back to the original image through the inverse
-of the crop's affine (:func:`sgdn.data.affine.map_grasp`) and gives them the gripper's base
+for one stray pixel (on held-out real objects a better grasp point: README "Real photos").
+:class:`GraspDecoder` maps them back to the original image through the inverse of the crop's
+affine (:func:`sgdn.data.affine.map_grasp`) and gives them the gripper's base
 ``d`` in original-image pixels: the one value a model was validated with
 (``data.gripper_base_px`` of its config, resolved when training starts).
 

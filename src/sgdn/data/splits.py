@@ -13,8 +13,8 @@
 Folds (cross-validation, ``num_folds`` K and ``fold`` i): instead of one test fraction, the
 images (image-wise) or whole objects (object-wise), shuffled with ``seed``, are dealt into K
 folds of near-equal image counts (objects with the most images first, each to the fold with the
-fewest images so far); fold i is the test set and the other K - 1 train. Over i = 0 .. K - 1 every image is
-tested exactly once, by a model that never saw it (or its object).
+fewest images so far); fold i is the test set and the other K - 1 train. Over i = 0 .. K - 1
+every image is tested exactly once, by a model that never saw it (or its object).
 
 A split is written as two plain-text files ``<name>-train.txt`` and ``<name>-test.txt``, one
 image id per line (the naming of the SGDN authors' lists), so a result can name its split.
@@ -73,10 +73,14 @@ def deal_folds(sizes, num_folds: int, seed: int = 0) -> list[int]:
     return fold_of
 
 
-def _check_fold(fold: tuple[int, int]) -> None:
+def _fold_members(groups: list, sizes: list[int], fold: tuple[int, int], seed: int) -> set:
+    """The groups (images or objects, with ``sizes[j]`` images each) that :func:`deal_folds`
+    deals into fold ``fold[0]`` of ``fold[1]``."""
     index, count = fold
     if not 0 <= index < count:
         raise ValueError(f"fold must be in [0, num_folds={count}), got {index}")
+    fold_of = deal_folds(sizes, count, seed)
+    return {g for g, f in zip(groups, fold_of, strict=True) if f == index}
 
 
 def image_wise_split(
@@ -84,9 +88,7 @@ def image_wise_split(
 ) -> Split:
     ids = list(image_ids)
     if fold is not None:
-        _check_fold(fold)
-        fold_of = deal_folds([1] * len(ids), fold[1], seed)
-        test = {i for i, f in zip(ids, fold_of, strict=True) if f == fold[0]}
+        test = _fold_members(ids, [1] * len(ids), fold, seed)
         return Split(
             [i for i in ids if i not in test], [i for i in ids if i in test],
             "image-wise", seed, fold=fold,
@@ -130,9 +132,7 @@ def object_wise_split(
     for o in objects:
         per_object[o] = per_object.get(o, 0) + 1
     if fold is not None:
-        _check_fold(fold)
-        fold_of = deal_folds([per_object[o] for o in unique], fold[1], seed)
-        held = {o for o, f in zip(unique, fold_of, strict=True) if f == fold[0]}
+        held = _fold_members(unique, [per_object[o] for o in unique], fold, seed)
         train = [i for i, o in zip(ids, objects, strict=True) if o not in held]
         test = [i for i, o in zip(ids, objects, strict=True) if o in held]
         return Split(train, test, "object-wise", seed, fold=fold)
@@ -180,9 +180,8 @@ def make_split(
 def split_of(dataset, data_cfg, kind: str | None = None) -> Split:
     """The split an experiment's ``data`` section makes of ``dataset`` (:class:`sgdn.config.
     DataConfig`: ``split``, ``test_fraction``, ``split_seed``, ``object_ids``, ``num_folds`` and
-    ``fold``); ``kind``
-    replaces its ``split``, e.g. to score an image-wise model on its object-wise held-out
-    images."""
+    ``fold``); ``kind`` replaces its ``split``, e.g. to score an image-wise model on its
+    object-wise held-out images."""
     kind = data_cfg.split if kind is None else kind
     objects = read_object_ids(data_cfg.object_ids) if data_cfg.object_ids else None
     fold = (data_cfg.fold, data_cfg.num_folds) if data_cfg.num_folds else None
