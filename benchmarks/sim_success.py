@@ -1,7 +1,7 @@
 """Simulated grasp success of the demo model against its baselines (issue 9's goals).
 
     .venv/bin/python benchmarks/sim_success.py --checkpoint demo_out/checkpoint.pt [--num 100]
-        [--seed 0] [--workers 2] [--json OUT]
+        [--seed 0] [--workers 2] [--json OUT] [--opening fingers|depth|network]
 
 Measures, with the default settings of :mod:`sgdn.sim.settings` and the three-finger gripper:
 the oracle on single-object scenes; the model, its flipped grasp and the symmetric policy on
@@ -63,13 +63,19 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", default=None)
+    parser.add_argument(
+        "--opening", choices=("fingers", "depth", "network"), default=None,
+        help="how the model policies' detector reads openings (default: the detector's)",
+    )  # fmt: skip
     args = parser.parse_args()
     before = machine()
     rates, results = {}, {}
     for scenes, policy in RUNS:
         settings = SimSettings().with_overrides(scene={"kind": scenes})
         checkpoint = args.checkpoint if policy in ("model", "flipped", "symmetric") else None
-        summary = run_trials(policy, args.num, args.seed, settings, args.workers, checkpoint)
+        summary = run_trials(
+            policy, args.num, args.seed, settings, args.workers, checkpoint, opening=args.opening
+        )
         low, high = summary["ci95"]
         rates[(scenes, policy)] = summary["success_rate"]
         results[f"{scenes}/{policy}"] = {
@@ -106,6 +112,7 @@ def main() -> None:
         "num": args.num,
         "seed": args.seed,
         "workers": args.workers,
+        "opening": args.opening or "the detector's default",
         "results": results,
         "goals": goals,
         "machine_before": before,

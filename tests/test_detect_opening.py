@@ -11,7 +11,14 @@ from tests.conftest import JACQUARD_SAMPLES
 from tests.test_detect_detector import BrightSpotModel, spot_image
 
 from sgdn.detect.detector import GraspDetector
-from sgdn.detect.opening import clear_object, cross_section
+from sgdn.detect.opening import (
+    DEFAULT_OPENING,
+    OPENINGS,
+    clear_fingers,
+    clear_object,
+    cross_section,
+    fingertips,
+)
 from sgdn.geometry import TriangleGrasp
 
 BALL = "2f486f"  # prefix of the football's Jacquard object id
@@ -82,15 +89,72 @@ def test_clear_object_widens_narrow_grasps_on_the_object_only():
         clear_object([narrow], depth, (48, 64))
 
 
+def test_fingertips_by_hand():
+    grasp = TriangleGrasp(50, 50, 0.0, 20.0, 16.0)
+    assert np.allclose(fingertips(grasp, [20.0])[0], [[60, 50], [40, 42], [40, 58]])
+    up = TriangleGrasp(50, 50, math.pi / 2, 20.0, 16.0)  # apex up the screen (row - 10)
+    assert np.allclose(fingertips(up, [20.0, 30.0]), [[[50, 40], [42, 60], [58, 60]],
+                                                      [[50, 35], [42, 65], [58, 65]]])  # fmt: skip
+
+
+def dumbbell(wall_to: int | None = None, rows=(10, 86)) -> np.ndarray:
+    """Depth of an object 20 px wide (columns 60..79) through its middle rows 45..55 and 40 px
+    wide (columns 50..89) in rows 30..44 and 56..69, and optionally a wall in columns
+    30..``wall_to`` (``rows``)."""
+    mask = np.zeros((96, 128), bool)
+    mask[45:56, 60:80] = True
+    mask[30:45, 50:90] = mask[56:70, 50:90] = True
+    if wall_to is not None:
+        mask[rows[0] : rows[1], 30 : wall_to + 1] = True
+    return np.where(mask, 0.75, 0.8).astype(np.float32)
+
+
+def test_clear_fingers_moves_the_base_fingers_off_the_object():
+    """Closing along the rows (theta = 0) through the narrow middle: the centre line crosses
+    20 px, but the base fingers (d = 20, 10 px above and below) land on the 40 px wide parts.
+    A fingertip is a disc of radius 2 (0.1 d), sampled at its centre and 8 rim points: the base
+    fingers at column 70 - w / 2 are clear when rint(72 - w / 2) <= 49, first at w = 46 (45
+    puts the rim on rint(49.5) = 50); the apex at 70 + 23 is off the middle."""
+    grasp = TriangleGrasp(70, 50, 0.0, 12.0, 20.0, 0.9)
+    assert clear_object([grasp], dumbbell())[0].width == 20  # the centre line only
+    (cleared,) = clear_fingers([grasp], dumbbell(), (96, 128))
+    assert cleared.width == 46
+    assert (cleared.x, cleared.y, cleared.theta, cleared.score) == (70, 50, 0.0, 0.9)
+    # a wall in columns 30..40 leaves room between it and the object: the same width
+    assert clear_fingers([grasp], dumbbell(wall_to=40))[0].width == 46
+    # a wall up to column 47: clear only beyond it (w >= 86), over the limit 2 * 20 + d = 60,
+    # so the centre-line width stays; also where the wall runs to the image's top and bottom
+    # (not the object's foreground, but still no place for a fingertip)
+    assert clear_fingers([grasp], dumbbell(wall_to=47))[0].width == 20
+    assert clear_fingers([grasp], dumbbell(wall_to=47, rows=(0, 96)))[0].width == 20
+    assert clear_fingers([grasp], dumbbell(wall_to=40, rows=(0, 96)))[0].width == 46
+    # the object 2 px from the left border: the base fingers would clear it off the image,
+    # where nothing is known to be free, so the width stays
+    shifted = TriangleGrasp(22, 50, 0.0, 12.0, 20.0, 0.9)
+    assert clear_fingers([shifted], dumbbell()[:, 48:])[0].width == 20
+    wide = TriangleGrasp(70, 50, 0.0, 50.0, 20.0, 0.9)
+    assert clear_fingers([wide], dumbbell()) == [wide]  # already clear
+    beside = TriangleGrasp(110, 80, 0.0, 10.0, 20.0, 0.5)
+    assert clear_fingers([beside], dumbbell()) == [beside]  # nothing under its fingers
+    assert clear_fingers([grasp], None) == [grasp]
+    assert clear_fingers([grasp], np.zeros((96, 128), np.float32)) == [grasp]  # no table
+    with pytest.raises(ValueError, match="does not match the image"):
+        clear_fingers([grasp], dumbbell(), (48, 64))
+
+
 def test_detector_opening_setting():
     depth = box_on_table()  # the spot of spot_image() is at (70, 50), on the box
-    widened = GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image(), depth=depth)
+    line = GraspDetector(BrightSpotModel(), input_size=64, opening="depth")
+    widened = line.detect(spot_image(), depth=depth)
     network = GraspDetector(BrightSpotModel(), input_size=64, opening="network")
     assert network.detect(spot_image(), depth=depth).best.width == pytest.approx(30)
     assert widened.best.width == 40  # the box, 40 px along the model's 90 degrees
     assert GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image()).best.width == (
         pytest.approx(30)
     )  # no depth, no change
+    found = GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image(), depth=depth).best
+    assert found == clear_fingers(network.detect(spot_image()).grasps, depth)[0]
+    assert found.width > 40  # the apex at 20 px from the centre sat on the box's edge
     with pytest.raises(ValueError, match="opening must be one of"):
         GraspDetector(BrightSpotModel(), input_size=64, opening="wide")
 
@@ -103,8 +167,17 @@ def test_eval_cli_takes_the_opening(tmp_path):
     )
     assert args.opening == "network"
     assert build_parser().parse_args(
+        ["serve", "--checkpoint", "c.pt", "--opening", "fingers"]
+    ).opening == ("fingers")
+    sim = build_parser().parse_args(["sim", "--checkpoint", "c.pt", "--opening", "depth"])
+    assert sim.opening == "depth"
+    # the parsers' copy of the choices and the default (not imported, to stay light) agree
+    action = next(a for a in build_parser()._subparsers._group_actions[0].choices["eval"]._actions
+                  if a.dest == "opening")  # fmt: skip
+    assert set(action.choices) == set(OPENINGS) and action.default == DEFAULT_OPENING
+    assert build_parser().parse_args(
         ["predict", "--checkpoint", "c.pt", "--out", "p", "x.png"]
-    ).opening == ("depth")
+    ).opening == ("fingers")
 
 
 @pytest.mark.skipif(not JACQUARD_SAMPLES.is_dir(), reason="needs ../shared/data/jacquard-samples")
@@ -143,10 +216,11 @@ def test_the_table_is_found_once_per_image_for_crop_and_openings(monkeypatch):
     GraspDetector(BrightSpotModel(), input_size=64, crop="center").detect(spot_image(), depth=depth)
     assert len(calls) == 3  # centre crop: the openings alone fit it, once
     crop = crops.eval_affine(spot_image(), 64, "object", depth=depth)
-    alone = clear_object(detector.detect(spot_image()).grasps, depth, depth.shape)  # found anew
+    network = GraspDetector(BrightSpotModel(), input_size=64, crop="object", opening="network")
+    alone = clear_fingers(network.detect(spot_image(), depth=depth).grasps, depth)  # found anew
     for detection in shared:
         assert np.allclose(detection.affine, crop)
-        assert detection.best.width == 40 == alone[0].width  # the box, as in the test above
+        assert detection.best.width == alone[0].width > 40  # cleared as in the test above
 
 
 def test_table_surface_fit_matches_least_squares_and_survives_a_singular_system():

@@ -46,9 +46,12 @@ def test_model_policies_run_the_detector_path(tmp_path):
     from conftest import write_tiny_checkpoint
 
     checkpoint = write_tiny_checkpoint(tmp_path / "tiny.pt", num_angle_bins=12, seed=0)
-    for policy in ("model", "symmetric"):
-        summary = run_trials(policy, 2, seed=1, settings=SINGLE, checkpoint=checkpoint)
+    for policy, opening in (("model", None), ("symmetric", "network")):
+        summary = run_trials(
+            policy, 2, seed=1, settings=SINGLE, checkpoint=checkpoint, opening=opening
+        )
         assert summary["policy"] == policy and summary["num_trials"] == 2
+        assert summary["opening"] == (opening or "fingers")  # the detector's default
         for trial in summary["per_trial"]:
             assert trial["outcome"] == "success" or trial["reason"] in REASONS
             assert (trial["grasp"] is None) == (trial["reason"] == "no grasp detected")
@@ -85,6 +88,8 @@ def test_wilson_interval_and_bad_requests():
         run_trials("flipped", 1)
     with pytest.raises(ValueError, match="num >= 1"):
         run_trials("oracle", 0)
+    with pytest.raises(ValueError, match="opening= is for a checkpoint"):
+        run_trials("model", 1, checkpoint=__file__, opening="wide")
 
 
 def test_sim_command_writes_report_video_and_contact_sheet(tmp_path, capsys):

@@ -65,12 +65,14 @@ def add_float_heads_argument(parser: argparse.ArgumentParser) -> None:
 
 def add_opening_argument(parser: argparse.ArgumentParser) -> None:
     """``--opening``: where a grasp's width comes from (the values of
-    :data:`sgdn.detect.opening.OPENINGS`, not imported: parsers stay light)."""
+    :data:`sgdn.detect.opening.OPENINGS` and its ``DEFAULT_OPENING``, not imported: parsers
+    stay light; a test checks they agree)."""
     parser.add_argument(
-        "--opening", choices=["depth", "network"], default="depth",
-        help="grasp opening: the width head's, widened to clear the object where the depth "
-        "shows it wider along the closing line (depth, the default; no depth, no change), or "
-        "the width head's alone (network)",
+        "--opening", choices=["fingers", "depth", "network"], default="fingers",
+        help="grasp opening: the width head's, widened where the depth shows the object wider "
+        "along the closing line and then until no fingertip lands on it (fingers, the default; "
+        "no depth, no change), widened along the closing line only (depth), or the width "
+        "head's alone (network)",
     )  # fmt: skip
 
 

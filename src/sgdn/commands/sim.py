@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sgdn.commands._options import checkpoint_path
+from sgdn.commands._options import add_opening_argument, checkpoint_path
 from sgdn.sim.settings import GRIPPER_KINDS, POLICIES, SCENE_KINDS
 
 NAME = "sim"
@@ -33,6 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (1)")
     parser.add_argument("--json", default=None, metavar="OUT", help="write the report here")
     parser.add_argument("--video", default=None, metavar="DIR", help="videos + contact sheet")
+    add_opening_argument(parser)  # model policies only
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers,
             checkpoint=checkpoint_path(args),
             video_dir=args.video,
+            opening=args.opening,
         )
     except RenderingUnavailable as error:
         print(f"sgdn sim: error: {error}", file=sys.stderr)

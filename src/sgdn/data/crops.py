@@ -66,6 +66,7 @@ def object_center(
         found = foreground.small, foreground.scales
     elif depth is not None and depth.shape[:2] == (height, width):
         found = _depth_mask(depth)
+        found = None if found is None else found[:2]
     if found is None or np.count_nonzero(found[0]) < DEPTH_MIN_FRACTION * found[0].size:
         found = _colour_mask(image)  # no depth, or nothing clearly above the table
     mask, (sx, sy) = found
@@ -212,22 +213,34 @@ def depth_foreground(depth: np.ndarray, height_m: float = 0.01) -> np.ndarray | 
 class TableForeground:
     """:func:`depth_foreground` of one depth map, found once and shared by its users (the
     ``object`` crop, openings cleared from depth): ``small`` the mask at the working size,
-    ``scales`` ``(x, y)`` its size over the depth's, ``shape`` the depth's ``(H, W)``."""
+    ``scales`` ``(x, y)`` its size over the depth's, ``shape`` the depth's ``(H, W)``;
+    ``raised_small`` every pixel above the table at the working size, the regions the
+    foreground leaves out too (walls and objects that touch the image border), when known."""
 
     small: np.ndarray
     scales: tuple[float, float]
     shape: tuple[int, int]
+    raised_small: np.ndarray | None = None
 
     def full(self) -> np.ndarray:
         """The mask at the depth map's size, ``bool [H, W]``."""
         return _full_size(self.small, self.shape)
+
+    def raised(self) -> np.ndarray:
+        """Every pixel above the table at the depth map's size, ``bool [H, W]`` (the
+        foreground's own pixels where ``raised_small`` is not known)."""
+        raised = self.small if self.raised_small is None else self.raised_small
+        return _full_size(raised, self.shape)
 
 
 def table_foreground(depth: np.ndarray, height_m: float = 0.01) -> TableForeground | None:
     """The pixels above the table of ``depth`` (:func:`depth_foreground`), or None."""
     depth = np.asarray(depth, np.float32)
     found = _depth_mask(depth, height_m)
-    return None if found is None else TableForeground(found[0], found[1], depth.shape[:2])
+    if found is None:
+        return None
+    small, scales, raised = found
+    return TableForeground(small, scales, depth.shape[:2], raised)
 
 
 def _fit_surface(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -242,7 +255,8 @@ def _fit_surface(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 
 def _depth_mask(depth: np.ndarray, height_m: float = 0.01):
-    """:func:`depth_foreground` at the working size and the factors to it, or None."""
+    """:func:`depth_foreground` at the working size, the factors to it and every pixel above the
+    table at that size (:attr:`TableForeground.raised_small`), or None."""
     import cv2
 
     small, scales = _small(np.asarray(depth, np.float32), cv2.INTER_NEAREST)
@@ -265,7 +279,7 @@ def _depth_mask(depth: np.ndarray, height_m: float = 0.01):
     above[valid] = values < surface - height_m
     table = np.zeros(small.shape, bool)
     table[valid] = np.abs(values - surface) < 0.01
-    return _surrounded(above, table | ~valid, main_only=False), scales
+    return _surrounded(above, table | ~valid, main_only=False), scales, above
 
 
 def clamp_center(center, image_shape, size, scale) -> tuple[float, float]:

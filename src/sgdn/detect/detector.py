@@ -29,7 +29,7 @@ from sgdn.data.warp import warp_image
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
 from sgdn.detect.onnx_runtime import CONFIG_KEY, OnnxNetwork
-from sgdn.detect.opening import OPENINGS, clear_object
+from sgdn.detect.opening import DEFAULT_OPENING, OPENINGS, clear_fingers, clear_object
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
@@ -141,10 +141,12 @@ class GraspDetector:
     --compile``), never in a one-shot command. ``gripper``
     (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
     base at their depth, and refuses poses that need more than its stroke (see there which
-    ``d`` wins). ``opening`` says where a grasp's width comes from: ``"depth"`` (default) the
+    ``d`` wins). ``opening`` says where a grasp's width comes from: ``"fingers"`` (default) the
     width head's, widened where an image's depth shows the object under the grasp to be wider
-    along the closing line (:func:`sgdn.detect.opening.clear_object`; no depth, no change),
-    ``"network"`` the width head's alone.
+    along the closing line and then until no fingertip lands on it
+    (:func:`sgdn.detect.opening.clear_fingers`; no depth, no change), ``"depth"`` the closing
+    line only (:func:`sgdn.detect.opening.clear_object`), ``"network"`` the width head's
+    alone.
 
     Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
     setting from the model's config, as its validation did.
@@ -164,7 +166,7 @@ class GraspDetector:
         channels_last: bool | None = None,
         gripper: GripperSize | None = None,
         compile: bool = False,
-        opening: str = "depth",
+        opening: str = DEFAULT_OPENING,
         **decoder_settings: Any,
     ):
         if opening not in OPENINGS:
@@ -455,8 +457,9 @@ class GraspDetector:
         decoder = self._decoder(request.confidence_threshold)
         mapped = [decoder.to_original(d, affine) for d in found]
         grasps = [grasp for grasp, _ in mapped]
-        if self.opening == "depth":
-            grasps = clear_object(grasps, request.depth, request.rgb.shape[:2], foreground)
+        if self.opening != "network":
+            clear = clear_object if self.opening == "depth" else clear_fingers
+            grasps = clear(grasps, request.depth, request.rgb.shape[:2], foreground)
         result = Detection(
             grasps, [angles for _, angles in mapped],
             request.rgb.shape[:2], affine,

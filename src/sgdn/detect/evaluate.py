@@ -40,7 +40,7 @@ def detect_dataset(
         raise ValueError(f"{len(unknown)} image ids are not in the dataset, e.g. {unknown[:3]}")
     predictions: dict[str, list[TriangleGrasp]] = {}
     seconds = 0.0
-    uses_depth = detector.crop == "object" or detector.opening == "depth"
+    uses_depth = detector.crop == "object" or detector.opening != "network"
     for start in range(0, len(ids), batch_size):
         chunk = ids[start : start + batch_size]
         samples = [dataset[position[i]] for i in chunk]

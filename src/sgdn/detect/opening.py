@@ -9,6 +9,14 @@ the pixels above the table plane (:func:`sgdn.data.crops.depth_foreground`). So
 line through the grasp centre (:func:`cross_section`), and leaves it as it is when its centre
 is not on the foreground or there is no usable depth.
 
+The centre line is the apex finger's; the two base fingers close on lines ``d / 2`` to either
+side of it, where a box turned to the closing line or an L is wider than through the centre.
+:func:`clear_fingers` (``opening="fingers"``) also widens each grasp, by whole pixels, until
+all three fingertips land off the foreground (each a disc of :data:`FINGER_FRACTION` of the
+base) and off everything else above the table (walls included), within
+:func:`widening_limit`; where no such width exists (a fingertip on a wall, say) the
+centre-line width stays.
+
 Conventions: pixels ``(x, y)`` = (column, row); ``theta`` is the direction of the triangle's
 height (counter-clockwise on screen, so a step along it is ``(cos theta, -sin theta)``); widths
 are pixels of the same image as the mask.
@@ -24,9 +32,18 @@ import numpy as np
 from sgdn.data.crops import TableForeground, table_foreground
 from sgdn.geometry import TriangleGrasp
 
-OPENINGS = ("depth", "network")
-"""``"depth"``: the network's width, widened to clear the object where depth shows it
-(:func:`clear_object`); ``"network"``: the width head's output alone (the paper)."""
+OPENINGS = ("depth", "fingers", "network")
+"""``"depth"``: the network's width, widened to clear the object along the closing line
+where depth shows it (:func:`clear_object`); ``"fingers"``: that, then widened until every
+fingertip lands off the object (:func:`clear_fingers`); ``"network"``: the width head's output
+alone (the paper)."""
+
+DEFAULT_OPENING = "fingers"
+"""The detector's, the commands' and the service's default (README "Detection from Python")."""
+
+FINGER_FRACTION = 0.1
+"""A fingertip's footprint radius as a fraction of the base ``d`` (the simulated gripper's
+8 mm fingers on a 5 cm base are 0.08)."""
 
 GAP_PX = 3
 """Foreground gaps up to this many pixels along the line (depth holes, edges) do not end it."""
@@ -86,6 +103,15 @@ def clear_object(
     grasps = list(grasps)
     if depth is None or not grasps:
         return grasps
+    foreground = _table_foreground(depth, image_size, foreground)
+    if foreground is None:
+        return grasps
+    mask = foreground.full()
+    return [_widen_to_section(mask, grasp) for grasp in grasps]
+
+
+def _table_foreground(depth, image_size, foreground: TableForeground | None):
+    """The depth's :class:`TableForeground` (None: no table plane), sizes checked."""
     depth = np.asarray(depth, np.float32)
     if image_size is not None and tuple(depth.shape[:2]) != tuple(image_size[:2]):
         raise ValueError(
@@ -93,11 +119,79 @@ def clear_object(
         )
     if foreground is None or foreground.shape != depth.shape[:2]:
         foreground = table_foreground(depth)
+    return foreground
+
+
+def _widen_to_section(mask: np.ndarray, grasp: TriangleGrasp) -> TriangleGrasp:
+    extent = cross_section(mask, grasp.x, grasp.y, grasp.theta)
+    return replace(grasp, width=extent) if extent > grasp.width else grasp
+
+
+def fingertips(grasp: TriangleGrasp, width: np.ndarray) -> np.ndarray:
+    """``(N, 3, 2)`` ``(x, y)`` of the apex finger and the two base fingers of ``grasp`` opened
+    to each of ``width`` ``(N,)``: the apex ``width / 2`` along ``theta`` from the centre, the
+    base fingers ``width / 2`` back and ``d / 2`` to either side."""
+    u = np.array([np.cos(grasp.theta), -np.sin(grasp.theta)])
+    n = np.array([u[1], -u[0]])
+    half = np.asarray(width, np.float64).reshape(-1, 1, 1) / 2
+    centre = np.array([grasp.x, grasp.y])
+    side = np.array([[0.0, 0.0], n * grasp.base / 2, -n * grasp.base / 2])
+    along = np.array([1.0, -1.0, -1.0])[:, None] * u
+    return centre + along * half + side
+
+
+def _touches(
+    mask: np.ndarray, points: np.ndarray, radius: float, outside: bool = False
+) -> np.ndarray:
+    """Whether a disc of ``radius`` around each of ``points`` ``(..., 2)`` meets ``mask``
+    (sampled at its centre and 8 rim points; a sample outside the image counts as
+    ``outside``)."""
+    rim = np.arange(8) * (np.pi / 4)
+    offsets = np.vstack([[0.0, 0.0], radius * np.column_stack([np.cos(rim), np.sin(rim)])])
+    samples = np.rint(points[..., None, :] + offsets).astype(np.int64)
+    cols, rows = samples[..., 0], samples[..., 1]
+    height, width = mask.shape
+    inside = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
+    on = np.where(inside, mask[rows.clip(0, height - 1), cols.clip(0, width - 1)], outside)
+    return on.any(axis=-1)
+
+
+def widening_limit(width: float, base: float) -> float:
+    """The widest :func:`clear_fingers` opens a grasp whose centre-line width is ``width``:
+    twice it plus the base (a base finger on a box's corner clears within that)."""
+    return 2.0 * width + base
+
+
+def clear_fingers(
+    grasps: Sequence[TriangleGrasp],
+    depth: np.ndarray | None,
+    image_size=None,
+    foreground: TableForeground | None = None,
+) -> list[TriangleGrasp]:
+    """:func:`clear_object`, then each grasp with a fingertip (:func:`fingertips`, discs of
+    :data:`FINGER_FRACTION` of the base) on the depth's foreground opened by whole pixels to
+    the narrowest width at which no fingertip is on anything above the table
+    (:meth:`TableForeground.raised`: walls and objects at the image border too) or outside the
+    image (unseen, so not known to be free), up to
+    :func:`widening_limit`; where none is clear within it the centre-line width stays. Same
+    arguments and no-depth behaviour as :func:`clear_object`."""
+    grasps = list(grasps)
+    if depth is None or not grasps:
+        return grasps
+    foreground = _table_foreground(depth, image_size, foreground)
     if foreground is None:
         return grasps
-    mask = foreground.full()
-    widened = []
-    for grasp in grasps:
-        extent = cross_section(mask, grasp.x, grasp.y, grasp.theta)
-        widened.append(replace(grasp, width=extent) if extent > grasp.width else grasp)
-    return widened
+    mask, raised = foreground.full(), foreground.raised()
+    return [_clear_tips(mask, raised, grasp) for grasp in grasps]
+
+
+def _clear_tips(mask: np.ndarray, raised: np.ndarray, grasp: TriangleGrasp) -> TriangleGrasp:
+    """One grasp of :func:`clear_fingers`: ``mask`` the object foreground (the centre line's
+    cross-section), ``raised`` everything above the table (where no fingertip may land)."""
+    grasp = _widen_to_section(mask, grasp)
+    radius = FINGER_FRACTION * grasp.base
+    if not _touches(mask, fingertips(grasp, [grasp.width]), radius).any():
+        return grasp  # no fingertip on the object: nothing to clear
+    widths = grasp.width + np.arange(widening_limit(grasp.width, grasp.base) - grasp.width + 1)
+    free = ~_touches(raised, fingertips(grasp, widths), radius, outside=True).any(axis=1)
+    return replace(grasp, width=float(widths[np.argmax(free)])) if free.any() else grasp

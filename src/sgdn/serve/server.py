@@ -28,7 +28,7 @@ class ServerSettings:
     workers: int = 1  # processes, each with its own copy of the model
     dtype: str = "auto"  # precision (sgdn.runtime.DTYPES)
     compile: bool = False  # torch.compile, then a warm-up call before the port opens
-    opening: str = "depth"  # grasp widths: sgdn.detect.opening.OPENINGS
+    opening: str = "fingers"  # grasp widths: sgdn.detect.opening.OPENINGS
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     http: str = "auto"  # uvicorn's HTTP parser: auto (httptools when installed), httptools, h11
     loop: str = "auto"  # uvicorn's event loop: auto (uvloop when installed), uvloop, asyncio

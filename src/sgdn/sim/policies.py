@@ -23,6 +23,7 @@ from typing import Protocol
 import numpy as np
 
 from sgdn.data.labeller import occupancy_from
+from sgdn.detect.opening import DEFAULT_OPENING, OPENINGS
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, grasp_to_pose
 from sgdn.sim.observe import Observation
@@ -66,21 +67,35 @@ class ModelPolicy:
     """The trained detector, optionally turned (``turn``: ``none``, ``flip``, ``random``).
 
     Give ``detector`` (a :class:`sgdn.detect.detector.GraspDetector`) or ``checkpoint`` (a
-    path, loaded on the CPU on first use: worker processes load their own copy).
+    path, loaded on the CPU on first use: worker processes load their own copy); ``opening``
+    (one of :data:`sgdn.detect.opening.OPENINGS`, None: the detector's default) is how a loaded
+    checkpoint's detector reads grasp openings (a given detector keeps its own).
     """
 
     uses_truth = False
 
-    def __init__(self, detector=None, checkpoint: str | Path | None = None, turn: str = "none"):
+    def __init__(
+        self,
+        detector=None,
+        checkpoint: str | Path | None = None,
+        turn: str = "none",
+        opening: str | None = None,
+    ):
         if (detector is None) == (checkpoint is None):
             raise ValueError("a model policy needs exactly one of detector= or checkpoint=")
         if turn not in ("none", "flip", "random"):
             raise ValueError(f"turn must be 'none', 'flip' or 'random', got {turn!r}")
+        if opening is not None and (detector is not None or opening not in OPENINGS):
+            raise ValueError(
+                f"opening= is for a checkpoint's detector and one of {OPENINGS}, got {opening!r}"
+                + (" with a detector (set its opening instead)" if detector is not None else "")
+            )
         if checkpoint is not None and not Path(checkpoint).is_file():
             raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")
         self.checkpoint = None if checkpoint is None else str(checkpoint)
         self._detector = detector
         self.turn = turn
+        self._opening = opening
         self.name = {"none": "model", "flip": "flipped", "random": "symmetric"}[turn]
 
     def __getstate__(self) -> dict:
@@ -90,11 +105,19 @@ class ModelPolicy:
         return state
 
     @property
+    def opening(self) -> str:
+        """How the detector reads openings (:data:`sgdn.detect.opening.OPENINGS`)."""
+        if self._detector is not None:
+            return self._detector.opening
+        return DEFAULT_OPENING if self._opening is None else self._opening
+
+    @property
     def detector(self):
         if self._detector is None:
             from sgdn.detect.detector import GraspDetector
 
-            self._detector = GraspDetector.from_checkpoint(self.checkpoint, device="cpu")
+            chosen = {} if self._opening is None else {"opening": self._opening}
+            self._detector = GraspDetector.from_checkpoint(self.checkpoint, device="cpu", **chosen)
         return self._detector
 
     def propose(self, observation: Observation, rng: np.random.Generator) -> Proposal:
@@ -159,17 +182,22 @@ class RandomPolicy:
 
 
 def make_policy(
-    name: str, settings: SimSettings, checkpoint: str | Path | None = None, detector=None
+    name: str,
+    settings: SimSettings,
+    checkpoint: str | Path | None = None,
+    detector=None,
+    opening: str | None = None,
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICIES`); model policies need a
-    ``checkpoint`` path or a ``detector``."""
+    ``checkpoint`` path or a ``detector`` (``opening``: see :class:`ModelPolicy`; the other
+    policies do not read it)."""
     if name in MODEL_POLICIES:
         if checkpoint is None and detector is None:
             raise ValueError(
                 f"policy {name!r} needs a trained model: pass --checkpoint CKPT or --model NAME"
             )
         turn = {"model": "none", "flipped": "flip", "symmetric": "random"}[name]
-        return ModelPolicy(detector=detector, checkpoint=checkpoint, turn=turn)
+        return ModelPolicy(detector=detector, checkpoint=checkpoint, turn=turn, opening=opening)
     if name == "oracle":
         return OraclePolicy(settings)
     if name == "random":

@@ -133,9 +133,9 @@ def _work(job: tuple[int, int]) -> dict:
     return run_trial(index, seed, _WORKER["policy"], _WORKER["settings"], video)
 
 
-def _as_policy(policy, settings: SimSettings, checkpoint) -> Policy:
+def _as_policy(policy, settings: SimSettings, checkpoint, opening=None) -> Policy:
     if isinstance(policy, str):
-        return make_policy(policy, settings, checkpoint=checkpoint)
+        return make_policy(policy, settings, checkpoint=checkpoint, opening=opening)
     if hasattr(policy, "detect"):  # a GraspDetector
         return ModelPolicy(detector=policy)
     if hasattr(policy, "propose"):
@@ -186,6 +186,7 @@ def run_trials(
     video_dir: str | Path | None = None,
     num_videos: int = 3,
     progress: Callable[[int, int], None] | None = None,
+    opening: str | None = None,
 ) -> dict:
     """Run ``num`` trials and summarise them (:func:`sgdn.sim.report.summarize`).
 
@@ -194,13 +195,15 @@ def run_trials(
     runs trials in that many processes (a script that calls this needs the usual
     ``if __name__ == "__main__":`` guard: workers re-import it).
     ``video_dir`` gets videos of the first ``num_videos`` trials and ``contact_sheet.png``.
-    The result has ``success_rate``, ``ci95``, ``num_trials``, ``per_reason``, ``per_kind``,
-    ``per_trial`` and ``settings``.
+    ``opening``: how a checkpoint's detector reads openings (model policies by name; None: the
+    detector's default). The result has ``success_rate``, ``ci95``, ``num_trials``,
+    ``per_reason``, ``per_kind``, ``per_trial``, ``settings`` and, for model policies,
+    ``opening``.
     """
     settings = settings or SimSettings()
     if num < 1 or workers < 1:
         raise ValueError(f"need num >= 1 and workers >= 1, got num={num}, workers={workers}")
-    policy = _as_policy(policy, settings, checkpoint)
+    policy = _as_policy(policy, settings, checkpoint, opening)
     started = time.perf_counter()
     jobs = [(index, int(seed)) for index in range(int(num))]
     video = str(video_dir) if video_dir is not None else None
@@ -217,6 +220,8 @@ def run_trials(
         "wall_seconds": time.perf_counter() - started,
         "settings": settings.as_dict(),
     }
+    if isinstance(policy, ModelPolicy):
+        meta["opening"] = policy.opening
     return summarize(records, meta)
 
 
