@@ -11,11 +11,11 @@ is not on the foreground or there is no usable depth.
 
 The centre line is the apex finger's; the two base fingers close on lines ``d / 2`` to either
 side of it, where a box turned to the closing line or an L is wider than through the centre.
-:func:`clear_fingers` (``opening="fingers"``) also widens each grasp, by whole pixels, until
-all three fingertips land off the foreground (each a disc of :data:`FINGER_FRACTION` of the
-base) and off everything else above the table (walls included), within
-:func:`widening_limit`; where no such width exists (a fingertip on a wall, say) the
-centre-line width stays.
+:func:`clear_fingers` (``opening="fingers"``, the default) also widens a grasp with a
+fingertip on the foreground (each a disc of :data:`FINGER_FRACTION` of the base), by whole
+pixels, until all three fingertips land off it and off everything else above the table (walls
+included), within :func:`widening_limit`; where no such width exists (a fingertip on a wall,
+say) the centre-line width stays.
 
 Conventions: pixels ``(x, y)`` = (column, row); ``theta`` is the direction of the triangle's
 height (counter-clockwise on screen, so a step along it is ``(cos theta, -sin theta)``); widths
@@ -172,9 +172,9 @@ def clear_fingers(
     :data:`FINGER_FRACTION` of the base) on the depth's foreground opened by whole pixels to
     the narrowest width at which no fingertip is on anything above the table
     (:meth:`TableForeground.raised`: walls and objects at the image border too) or outside the
-    image (unseen, so not known to be free), up to
-    :func:`widening_limit`; where none is clear within it the centre-line width stays. Same
-    arguments and no-depth behaviour as :func:`clear_object`."""
+    image (unseen, so not known to be free), up to :func:`widening_limit`; where none is clear
+    within it the centre-line width stays. Same arguments and no-depth behaviour as
+    :func:`clear_object`."""
     grasps = list(grasps)
     if depth is None or not grasps:
         return grasps
