@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/sim_success.py --checkpoint demo_out/checkpoint.pt [--num 100]
         [--seed 0] [--workers 2] [--json OUT] [--opening fingers|depth|network]
+        [--candidates N]
 
 Measures, with the default settings of :mod:`sgdn.sim.settings` and the three-finger gripper:
 the oracle on single-object scenes; the model, its flipped grasp and the symmetric policy on
@@ -67,6 +68,10 @@ def main() -> None:
         "--opening", choices=("fingers", "depth", "network"), default=None,
         help="how the model policies' detector reads openings (default: the detector's)",
     )  # fmt: skip
+    parser.add_argument(
+        "--candidates", type=int, default=None,
+        help="peaks the model policies check for clear fingertips (default: sgdn sim's, 10)",
+    )
     args = parser.parse_args()
     before = machine()
     rates, results = {}, {}
@@ -74,8 +79,9 @@ def main() -> None:
         settings = SimSettings().with_overrides(scene={"kind": scenes})
         checkpoint = args.checkpoint if policy in ("model", "flipped", "symmetric") else None
         summary = run_trials(
-            policy, args.num, args.seed, settings, args.workers, checkpoint, opening=args.opening
-        )
+            policy, args.num, args.seed, settings, args.workers, checkpoint,
+            opening=args.opening, candidates=args.candidates,
+        )  # fmt: skip
         low, high = summary["ci95"]
         rates[(scenes, policy)] = summary["success_rate"]
         results[f"{scenes}/{policy}"] = {
@@ -113,6 +119,7 @@ def main() -> None:
         "seed": args.seed,
         "workers": args.workers,
         "opening": args.opening or "the detector's default",
+        "candidates": args.candidates or "sgdn sim's default",
         "results": results,
         "goals": goals,
         "machine_before": before,

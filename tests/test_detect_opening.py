@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from sgdn.detect.opening import (
     clear_fingers,
     clear_object,
     cross_section,
+    fingers_clear,
     fingertips,
 )
 from sgdn.geometry import TriangleGrasp
@@ -235,3 +237,48 @@ def test_table_surface_fit_matches_least_squares_and_survives_a_singular_system(
     flat = np.repeat(rows[:1], 10, axis=0)  # ten copies of one row: the 6 x 6 system is singular
     least_norm = np.linalg.lstsq(flat, np.full(10, 0.7), rcond=None)[0]
     assert np.allclose(_fit_surface(flat, np.full(10, 0.7)), least_norm)
+
+
+def test_fingers_clear_by_hand():
+    """The dumbbell's grasp opened to 46 px: its base fingers at column 47 - c for a clearance
+    of c px a side (discs of radius 2) keep off a wall in columns 30..40 while rint(45 - c) > 40,
+    so up to c = 4."""
+    grasp = TriangleGrasp(70, 50, 0.0, 46.0, 20.0, 0.9)
+    depth = dumbbell(wall_to=40)
+    for clearance, clear in ((0.0, True), (4.0, True), (5.0, False)):
+        assert fingers_clear([grasp], depth, None, None, clearance).tolist() == [clear]
+    narrow = replace(grasp, width=20.0)  # base fingers on the object's wide parts
+    assert fingers_clear([grasp, narrow], depth).tolist() == [True, False]
+    assert fingers_clear([narrow], None).tolist() == [True]  # nothing known to be in the way
+    edge = replace(grasp, x=15.0)  # the apex clear, base fingers off the image's left edge
+    assert fingers_clear([edge], dumbbell()).tolist() == [False]
+
+
+def two_spots(height=96, width=128):
+    """A bright spot at (40, 48) and a dimmer one at (90, 48), neither clipped (one peak each)."""
+    rows, cols = np.mgrid[0:height, 0:width]
+    bright = 180 * np.exp(-((cols - 40) ** 2 + (rows - 48) ** 2) / 18.0)
+    dim = 140 * np.exp(-((cols - 90) ** 2 + (rows - 48) ** 2) / 18.0)
+    grey = np.clip(40 + np.maximum(bright, dim), 0, 255).astype(np.uint8)
+    return np.repeat(grey[:, :, None], 3, axis=2)
+
+
+def test_candidates_put_grasps_with_clear_fingertips_first():
+    image = two_spots()
+    plain = GraspDetector(BrightSpotModel(), input_size=64, opening="network")
+    first = plain.detect(image).best
+    assert abs(first.x - 40) <= 1.5  # the most confident point
+    depth = np.full(image.shape[:2], 0.8, np.float32)
+    col, row = np.rint(fingertips(first, [first.width])[0, 0]).astype(int)  # its apex finger
+    depth[row - 3 : row + 4, col - 3 : col + 4] = 0.75  # a block where it would land
+    assert plain.detect(image, depth=depth).best == first  # candidates=1: the paper's rule
+    checked = GraspDetector(BrightSpotModel(), input_size=64, opening="network", candidates=5)
+    best = checked.detect(image, depth=depth).best
+    assert abs(best.x - 90) <= 1.5 and fingers_clear([best], depth).tolist() == [True]
+    assert checked.detect(image).best == first  # no depth: nothing to check against
+    both = checked.detect(image, depth=depth, top_k=2).grasps
+    assert [round(g.x / 50) for g in both] == [2, 1]  # the clear one first, then the other
+    with pytest.raises(ValueError, match="candidates must be"):
+        GraspDetector(BrightSpotModel(), input_size=64, candidates=0)
+    with pytest.raises(ValueError, match="clearance_px must be"):
+        GraspDetector(BrightSpotModel(), input_size=64, clearance_px=-1.0)

@@ -46,12 +46,14 @@ def test_model_policies_run_the_detector_path(tmp_path):
     from conftest import write_tiny_checkpoint
 
     checkpoint = write_tiny_checkpoint(tmp_path / "tiny.pt", num_angle_bins=12, seed=0)
-    for policy, opening in (("model", None), ("symmetric", "network")):
+    for policy, opening, candidates in (("model", None, None), ("symmetric", "network", 1)):
         summary = run_trials(
-            policy, 2, seed=1, settings=SINGLE, checkpoint=checkpoint, opening=opening
-        )
+            policy, 2, seed=1, settings=SINGLE, checkpoint=checkpoint, opening=opening,
+            candidates=candidates,
+        )  # fmt: skip
         assert summary["policy"] == policy and summary["num_trials"] == 2
         assert summary["opening"] == (opening or "fingers")  # the detector's default
+        assert summary["candidates"] == (candidates or 10)  # the model policies' default
         for trial in summary["per_trial"]:
             assert trial["outcome"] == "success" or trial["reason"] in REASONS
             assert (trial["grasp"] is None) == (trial["reason"] == "no grasp detected")

@@ -34,6 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", default=None, metavar="OUT", help="write the report here")
     parser.add_argument("--video", default=None, metavar="DIR", help="videos + contact sheet")
     add_opening_argument(parser)  # model policies only
+    parser.add_argument(
+        "--candidates", type=int, default=10,
+        help="model policies: grasp peaks checked for fingertips clear in the depth image, the "
+        "clear ones first (10; 1: the most confident point alone)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
             checkpoint=checkpoint_path(args),
             video_dir=args.video,
             opening=args.opening,
+            candidates=args.candidates,
         )
     except RenderingUnavailable as error:
         print(f"sgdn sim: error: {error}", file=sys.stderr)

@@ -15,6 +15,7 @@ gripper's ``d`` in original pixels, the value the model was validated with).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -29,7 +30,13 @@ from sgdn.data.warp import warp_image
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
 from sgdn.detect.onnx_runtime import CONFIG_KEY, OnnxNetwork
-from sgdn.detect.opening import DEFAULT_OPENING, OPENINGS, clear_fingers, clear_object
+from sgdn.detect.opening import (
+    DEFAULT_OPENING,
+    OPENINGS,
+    clear_fingers,
+    clear_object,
+    fingers_clear,
+)
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
@@ -146,7 +153,11 @@ class GraspDetector:
     along the closing line and then until no fingertip lands on it
     (:func:`sgdn.detect.opening.clear_fingers`; no depth, no change), ``"depth"`` the closing
     line only (:func:`sgdn.detect.opening.clear_object`), ``"network"`` the width head's
-    alone.
+    alone. ``candidates`` > 1 (default 1: the paper's most confident point): for an image with
+    depth, that many grasp-probability peaks are decoded, each with every likely direction,
+    and the grasps whose fingertips land on nothing above the table
+    (:func:`sgdn.detect.opening.fingers_clear`, the gripper opening ``clearance_px`` wider a
+    side than the grasp) come first, each group by confidence; ``top_k`` of them are kept.
 
     Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
     setting from the model's config, as its validation did.
@@ -167,11 +178,19 @@ class GraspDetector:
         gripper: GripperSize | None = None,
         compile: bool = False,
         opening: str = DEFAULT_OPENING,
+        candidates: int = 1,
+        clearance_px: float = 0.0,
         **decoder_settings: Any,
     ):
         if opening not in OPENINGS:
             raise ValueError(f"opening must be one of {OPENINGS}, got {opening!r}")
+        if not (isinstance(candidates, int) and candidates >= 1):
+            raise ValueError(f"candidates must be an integer >= 1, got {candidates!r}")
+        if not (math.isfinite(clearance_px) and clearance_px >= 0):
+            raise ValueError(f"clearance_px must be >= 0 pixels, got {clearance_px!r}")
         self.opening = opening
+        self.candidates = candidates
+        self.clearance_px = float(clearance_px)
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         self.backend = "onnxruntime" if isinstance(model, OnnxNetwork) else "torch"
@@ -234,7 +253,7 @@ class GraspDetector:
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
         them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
-        ``confidence_threshold``, ``min_distance``, ``base_px``, ``sigma``.
+        ``candidates``, ``clearance_px``, ``confidence_threshold``, ``min_distance``, ``base_px``, ``sigma``.
         """
         decoder_keys = ("confidence_threshold", "min_distance", "base_px", "sigma")
         decoder = GraspDecoder.from_config(
@@ -423,7 +442,9 @@ class GraspDetector:
         found: list[list[GraspDecoding]] = [[] for _ in requests]
         groups: dict[tuple, list[int]] = {}  # one decode (one device transfer) per setting
         for index, request in enumerate(requests):
-            groups.setdefault((request.top_k, request.confidence_threshold), []).append(index)
+            groups.setdefault((self._decoded(request), request.confidence_threshold), []).append(
+                index
+            )
         for (top_k, threshold), indices in groups.items():
             decoder = self._decoder(threshold)
             subset = outputs
@@ -453,17 +474,30 @@ class GraspDetector:
             return self.decoder
         return replace(self.decoder, confidence_threshold=float(threshold))
 
+    def _decoded(self, request: DetectRequest) -> int:
+        """How many grasps to decode for ``request``: its ``top_k``, or :attr:`candidates`
+        peaks when there are more of them and a depth map to check them against."""
+        if self.candidates > request.top_k and request.depth is not None:
+            return self.candidates
+        return request.top_k
+
     def _result(self, request, outputs, index: int, affine, found, foreground=None) -> Detection:
         decoder = self._decoder(request.confidence_threshold)
         mapped = [decoder.to_original(d, affine) for d in found]
-        grasps = [grasp for grasp, _ in mapped]
+        grasps, angles = [grasp for grasp, _ in mapped], [a for _, a in mapped]
+        checked = self._decoded(request) > request.top_k  # candidates to check on the depth
+        if checked:  # every likely direction of every peak
+            pairs = [(replace(g, theta=t), a) for g, a in mapped for t in (g.theta, *a[1:])]
+            grasps, angles = [g for g, _ in pairs], [a for _, a in pairs]
+        shape = request.rgb.shape[:2]
         if self.opening != "network":
             clear = clear_object if self.opening == "depth" else clear_fingers
-            grasps = clear(grasps, request.depth, request.rgb.shape[:2], foreground)
-        result = Detection(
-            grasps, [angles for _, angles in mapped],
-            request.rgb.shape[:2], affine,
-        )  # fmt: skip
+            grasps = clear(grasps, request.depth, shape, foreground)
+        if checked:  # the clear ones first, each group by confidence
+            free = fingers_clear(grasps, request.depth, shape, foreground, self.clearance_px)
+            order = sorted(range(len(grasps)), key=lambda i: not free[i])[: request.top_k]
+            grasps, angles = [grasps[i] for i in order], [angles[i] for i in order]
+        result = Detection(grasps, angles, shape, affine)
         if request.intrinsics is not None and request.depth is not None:
             intrinsics = parse_intrinsics(request.intrinsics)
             self._add_poses(

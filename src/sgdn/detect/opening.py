@@ -185,6 +185,35 @@ def clear_fingers(
     return [_clear_tips(mask, raised, grasp) for grasp in grasps]
 
 
+def fingers_clear(
+    grasps: Sequence[TriangleGrasp],
+    depth: np.ndarray | None,
+    image_size=None,
+    foreground: TableForeground | None = None,
+    clearance_px: float = 0.0,
+) -> np.ndarray:
+    """``bool (N,)``: whether each grasp's fingertips (as in :func:`clear_fingers`, at the
+    grasp's width plus ``clearance_px`` a side: how much wider the gripper opens before it
+    closes) land on nothing above the table and inside the image; all True without usable
+    depth (nothing is known to be in the way)."""
+    grasps = list(grasps)
+    found = None if depth is None else _table_foreground(depth, image_size, foreground)
+    if found is None or not grasps:
+        return np.ones(len(grasps), bool)
+    raised = found.raised()
+
+    def radius(grasp: TriangleGrasp) -> float:
+        return FINGER_FRACTION * grasp.base
+
+    return np.array(
+        [
+            not _touches(raised, fingertips(g, [g.width + 2 * clearance_px]), radius(g), True).any()
+            for g in grasps
+        ],
+        bool,
+    )
+
+
 def _clear_tips(mask: np.ndarray, raised: np.ndarray, grasp: TriangleGrasp) -> TriangleGrasp:
     """One grasp of :func:`clear_fingers`: ``mask`` the object foreground (the centre line's
     cross-section), ``raised`` everything above the table (where no fingertip may land)."""

@@ -31,6 +31,7 @@ from sgdn.sim.oracle import gripper_pixels, oracle_grasps
 from sgdn.sim.settings import POLICIES, SimSettings
 
 MODEL_POLICIES = POLICIES[:3]  # the ones that run the trained detector
+CANDIDATES = 10  # grasp peaks a model policy checks for clear fingertips (README "sgdn sim")
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,10 @@ class ModelPolicy:
     Give ``detector`` (a :class:`sgdn.detect.detector.GraspDetector`) or ``checkpoint`` (a
     path, loaded on the CPU on first use: worker processes load their own copy); ``opening``
     (one of :data:`sgdn.detect.opening.OPENINGS`, None: the detector's default) is how a loaded
-    checkpoint's detector reads grasp openings (a given detector keeps its own).
+    checkpoint's detector reads grasp openings (a given detector keeps its own);
+    ``candidates`` and ``clearance_px`` (the gripper's pre-grasp margin in pixels at the table)
+    are the loaded detector's: grasps whose fingertips are clear in the depth image first
+    (:class:`~sgdn.detect.detector.GraspDetector`; 1: the most confident point alone).
     """
 
     uses_truth = False
@@ -80,6 +84,8 @@ class ModelPolicy:
         checkpoint: str | Path | None = None,
         turn: str = "none",
         opening: str | None = None,
+        candidates: int = 1,
+        clearance_px: float = 0.0,
     ):
         if (detector is None) == (checkpoint is None):
             raise ValueError("a model policy needs exactly one of detector= or checkpoint=")
@@ -96,6 +102,7 @@ class ModelPolicy:
         self._detector = detector
         self.turn = turn
         self._opening = opening
+        self.candidates, self.clearance_px = int(candidates), float(clearance_px)
         self.name = {"none": "model", "flip": "flipped", "random": "symmetric"}[turn]
 
     def __getstate__(self) -> dict:
@@ -117,7 +124,10 @@ class ModelPolicy:
             from sgdn.detect.detector import GraspDetector
 
             chosen = {} if self._opening is None else {"opening": self._opening}
-            self._detector = GraspDetector.from_checkpoint(self.checkpoint, device="cpu", **chosen)
+            self._detector = GraspDetector.from_checkpoint(
+                self.checkpoint, device="cpu", candidates=self.candidates,
+                clearance_px=self.clearance_px, **chosen,
+            )  # fmt: skip
         return self._detector
 
     def propose(self, observation: Observation, rng: np.random.Generator) -> Proposal:
@@ -187,17 +197,23 @@ def make_policy(
     checkpoint: str | Path | None = None,
     detector=None,
     opening: str | None = None,
+    candidates: int = CANDIDATES,
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICIES`); model policies need a
-    ``checkpoint`` path or a ``detector`` (``opening``: see :class:`ModelPolicy`; the other
-    policies do not read it)."""
+    ``checkpoint`` path or a ``detector`` (``opening``, ``candidates``: see
+    :class:`ModelPolicy`, whose pre-grasp clearance is the settings' gripper's; the other
+    policies do not read them)."""
     if name in MODEL_POLICIES:
         if checkpoint is None and detector is None:
             raise ValueError(
                 f"policy {name!r} needs a trained model: pass --checkpoint CKPT or --model NAME"
             )
         turn = {"model": "none", "flipped": "flip", "symmetric": "random"}[name]
-        return ModelPolicy(detector=detector, checkpoint=checkpoint, turn=turn, opening=opening)
+        clearance = settings.gripper.pregrasp_margin_m * settings.pixels_per_metre
+        return ModelPolicy(
+            detector=detector, checkpoint=checkpoint, turn=turn, opening=opening,
+            candidates=candidates, clearance_px=clearance,
+        )  # fmt: skip
     if name == "oracle":
         return OraclePolicy(settings)
     if name == "random":

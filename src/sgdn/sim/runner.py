@@ -133,9 +133,10 @@ def _work(job: tuple[int, int]) -> dict:
     return run_trial(index, seed, _WORKER["policy"], _WORKER["settings"], video)
 
 
-def _as_policy(policy, settings: SimSettings, checkpoint, opening=None) -> Policy:
+def _as_policy(policy, settings: SimSettings, checkpoint, opening=None, candidates=None) -> Policy:
     if isinstance(policy, str):
-        return make_policy(policy, settings, checkpoint=checkpoint, opening=opening)
+        chosen = {} if candidates is None else {"candidates": candidates}
+        return make_policy(policy, settings, checkpoint=checkpoint, opening=opening, **chosen)
     if hasattr(policy, "detect"):  # a GraspDetector
         return ModelPolicy(detector=policy)
     if hasattr(policy, "propose"):
@@ -187,6 +188,7 @@ def run_trials(
     num_videos: int = 3,
     progress: Callable[[int, int], None] | None = None,
     opening: str | None = None,
+    candidates: int | None = None,
 ) -> dict:
     """Run ``num`` trials and summarise them (:func:`sgdn.sim.report.summarize`).
 
@@ -195,15 +197,16 @@ def run_trials(
     runs trials in that many processes (a script that calls this needs the usual
     ``if __name__ == "__main__":`` guard: workers re-import it).
     ``video_dir`` gets videos of the first ``num_videos`` trials and ``contact_sheet.png``.
-    ``opening``: how a checkpoint's detector reads openings (model policies by name; None: the
-    detector's default). The result has ``success_rate``, ``ci95``, ``num_trials``,
-    ``per_reason``, ``per_kind``, ``per_trial``, ``settings`` and, for model policies,
-    ``opening``.
+    ``opening``: how a checkpoint's detector reads openings, ``candidates``: how many of its
+    peaks it checks for clear fingertips (model policies by name; None: the defaults,
+    :func:`sgdn.sim.policies.make_policy`). The result has ``success_rate``, ``ci95``,
+    ``num_trials``, ``per_reason``, ``per_kind``, ``per_trial``, ``settings`` and, for model
+    policies, ``opening`` and ``candidates``.
     """
     settings = settings or SimSettings()
     if num < 1 or workers < 1:
         raise ValueError(f"need num >= 1 and workers >= 1, got num={num}, workers={workers}")
-    policy = _as_policy(policy, settings, checkpoint, opening)
+    policy = _as_policy(policy, settings, checkpoint, opening, candidates)
     started = time.perf_counter()
     jobs = [(index, int(seed)) for index in range(int(num))]
     video = str(video_dir) if video_dir is not None else None
@@ -222,6 +225,7 @@ def run_trials(
     }
     if isinstance(policy, ModelPolicy):
         meta["opening"] = policy.opening
+        meta["candidates"] = policy.candidates
     return summarize(records, meta)
 
 
