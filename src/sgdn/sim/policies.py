@@ -191,6 +191,12 @@ class RandomPolicy:
         return _pose(grasp, observation)
 
 
+def clearance_px(settings: SimSettings) -> float:
+    """The simulated gripper's pre-grasp margin (how much wider than the grasp it opens, a
+    side) in pixels at the table."""
+    return settings.gripper.pregrasp_margin_m * settings.pixels_per_metre
+
+
 def make_policy(
     name: str,
     settings: SimSettings,
@@ -209,10 +215,9 @@ def make_policy(
                 f"policy {name!r} needs a trained model: pass --checkpoint CKPT or --model NAME"
             )
         turn = {"model": "none", "flipped": "flip", "symmetric": "random"}[name]
-        clearance = settings.gripper.pregrasp_margin_m * settings.pixels_per_metre
         return ModelPolicy(
             detector=detector, checkpoint=checkpoint, turn=turn, opening=opening,
-            candidates=candidates, clearance_px=clearance,
+            candidates=candidates, clearance_px=clearance_px(settings),
         )  # fmt: skip
     if name == "oracle":
         return OraclePolicy(settings)

@@ -20,6 +20,7 @@ range(num)])`` with the checkpoint on shared storage; nothing here implements th
 
 from __future__ import annotations
 
+import copy
 import multiprocessing
 import time
 from collections.abc import Callable
@@ -31,7 +32,7 @@ from sgdn.data.synth import scene_seed
 from sgdn.sim.media import FrameRecorder, frame_interval, write_contact_sheet, write_video
 from sgdn.sim.observe import Observation, observe
 from sgdn.sim.oracle import layout_is_one_way, oracle_grasps
-from sgdn.sim.policies import ModelPolicy, Policy, make_policy
+from sgdn.sim.policies import CANDIDATES, ModelPolicy, Policy, clearance_px, make_policy
 from sgdn.sim.report import summarize
 from sgdn.sim.scene import build_scene
 from sgdn.sim.settings import SimSettings
@@ -232,9 +233,14 @@ def run_trials(
 def demo_metrics(detector, num: int = 30, seed: int = 0) -> dict:
     """A short trial run of a trained detector for ``sgdn demo``'s ``metrics.json``: ``num``
     trials on "all" scenes with the three-finger gripper, in this process (about 0.3 s a
-    trial on a 2-core CPU). Keys: ``sim_success_rate``, ``sim_ci95``, ``sim_num_trials``,
-    ``sim_seconds``, ``sim_per_reason``."""
-    summary = run_trials(detector, num, seed=seed, settings=SimSettings(), workers=1)
+    trial on a 2-core CPU), with the candidates and clearance of ``sgdn sim``'s model policy
+    (a copy of ``detector`` sharing its network). Keys: ``sim_success_rate``, ``sim_ci95``,
+    ``sim_num_trials``, ``sim_seconds``, ``sim_per_reason``."""
+    settings = SimSettings()
+    checked = copy.copy(detector)
+    checked.candidates = CANDIDATES
+    checked.clearance_px = clearance_px(settings)
+    summary = run_trials(checked, num, seed=seed, settings=settings, workers=1)
     return {
         "sim_success_rate": summary["success_rate"],
         "sim_ci95": summary["ci95"],
