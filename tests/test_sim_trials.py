@@ -59,7 +59,9 @@ def test_model_policies_run_the_detector_path(tmp_path):
             assert (trial["grasp"] is None) == (trial["reason"] == "no grasp detected")
     from sgdn.detect.detector import GraspDetector
 
-    metrics = demo_metrics(GraspDetector.from_checkpoint(checkpoint), num=1, seed=2)
+    detector = GraspDetector.from_checkpoint(checkpoint)
+    metrics = demo_metrics(detector, num=1, seed=2)
+    assert detector.candidates == 1  # the demo's detector itself is left as it was
     assert set(metrics) >= {"sim_success_rate", "sim_ci95", "sim_num_trials", "sim_seconds"}
     assert metrics["sim_num_trials"] == 1 and 0.0 <= metrics["sim_success_rate"] <= 1.0
 
@@ -92,6 +94,8 @@ def test_wilson_interval_and_bad_requests():
         run_trials("oracle", 0)
     with pytest.raises(ValueError, match="opening= is for a checkpoint"):
         run_trials("model", 1, checkpoint=__file__, opening="wide")
+    with pytest.raises(ValueError, match="need candidates >= 1"):
+        run_trials("model", 1, checkpoint=__file__, candidates=0)
 
 
 def test_sim_command_writes_report_video_and_contact_sheet(tmp_path, capsys):

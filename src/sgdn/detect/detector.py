@@ -253,7 +253,8 @@ class GraspDetector:
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
         them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
-        ``candidates``, ``clearance_px``, ``confidence_threshold``, ``min_distance``, ``base_px``, ``sigma``.
+        ``candidates``, ``clearance_px``, ``confidence_threshold``, ``min_distance``,
+        ``base_px``, ``sigma``.
         """
         decoder_keys = ("confidence_threshold", "min_distance", "base_px", "sigma")
         decoder = GraspDecoder.from_config(

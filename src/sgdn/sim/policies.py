@@ -5,7 +5,9 @@ only the oracle also sees the true object mask. Poses come from :func:`sgdn.pose
 in the world frame with the table's normal as the approach (``top_down``), as a robot with a
 calibrated camera over a known table would compute them.
 
-* ``model``: the detector's best grasp (``GraspDetector.detect``: image -> triangle -> pose);
+* ``model``: the detector's best grasp (``GraspDetector.detect``: image -> triangle -> pose),
+  by default the first of its :data:`CANDIDATES` most confident peaks whose fingertips are clear
+  in the depth image (the gripper's pre-grasp margin included);
 * ``flipped``: the model's grasp turned by ``pi`` (single finger and base swapped);
 * ``symmetric``: the model's grasp or its flip, chosen at random (a detector that cannot tell
   the two apart);
@@ -31,7 +33,7 @@ from sgdn.sim.oracle import gripper_pixels, oracle_grasps
 from sgdn.sim.settings import POLICIES, SimSettings
 
 MODEL_POLICIES = POLICIES[:3]  # the ones that run the trained detector
-CANDIDATES = 10  # grasp peaks a model policy checks for clear fingertips (README "sgdn sim")
+CANDIDATES = 10  # peaks a model policy checks for clear fingertips (README "Simulated grasp trials")
 
 
 @dataclass(frozen=True)
@@ -96,13 +98,17 @@ class ModelPolicy:
                 f"opening= is for a checkpoint's detector and one of {OPENINGS}, got {opening!r}"
                 + (" with a detector (set its opening instead)" if detector is not None else "")
             )
+        if not (isinstance(candidates, int) and candidates >= 1) or not clearance_px >= 0:
+            raise ValueError(
+                f"need candidates >= 1 and clearance_px >= 0, got {candidates!r}, {clearance_px!r}"
+            )
         if checkpoint is not None and not Path(checkpoint).is_file():
             raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")
         self.checkpoint = None if checkpoint is None else str(checkpoint)
         self._detector = detector
         self.turn = turn
         self._opening = opening
-        self.candidates, self.clearance_px = int(candidates), float(clearance_px)
+        self._candidates, self.clearance_px = candidates, float(clearance_px)
         self.name = {"none": "model", "flip": "flipped", "random": "symmetric"}[turn]
 
     def __getstate__(self) -> dict:
@@ -119,13 +125,18 @@ class ModelPolicy:
         return DEFAULT_OPENING if self._opening is None else self._opening
 
     @property
+    def candidates(self) -> int:
+        """How many peaks the detector checks for clear fingertips (1: none)."""
+        return self._candidates if self._detector is None else self._detector.candidates
+
+    @property
     def detector(self):
         if self._detector is None:
             from sgdn.detect.detector import GraspDetector
 
             chosen = {} if self._opening is None else {"opening": self._opening}
             self._detector = GraspDetector.from_checkpoint(
-                self.checkpoint, device="cpu", candidates=self.candidates,
+                self.checkpoint, device="cpu", candidates=self._candidates,
                 clearance_px=self.clearance_px, **chosen,
             )  # fmt: skip
         return self._detector
