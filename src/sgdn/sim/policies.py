@@ -33,7 +33,7 @@ from sgdn.sim.oracle import gripper_pixels, oracle_grasps
 from sgdn.sim.settings import POLICIES, SimSettings
 
 MODEL_POLICIES = POLICIES[:3]  # the ones that run the trained detector
-CANDIDATES = 10  # peaks a model policy checks for clear fingertips (README "Simulated grasp trials")
+CANDIDATES = 10  # peaks a model policy checks for clear fingertips ("Simulated grasp trials")
 
 
 @dataclass(frozen=True)
