@@ -94,6 +94,8 @@ def test_clear_object_widens_narrow_grasps_on_the_object_only():
 def test_fingertips_by_hand():
     grasp = TriangleGrasp(50, 50, 0.0, 20.0, 16.0)
     assert np.allclose(fingertips(grasp, [20.0])[0], [[60, 50], [40, 42], [40, 58]])
+    turned = TriangleGrasp(31, 17, 2.2, 24.0, 16.0)
+    assert np.allclose(fingertips(turned, [24.0])[0], turned.vertices())  # the triangle's own
     up = TriangleGrasp(50, 50, math.pi / 2, 20.0, 16.0)  # apex up the screen (row - 10)
     assert np.allclose(fingertips(up, [20.0, 30.0]), [[[50, 40], [42, 60], [58, 60]],
                                                       [[50, 35], [42, 65], [58, 65]]])  # fmt: skip

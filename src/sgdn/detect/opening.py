@@ -30,7 +30,7 @@ from dataclasses import replace
 import numpy as np
 
 from sgdn.data.crops import TableForeground, table_foreground
-from sgdn.geometry import TriangleGrasp
+from sgdn.geometry import TriangleGrasp, direction, normal
 
 OPENINGS = ("depth", "fingers", "network")
 """``"depth"``: the network's width, widened to clear the object along the closing line
@@ -129,10 +129,10 @@ def _widen_to_section(mask: np.ndarray, grasp: TriangleGrasp) -> TriangleGrasp:
 
 def fingertips(grasp: TriangleGrasp, width: np.ndarray) -> np.ndarray:
     """``(N, 3, 2)`` ``(x, y)`` of the apex finger and the two base fingers of ``grasp`` opened
-    to each of ``width`` ``(N,)``: the apex ``width / 2`` along ``theta`` from the centre, the
-    base fingers ``width / 2`` back and ``d / 2`` to either side."""
-    u = np.array([np.cos(grasp.theta), -np.sin(grasp.theta)])
-    n = np.array([u[1], -u[0]])
+    to each of ``width`` ``(N,)``: :meth:`TriangleGrasp.vertices` at every width at once (the
+    apex ``width / 2`` along ``theta`` from the centre, the base fingers ``width / 2`` back and
+    ``d / 2`` to either side)."""
+    u, n = direction(grasp.theta), normal(grasp.theta)
     half = np.asarray(width, np.float64).reshape(-1, 1, 1) / 2
     centre = np.array([grasp.x, grasp.y])
     side = np.array([[0.0, 0.0], n * grasp.base / 2, -n * grasp.base / 2])
