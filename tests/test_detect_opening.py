@@ -284,3 +284,20 @@ def test_candidates_put_grasps_with_clear_fingertips_first():
         GraspDetector(BrightSpotModel(), input_size=64, candidates=0)
     with pytest.raises(ValueError, match="clearance_px must be"):
         GraspDetector(BrightSpotModel(), input_size=64, clearance_px=-1.0)
+
+
+def test_candidates_fit_the_table_once(monkeypatch):
+    """Centre crop (no foreground from the crop): the openings and the fingertip check share one
+    table fit per image."""
+    import sgdn.data.crops as crops
+
+    calls = []
+    found_once = crops._depth_mask
+    monkeypatch.setattr(
+        crops, "_depth_mask", lambda *a, **k: calls.append(1) or found_once(*a, **k)
+    )
+    image = two_spots()
+    depth = np.full(image.shape[:2], 0.8, np.float32)
+    depth[30:40, 30:40] = 0.75
+    GraspDetector(BrightSpotModel(), input_size=64, candidates=5).detect(image, depth=depth)
+    assert len(calls) == 1

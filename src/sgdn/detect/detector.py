@@ -462,7 +462,8 @@ class GraspDetector:
     def _foreground(self, request: DetectRequest) -> TableForeground | None:
         """The table foreground of a request's depth, when the ``object`` crop needs it and the
         depth has the image's size; openings cleared from depth reuse it. Otherwise None: the
-        openings then find it themselves, only where there are grasps to widen."""
+        openings then find it themselves, only where there are grasps to widen (found once in
+        :meth:`_result` when candidates are checked too)."""
         depth = request.depth
         if depth is None or self.crop != "object":
             return None
@@ -491,6 +492,8 @@ class GraspDetector:
             pairs = [(replace(g, theta=t), a) for g, a in mapped for t in (g.theta, *a[1:])]
             grasps, angles = [g for g, _ in pairs], [a for _, a in pairs]
         shape = request.rgb.shape[:2]
+        if checked and foreground is None and np.shape(request.depth)[:2] == shape:
+            foreground = table_foreground(request.depth)  # once, for the openings and the check
         if self.opening != "network":
             clear = clear_object if self.opening == "depth" else clear_fingers
             grasps = clear(grasps, request.depth, shape, foreground)
