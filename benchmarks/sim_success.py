@@ -55,6 +55,7 @@ def machine() -> dict:
 
 
 def main() -> None:
+    from sgdn.detect.opening import OPENINGS
     from sgdn.sim.runner import run_trials
     from sgdn.sim.settings import SimSettings
 
@@ -65,13 +66,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", default=None)
     parser.add_argument(
-        "--opening", choices=("fingers", "depth", "network"), default=None,
+        "--opening", choices=OPENINGS, default=None,
         help="how the model policies' detector reads openings (default: the detector's)",
     )  # fmt: skip
     parser.add_argument(
         "--candidates", type=int, default=None,
         help="peaks the model policies check for clear fingertips (default: sgdn sim's, 10)",
-    )
+    )  # fmt: skip
     args = parser.parse_args()
     before = machine()
     rates, results = {}, {}
