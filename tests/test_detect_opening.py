@@ -175,6 +175,9 @@ def test_eval_cli_takes_the_opening(tmp_path):
     ).opening == ("fingers")
     sim = build_parser().parse_args(["sim", "--checkpoint", "c.pt", "--opening", "depth"])
     assert sim.opening == "depth"
+    from sgdn.sim.policies import CANDIDATES
+
+    assert sim.candidates == CANDIDATES  # sgdn sim's default is the policies' (a copy: light)
     # the parsers' copy of the choices and the default (not imported, to stay light) agree
     action = next(a for a in build_parser()._subparsers._group_actions[0].choices["eval"]._actions
                   if a.dest == "opening")  # fmt: skip
