@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/sim_success.py --checkpoint demo_out/checkpoint.pt [--num 100]
         [--seed 0] [--workers 2] [--json OUT] [--opening fingers|depth|network]
-        [--candidates N]
+        [--candidates N] [--direction-floor P]
 
 Measures, with the default settings of :mod:`sgdn.sim.settings` and the three-finger gripper:
 the oracle on single-object scenes; the model, its flipped grasp and the symmetric policy on
@@ -73,6 +73,11 @@ def main() -> None:
         "--candidates", type=int, default=None,
         help="peaks the model policies check for clear fingertips (default: sgdn sim's, 10)",
     )  # fmt: skip
+    parser.add_argument(
+        "--direction-floor", type=float, default=None,
+        help="a checked peak's directions: the classes more probable than this (default: the "
+        "detector's, 0.05; 0.5: the likely ones alone)",
+    )  # fmt: skip
     args = parser.parse_args()
     before = machine()
     rates, results = {}, {}
@@ -82,6 +87,7 @@ def main() -> None:
         summary = run_trials(
             policy, args.num, args.seed, settings, args.workers, checkpoint,
             opening=args.opening, candidates=args.candidates,
+            direction_floor=args.direction_floor,
         )  # fmt: skip
         low, high = summary["ci95"]
         rates[(scenes, policy)] = summary["success_rate"]
@@ -121,6 +127,9 @@ def main() -> None:
         "workers": args.workers,
         "opening": args.opening or "the detector's default",
         "candidates": args.candidates or "sgdn sim's default",
+        "direction_floor": (
+            "the detector's default" if args.direction_floor is None else args.direction_floor
+        ),
         "results": results,
         "goals": goals,
         "machine_before": before,

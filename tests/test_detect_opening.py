@@ -178,6 +178,9 @@ def test_eval_cli_takes_the_opening(tmp_path):
     from sgdn.sim.policies import CANDIDATES
 
     assert sim.candidates == CANDIDATES  # sgdn sim's default is the policies' (a copy: light)
+    assert sim.direction_floor is None  # the detector's default
+    floor = build_parser().parse_args(["sim", "--checkpoint", "c.pt", "--direction-floor", "0.5"])
+    assert floor.direction_floor == 0.5
     # the parsers' copy of the choices and the default (not imported, to stay light) agree
     action = next(a for a in build_parser()._subparsers._group_actions[0].choices["eval"]._actions
                   if a.dest == "opening")  # fmt: skip
@@ -287,6 +290,41 @@ def test_candidates_put_grasps_with_clear_fingertips_first():
         GraspDetector(BrightSpotModel(), input_size=64, candidates=0)
     with pytest.raises(ValueError, match="clearance_px must be"):
         GraspDetector(BrightSpotModel(), input_size=64, clearance_px=-1.0)
+
+
+class TwoWayModel(BrightSpotModel):
+    """:class:`BrightSpotModel` (90 degrees, p = 0.99) with 270 degrees possible (p = 0.27)."""
+
+    def forward(self, images):
+        outputs = super().forward(images)
+        outputs.angle[:, 27] = -1.0  # class 27 of 36 = 270 degrees
+        return outputs
+
+
+def test_candidates_check_the_less_likely_directions_too():
+    """The likely direction's apex lands on a block; turned by pi (a 27 % class) the apex goes
+    the other way and the base fingers, d / 2 to either side, miss the block: that grasp is
+    taken, with the point's likely direction still its ``angles``."""
+    image = spot_image()
+    plain = GraspDetector(TwoWayModel(), input_size=64, opening="network")
+    first = plain.detect(image).best
+    assert first.theta == pytest.approx(math.pi / 2)
+    depth = np.full(image.shape[:2], 0.8, np.float32)
+    col, row = np.rint(fingertips(first, [first.width])[0, 0]).astype(int)  # its apex finger
+    depth[row - 3 : row + 4, col - 3 : col + 4] = 0.75
+    checked = GraspDetector(TwoWayModel(), input_size=64, opening="network", candidates=5)
+    result = checked.detect(image, depth=depth)
+    assert result.best.theta == pytest.approx(3 * math.pi / 2)
+    assert abs(result.best.x - first.x) <= 2 and result.best.y == first.y  # the spot (2 px wide)
+    assert fingers_clear([result.best], depth).tolist() == [True]
+    assert result.angles[0] == pytest.approx((math.pi / 2,))  # the likely directions
+    likely_only = GraspDetector(
+        TwoWayModel(), input_size=64, opening="network", candidates=5, direction_floor=0.5
+    )
+    assert likely_only.detect(image, depth=depth).best.theta == pytest.approx(math.pi / 2)
+    for floor in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="direction_floor must be"):
+            GraspDetector(TwoWayModel(), input_size=64, direction_floor=floor)
 
 
 def test_candidates_fit_the_table_once(monkeypatch):

@@ -75,6 +75,20 @@ def test_every_angle_above_half_is_reported_most_probable_first():
     assert [g.theta for g in decoding.alternatives()] == pytest.approx(list(decoding.angles))
 
 
+def test_every_class_is_ranked_with_its_probability_the_likely_ones_first():
+    out = blank()
+    put(out, 0, 8, 8, 0.95, theta=math.radians(40), width_px=50, extra_angles=[math.radians(220)])
+    out.angle[0, angle_to_bin(math.radians(130), K), 8, 8] = -1.0  # p = 0.27: unlikely, possible
+    (decoding,) = decode_best(out)
+    ranked = [round(math.degrees(a)) for a in decoding.ranked_angles]
+    assert len(ranked) == K and sorted(ranked) == list(range(0, 360, 10))
+    assert ranked[:3] == [40, 220, 130]  # by probability: sigmoid(3), sigmoid(1), sigmoid(-1)
+    assert decoding.ranked_scores[:3] == pytest.approx([0.9526, 0.7311, 0.2689], abs=1e-4)
+    assert decoding.ranked_scores[3] == pytest.approx(1 / (1 + math.exp(6)), rel=1e-4)
+    assert list(decoding.ranked_scores) == sorted(decoding.ranked_scores, reverse=True)
+    assert len(decoding.angles) == 2  # the likely directions stay the ones above 0.5
+
+
 def test_peaks_respect_min_distance_and_order():
     out = blank(height=48, width=48)
     put(out, 0, 10, 10, 0.9, theta=0.0, width_px=40)

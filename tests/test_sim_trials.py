@@ -46,14 +46,16 @@ def test_model_policies_run_the_detector_path(tmp_path):
     from conftest import write_tiny_checkpoint
 
     checkpoint = write_tiny_checkpoint(tmp_path / "tiny.pt", num_angle_bins=12, seed=0)
-    for policy, opening, candidates in (("model", None, None), ("symmetric", "network", 1)):
+    runs = (("model", None, None, None), ("symmetric", "network", 1, 0.5))
+    for policy, opening, candidates, floor in runs:
         summary = run_trials(
             policy, 2, seed=1, settings=SINGLE, checkpoint=checkpoint, opening=opening,
-            candidates=candidates,
+            candidates=candidates, direction_floor=floor,
         )  # fmt: skip
         assert summary["policy"] == policy and summary["num_trials"] == 2
         assert summary["opening"] == (opening or "fingers")  # the detector's default
         assert summary["candidates"] == (candidates or 10)  # the model policies' default
+        assert summary["direction_floor"] == (floor or 0.05)  # the detector's default
         for trial in summary["per_trial"]:
             assert trial["outcome"] == "success" or trial["reason"] in REASONS
             assert (trial["grasp"] is None) == (trial["reason"] == "no grasp detected")
@@ -96,6 +98,8 @@ def test_wilson_interval_and_bad_requests():
         run_trials("model", 1, checkpoint=__file__, opening="wide")
     with pytest.raises(ValueError, match="need candidates >= 1"):
         run_trials("model", 1, checkpoint=__file__, candidates=0)
+    with pytest.raises(ValueError, match="direction_floor must be"):
+        run_trials("model", 1, checkpoint=__file__, direction_floor=1.5)
 
 
 def test_sim_command_writes_report_video_and_contact_sheet(tmp_path, capsys):

@@ -32,6 +32,7 @@ most ``B x top_k`` values per field, so decoding costs a fraction of the network
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -56,7 +57,10 @@ class GraspDecoding:
       above 0.5 at the point, most probable first (a point may have two valid directions);
       may be empty when no class reaches 0.5 (``grasp`` still uses the most probable one);
     * ``angle_scores``: their probabilities, same order;
-    * ``row``, ``col``: the integer pixel of the point in the network input.
+    * ``row``, ``col``: the integer pixel of the point in the network input;
+    * ``ranked_angles``: the centre angle of every class, most probable first (so the first is
+      ``grasp.theta``), the unlikely ones too (a collision check may rule out the likely
+      ones); ``ranked_scores``: their probabilities.
     """
 
     grasp: TriangleGrasp
@@ -64,6 +68,8 @@ class GraspDecoding:
     angle_scores: tuple[float, ...]
     row: int
     col: int
+    ranked_angles: tuple[float, ...] = ()
+    ranked_scores: tuple[float, ...] = ()
 
     def alternatives(self) -> list[TriangleGrasp]:
         """One triangle per likely direction (the best first), same point, width and score."""
@@ -177,6 +183,8 @@ def _decodings(
                     angle_scores=tuple(float(p) for p in probs[:likely]),
                     row=row,
                     col=col,
+                    ranked_angles=tuple(bin_to_angle(bins, num_bins).tolist()),
+                    ranked_scores=tuple(probs.tolist()),
                 )
             )
         results.append(found)
@@ -348,12 +356,19 @@ class GraspDecoder:
         (``2 x 3``, original -> network input) mapped to the network input."""
         back = invert_affine(affine)
         grasp = replace(map_grasp(decoding.grasp, back), base=self.base_px)
+        return grasp, self.angles_in_original(decoding, decoding.angles, affine)
+
+    @staticmethod
+    def angles_in_original(
+        decoding: GraspDecoding, angles: Sequence[float], affine: np.ndarray
+    ) -> tuple[float, ...]:
+        """Directions ``angles`` (network input, e.g. some of ``decoding.ranked_angles``) at
+        ``decoding``'s point, in the original image (see :meth:`to_original`)."""
+        back = invert_affine(affine)
         g = decoding.grasp
-        angles = tuple(
-            map_grasp(TriangleGrasp(g.x, g.y, a, max(g.width, 1.0)), back).theta
-            for a in decoding.angles
+        return tuple(
+            map_grasp(TriangleGrasp(g.x, g.y, a, max(g.width, 1.0)), back).theta for a in angles
         )
-        return grasp, angles
 
     def grasps(self, outputs: Any, affines: Any, top_k: int = 1) -> list[list[TriangleGrasp]]:
         """Grasps in original pixels per image, best first; ``affines[i]`` maps image ``i``'s

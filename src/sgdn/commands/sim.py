@@ -39,6 +39,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="model policies: grasp peaks checked for fingertips clear in the depth image, the "
         "clear ones first (10; 1: the most confident point alone)",
     )  # fmt: skip
+    parser.add_argument(
+        "--direction-floor", type=float, default=None, metavar="P",
+        help="model policies: a checked peak's directions are the angle classes more probable "
+        "than P (default: the detector's, 0.05; 0.5: the likely ones alone)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
             video_dir=args.video,
             opening=args.opening,
             candidates=args.candidates,
+            direction_floor=args.direction_floor,
         )
     except RenderingUnavailable as error:
         print(f"sgdn sim: error: {error}", file=sys.stderr)

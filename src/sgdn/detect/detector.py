@@ -105,6 +105,13 @@ class Detection:
         )
 
 
+DIRECTION_FLOOR = 0.05
+"""The default :attr:`GraspDetector.direction_floor`: when candidates are checked, a peak's
+directions are the angle classes more probable than this (README "Simulated grasp trials",
+one-way scenes, a demo checkpoint: 67 % at 0.05 and at 0, 65 % at 0.2, 42 % at 0.5, the likely
+directions alone)."""
+
+
 def eval_scale(cfg: Any) -> float:
     """The evaluation resize of an experiment, the one its validation used
     (``data.augment.scale``: 1.0 for the paper's 320 px crops of Cornell)."""
@@ -154,10 +161,15 @@ class GraspDetector:
     (:func:`sgdn.detect.opening.clear_fingers`; no depth, no change), ``"depth"`` the closing
     line only (:func:`sgdn.detect.opening.clear_object`), ``"network"`` the width head's
     alone. ``candidates`` > 1 (default 1: the paper's most confident point): for an image with
-    depth, that many grasp-probability peaks are decoded, each with every likely direction,
-    and the grasps whose fingertips land on nothing above the table
-    (:func:`sgdn.detect.opening.fingers_clear`, the gripper opening ``clearance_px`` wider a
-    side than the grasp) come first, each group by confidence; ``top_k`` of them are kept.
+    depth, that many grasp-probability peaks are decoded, each with every direction whose
+    angle class is more probable than ``direction_floor`` (:data:`DIRECTION_FLOOR`; at least
+    the most probable one; 0.5: the likely ones alone), and the grasps whose fingertips land
+    on nothing above the table (:func:`sgdn.detect.opening.fingers_clear`, the gripper opening
+    ``clearance_px`` wider a side than the grasp) come first, each group by confidence, then
+    by the direction's probability; ``top_k`` of them are kept, each with its point's likely
+    directions as ``angles``. A direction the network gives 5 % can be the one that fits: in
+    the one-way trials (a wall beside the object) the likely direction's fingertips land on
+    the wall in most scenes.
 
     Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
     setting from the model's config, as its validation did.
@@ -180,6 +192,7 @@ class GraspDetector:
         opening: str = DEFAULT_OPENING,
         candidates: int = 1,
         clearance_px: float = 0.0,
+        direction_floor: float = DIRECTION_FLOOR,
         **decoder_settings: Any,
     ):
         if opening not in OPENINGS:
@@ -188,6 +201,9 @@ class GraspDetector:
             raise ValueError(f"candidates must be an integer >= 1, got {candidates!r}")
         if not (math.isfinite(clearance_px) and clearance_px >= 0):
             raise ValueError(f"clearance_px must be >= 0 pixels, got {clearance_px!r}")
+        if not 0 <= direction_floor < 1:
+            raise ValueError(f"direction_floor must be in [0, 1), got {direction_floor!r}")
+        self.direction_floor = float(direction_floor)
         self.opening = opening
         self.candidates = candidates
         self.clearance_px = float(clearance_px)
@@ -253,8 +269,8 @@ class GraspDetector:
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
         them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
-        ``candidates``, ``clearance_px``, ``confidence_threshold``, ``min_distance``,
-        ``base_px``, ``sigma``.
+        ``candidates``, ``clearance_px``, ``direction_floor``, ``confidence_threshold``,
+        ``min_distance``, ``base_px``, ``sigma``.
         """
         decoder_keys = ("confidence_threshold", "min_distance", "base_px", "sigma")
         decoder = GraspDecoder.from_config(
@@ -483,13 +499,24 @@ class GraspDetector:
             return self.candidates
         return request.top_k
 
+    def _directions(self, decoding: GraspDecoding, affine) -> tuple[float, ...]:
+        """A candidate peak's directions to check (original image), most probable first: every
+        class above :attr:`direction_floor`, at least the most probable one."""
+        ranked = zip(decoding.ranked_angles, decoding.ranked_scores, strict=True)
+        kept = [a for a, p in ranked if p > self.direction_floor] or decoding.ranked_angles[:1]
+        return GraspDecoder.angles_in_original(decoding, kept, affine)
+
     def _result(self, request, outputs, index: int, affine, found, foreground=None) -> Detection:
         decoder = self._decoder(request.confidence_threshold)
         mapped = [decoder.to_original(d, affine) for d in found]
         grasps, angles = [grasp for grasp, _ in mapped], [a for _, a in mapped]
         checked = self._decoded(request) > request.top_k  # candidates to check on the depth
-        if checked:  # every likely direction of every peak
-            pairs = [(replace(g, theta=t), a) for g, a in mapped for t in (g.theta, *a[1:])]
+        if checked:  # every possible direction of every peak, most probable first
+            pairs = [
+                (replace(g, theta=t), a)
+                for d, (g, a) in zip(found, mapped, strict=True)
+                for t in (g.theta, *self._directions(d, affine)[1:])
+            ]
             grasps, angles = [g for g, _ in pairs], [a for _, a in pairs]
         shape = request.rgb.shape[:2]
         if checked and foreground is None and np.shape(request.depth)[:2] == shape:

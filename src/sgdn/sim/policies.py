@@ -6,8 +6,9 @@ in the world frame with the table's normal as the approach (``top_down``), as a 
 calibrated camera over a known table would compute them.
 
 * ``model``: the detector's best grasp (``GraspDetector.detect``: image -> triangle -> pose),
-  by default the first of its :data:`CANDIDATES` most confident peaks whose fingertips are clear
-  in the depth image (the gripper's pre-grasp margin included);
+  by default the first of its :data:`CANDIDATES` most confident peaks, in any direction the
+  network gives more than :data:`sgdn.detect.detector.DIRECTION_FLOOR`, whose fingertips are
+  clear in the depth image (the gripper's pre-grasp margin included);
 * ``flipped``: the model's grasp turned by ``pi`` (single finger and base swapped);
 * ``symmetric``: the model's grasp or its flip, chosen at random (a detector that cannot tell
   the two apart);
@@ -75,7 +76,9 @@ class ModelPolicy:
     checkpoint's detector reads grasp openings (a given detector keeps its own);
     ``candidates`` and ``clearance_px`` (the gripper's pre-grasp margin in pixels at the table)
     are the loaded detector's: grasps whose fingertips are clear in the depth image first
-    (:class:`~sgdn.detect.detector.GraspDetector`; 1: the most confident point alone).
+    (:class:`~sgdn.detect.detector.GraspDetector`; 1: the most confident point alone), each
+    peak with the directions more probable than ``direction_floor`` (None: the detector's
+    default).
     """
 
     uses_truth = False
@@ -88,6 +91,7 @@ class ModelPolicy:
         opening: str | None = None,
         candidates: int = 1,
         clearance_px: float = 0.0,
+        direction_floor: float | None = None,
     ):
         if (detector is None) == (checkpoint is None):
             raise ValueError("a model policy needs exactly one of detector= or checkpoint=")
@@ -109,6 +113,11 @@ class ModelPolicy:
         self.turn = turn
         self._opening = opening
         self._candidates, self.clearance_px = candidates, float(clearance_px)
+        if direction_floor is not None and detector is not None:
+            raise ValueError("direction_floor= is for a checkpoint's detector (set the detector's)")
+        if direction_floor is not None and not 0 <= direction_floor < 1:
+            raise ValueError(f"direction_floor must be in [0, 1), got {direction_floor!r}")
+        self._direction_floor = direction_floor
         self.name = {"none": "model", "flip": "flipped", "random": "symmetric"}[turn]
 
     def __getstate__(self) -> dict:
@@ -130,11 +139,24 @@ class ModelPolicy:
         return self._candidates if self._detector is None else self._detector.candidates
 
     @property
+    def direction_floor(self) -> float:
+        """Below this probability a peak's directions are not checked (the detector's)."""
+        if self._detector is None and self._direction_floor is not None:
+            return float(self._direction_floor)
+        if self._detector is None:
+            from sgdn.detect.detector import DIRECTION_FLOOR
+
+            return DIRECTION_FLOOR
+        return self._detector.direction_floor
+
+    @property
     def detector(self):
         if self._detector is None:
             from sgdn.detect.detector import GraspDetector
 
             chosen = {} if self._opening is None else {"opening": self._opening}
+            if self._direction_floor is not None:
+                chosen["direction_floor"] = self._direction_floor
             self._detector = GraspDetector.from_checkpoint(
                 self.checkpoint, device="cpu", candidates=self._candidates,
                 clearance_px=self.clearance_px, **chosen,
@@ -215,9 +237,10 @@ def make_policy(
     detector=None,
     opening: str | None = None,
     candidates: int = CANDIDATES,
+    direction_floor: float | None = None,
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICIES`); model policies need a
-    ``checkpoint`` path or a ``detector`` (``opening``, ``candidates``: see
+    ``checkpoint`` path or a ``detector`` (``opening``, ``candidates``, ``direction_floor``: see
     :class:`ModelPolicy`, whose pre-grasp clearance is the settings' gripper's; the other
     policies do not read them)."""
     if name in MODEL_POLICIES:
@@ -229,6 +252,7 @@ def make_policy(
         return ModelPolicy(
             detector=detector, checkpoint=checkpoint, turn=turn, opening=opening,
             candidates=candidates, clearance_px=clearance_px(settings),
+            direction_floor=direction_floor,
         )  # fmt: skip
     if name == "oracle":
         return OraclePolicy(settings)

@@ -56,7 +56,12 @@ def format_summary(summary: dict) -> str:
         f"{summary['num_trials']} trials (seed {summary['seed']}), {summary['workers']} "
         f"worker(s), {summary['wall_seconds']:.1f} s"
         + (f", openings {summary['opening']}" if summary.get("opening") else "")
-        + (f", {summary['candidates']} candidates" if summary.get("candidates") else ""),
+        + (f", {summary['candidates']} candidates" if summary.get("candidates") else "")
+        + (
+            f" (directions above {summary['direction_floor']:g})"
+            if summary.get("candidates", 1) > 1 and "direction_floor" in summary
+            else ""
+        ),
         f"success rate {100 * summary['success_rate']:.1f} % "
         f"({summary['num_successes']}/{summary['num_trials']}), "
         f"95 % interval {100 * low:.1f}-{100 * high:.1f} %",

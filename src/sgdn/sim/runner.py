@@ -134,10 +134,14 @@ def _work(job: tuple[int, int]) -> dict:
     return run_trial(index, seed, _WORKER["policy"], _WORKER["settings"], video)
 
 
-def _as_policy(policy, settings: SimSettings, checkpoint, opening=None, candidates=None) -> Policy:
+def _as_policy(policy, settings: SimSettings, checkpoint, opening=None, candidates=None,
+               direction_floor=None) -> Policy:  # fmt: skip
     if isinstance(policy, str):
         chosen = {} if candidates is None else {"candidates": candidates}
-        return make_policy(policy, settings, checkpoint=checkpoint, opening=opening, **chosen)
+        return make_policy(
+            policy, settings, checkpoint=checkpoint, opening=opening,
+            direction_floor=direction_floor, **chosen,
+        )  # fmt: skip
     if hasattr(policy, "detect"):  # a GraspDetector
         return ModelPolicy(detector=policy)
     if hasattr(policy, "propose"):
@@ -190,6 +194,7 @@ def run_trials(
     progress: Callable[[int, int], None] | None = None,
     opening: str | None = None,
     candidates: int | None = None,
+    direction_floor: float | None = None,
 ) -> dict:
     """Run ``num`` trials and summarise them (:func:`sgdn.sim.report.summarize`).
 
@@ -199,15 +204,16 @@ def run_trials(
     ``if __name__ == "__main__":`` guard: workers re-import it).
     ``video_dir`` gets videos of the first ``num_videos`` trials and ``contact_sheet.png``.
     ``opening``: how a checkpoint's detector reads openings, ``candidates``: how many of its
-    peaks it checks for clear fingertips (model policies by name; None: the defaults,
+    peaks it checks for clear fingertips, ``direction_floor``: the least probable direction of a
+    peak it checks (model policies by name; None: the defaults,
     :func:`sgdn.sim.policies.make_policy`). The result has ``success_rate``, ``ci95``,
     ``num_trials``, ``per_reason``, ``per_kind``, ``per_trial``, ``settings`` and, for model
-    policies, ``opening`` and ``candidates``.
+    policies, ``opening``, ``candidates`` and ``direction_floor``.
     """
     settings = settings or SimSettings()
     if num < 1 or workers < 1:
         raise ValueError(f"need num >= 1 and workers >= 1, got num={num}, workers={workers}")
-    policy = _as_policy(policy, settings, checkpoint, opening, candidates)
+    policy = _as_policy(policy, settings, checkpoint, opening, candidates, direction_floor)
     started = time.perf_counter()
     jobs = [(index, int(seed)) for index in range(int(num))]
     video = str(video_dir) if video_dir is not None else None
@@ -227,6 +233,7 @@ def run_trials(
     if isinstance(policy, ModelPolicy):
         meta["opening"] = policy.opening
         meta["candidates"] = policy.candidates
+        meta["direction_floor"] = policy.direction_floor
     return summarize(records, meta)
 
 
