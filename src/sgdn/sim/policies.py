@@ -141,13 +141,13 @@ class ModelPolicy:
     @property
     def direction_floor(self) -> float:
         """Below this probability a peak's directions are not checked (the detector's)."""
-        if self._detector is None and self._direction_floor is not None:
+        if self._detector is not None:
+            return self._detector.direction_floor
+        if self._direction_floor is not None:
             return float(self._direction_floor)
-        if self._detector is None:
-            from sgdn.detect.detector import DIRECTION_FLOOR
+        from sgdn.detect.detector import DIRECTION_FLOOR
 
-            return DIRECTION_FLOOR
-        return self._detector.direction_floor
+        return DIRECTION_FLOOR
 
     @property
     def detector(self):

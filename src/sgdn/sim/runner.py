@@ -204,8 +204,8 @@ def run_trials(
     ``if __name__ == "__main__":`` guard: workers re-import it).
     ``video_dir`` gets videos of the first ``num_videos`` trials and ``contact_sheet.png``.
     ``opening``: how a checkpoint's detector reads openings, ``candidates``: how many of its
-    peaks it checks for clear fingertips, ``direction_floor``: the least probable direction of a
-    peak it checks (model policies by name; None: the defaults,
+    peaks it checks for clear fingertips, ``direction_floor``: the probability a direction of a
+    checked peak must exceed (model policies by name; None: the defaults,
     :func:`sgdn.sim.policies.make_policy`). The result has ``success_rate``, ``ci95``,
     ``num_trials``, ``per_reason``, ``per_kind``, ``per_trial``, ``settings`` and, for model
     policies, ``opening``, ``candidates`` and ``direction_floor``.
