@@ -81,6 +81,10 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "every stage fine-tunes, other held-out objects",
         ["model.frozen_stages=0", "data.split_seed=1"],
     ),
+    "45 epochs": (
+        "45 epochs, decays after 30 and 39 (the room the 10-minute budget leaves: 30 take 4-5)",
+        ["train.epochs=45", "train.val_every=45", "train.lr_milestones=[30,39]"],
+    ),
     "frozen-3": ("stem and first two stages frozen", ["model.frozen_stages=3"]),
     "synthetic 60": (
         "plus 60 domain-randomised synthetic scenes in training",
