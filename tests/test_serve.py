@@ -87,12 +87,13 @@ def test_health_model_and_openapi(server):
     # sgdn serve's idle OpenMP threads sleep unless the environment chose otherwise
     assert model["omp_wait_policy"] == os.environ.get("OMP_WAIT_POLICY", "PASSIVE")
     # no --threads: measured at start-up on a CPU of several cores, the fewest within 5 %
-    measured = {int(c): ms for c, ms in model.get("threads_measured_ms", {}).items()}
-    if measured:
-        fastest = min(measured.values())
-        assert model["threads"] == min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
-    else:
-        assert model["threads"] is None
+    for key in ("threads", "lone_threads"):  # batches at --max-batch, lone requests after a gap
+        measured = {int(c): ms for c, ms in model.get(f"{key}_measured_ms", {}).items()}
+        if measured:
+            fastest = min(measured.values())
+            assert model[key] == min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
+        else:
+            assert model[key] is None
     # uvicorn's compiled HTTP parser and event loop, which make test installs
     assert (model["http"], model["loop"]) == ("httptools", "uvloop")
     assert "/v1/detect" in httpx.get(f"{server}/openapi.json").json()["paths"]
@@ -253,16 +254,19 @@ def test_client_errors_carry_the_status(server):
 def test_batcher_runs_a_lone_request_at_once_and_waits_only_for_requests_on_their_way():
     import asyncio
 
+    import torch
+
     from sgdn.serve.batcher import MicroBatcher
 
-    sizes = []
+    sizes, threads = [], []
 
     def detect(requests):
         sizes.append(len(requests))
+        threads.append(torch.get_num_threads())  # in the inference thread
         return [f"detection of {r}" for r in requests]
 
     async def scenario():
-        batcher = MicroBatcher(detect, max_batch=8, max_wait_ms=60_000)
+        batcher = MicroBatcher(detect, max_batch=8, max_wait_ms=60_000, threads=2, lone_threads=1)
         await batcher.start()
         # nothing else on its way: answered long before the 60 s max wait
         alone = await asyncio.wait_for(batcher.submit("a"), timeout=10)
@@ -278,6 +282,9 @@ def test_batcher_runs_a_lone_request_at_once_and_waits_only_for_requests_on_thei
 
     asyncio.run(scenario())
     assert sizes == [1, 2]
+    assert threads == [1, 2]  # a lone request on its own thread count, a batch on the other
+    with pytest.raises(ValueError, match="lone_threads >= 1"):
+        MicroBatcher(detect, lone_threads=1)  # lone threads need the batches' count too
 
 
 @pytest.mark.parametrize(
@@ -293,7 +300,7 @@ def test_the_inference_threads_are_the_fewest_that_detect_about_fastest(ms_by_th
         time.sleep(ms_by_threads[torch.get_num_threads()] / 1000)
 
     def in_a_thread():  # the inference thread's own count, as in the service
-        choice = choose_threads(detect, (2, 1), rounds=3, budget_s=0.0)
+        choice = choose_threads(detect, (2, 1), rounds=3, budget_s=0.0, gap_s=0.005)
         return choice, torch.get_num_threads()
 
     with ThreadPoolExecutor(1) as thread:

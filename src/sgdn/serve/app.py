@@ -6,9 +6,10 @@
   "angles", "image_size", "affine", "pose_errors"}``: the grasp keys of PRED.json, in the
   image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`);
 * ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching, the
-  inference thread's torch threads (``threads``; None: torch's default) and, when they were
-  measured at start-up, ``threads_measured_ms``; from ``sgdn serve`` also uvicorn's ``http``
-  parser and event ``loop``;
+  inference thread's torch threads (``threads``; None: torch's default), those of a batch of
+  one (``lone_threads``) and, when they were measured at start-up, ``threads_measured_ms`` and
+  ``lone_threads_measured_ms``; from ``sgdn serve`` also uvicorn's ``http`` parser and event
+  ``loop``;
 * ``GET /healthz``: ``{"status": "ok"}``; the OpenAPI page is ``/docs``;
 * ``GET /``: the web app (:mod:`sgdn.serve.webapp`): detections on your images; with a
   labelling session (``sgdn label``) also ``/label`` and the ``/v1/label/...`` routes.
@@ -51,6 +52,7 @@ class ServeSettings:
     max_wait_ms: float = 5.0  # how long the first request of a batch waits for others
     max_body_mb: float = 20.0  # larger bodies get a 413
     threads: int | None = None  # torch CPU threads of the inference thread (None: measured)
+    lone_threads: int | None = None  # those of a batch of one, when measured apart (None: threads)
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
 
 
@@ -76,6 +78,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "max_batch": settings.max_batch,
         "max_wait_ms": settings.max_wait_ms,
         "threads": settings.threads,
+        "lone_threads": settings.lone_threads or settings.threads,
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
     }
 
@@ -99,7 +102,7 @@ def create_app(
     if detector is not None:
         batcher = MicroBatcher(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
-            executor,
+            executor, lone_threads=settings.lone_threads,
         )  # fmt: skip
         info = {**model_info(detector, settings), **(facts or {})}
 

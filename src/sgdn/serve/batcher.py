@@ -56,16 +56,28 @@ class ThreadChoice:
     measured_ms: dict[int, float]
 
 
+LONE_GAP_S = 0.03
+"""Idle seconds before each timed run when the threads of a lone request are measured: a
+request that comes alone comes after the service was idle, and on a 2-core AMD machine a
+second OpenMP thread woken after 30-50 ms idle slowed the demo model's batch-1 detection from
+19 to 28 ms (back to back it was faster than one thread: README "The grasp service")."""
+
+
 def choose_threads(
-    detect: Callable[[], object], candidates: Sequence[int], rounds: int = 7, budget_s: float = 3.0
+    detect: Callable[[], object],
+    candidates: Sequence[int],
+    rounds: int = 7,
+    budget_s: float = 3.0,
+    gap_s: float = 0.0,
 ) -> ThreadChoice:
-    """Run ``detect`` (one batch-1 detection) with each thread count in turn, in the calling
-    thread (the inference thread: OpenMP's count is per thread), and keep the fewest threads
-    within 5 % of the fastest median. A small network gains nothing from a second OpenMP thread
-    at batch 1 and pays for waking it on every layer (demo model, 2 cores, idle threads
-    sleeping: 11.1 against 16.8 ms a detection), and a free core decodes the next requests
-    meanwhile. At least 3 rounds, then rounds until ``budget_s`` is spent (a slow network
-    calibrates in a few seconds at start-up). Leaves torch set to the choice."""
+    """Run ``detect`` (one detection) with each thread count in turn, in the calling thread
+    (the inference thread: OpenMP's count is per thread), ``gap_s`` idle seconds before each
+    timed run, and keep the fewest threads within 5 % of the fastest median. A small network
+    gains nothing from a second OpenMP thread at batch 1 and pays for waking it on every layer
+    (demo model, 2 cores, idle threads sleeping: 11.1 against 16.8 ms a detection), and a free
+    core decodes the next requests meanwhile. At least 3 rounds, then rounds until
+    ``budget_s`` is spent (a slow network calibrates in a few seconds at start-up). Leaves
+    torch set to the choice."""
     import statistics
 
     import torch
@@ -76,6 +88,8 @@ def choose_threads(
     for round_ in range(rounds + 1):  # round 0 warms each count up
         for count in counts:
             torch.set_num_threads(count)
+            if gap_s > 0:
+                time.sleep(gap_s)
             start = time.perf_counter()
             detect()
             if round_:
@@ -102,7 +116,9 @@ class MicroBatcher:
     """``await batcher.submit(request) -> Answer``; :meth:`start` and :meth:`stop` in the app's
     lifespan. ``detect`` runs a list of requests (one network pass) and returns their
     detections in order, in ``executor`` (default: a new :func:`inference_executor`), which
-    :meth:`stop` shuts down."""
+    :meth:`stop` shuts down. ``lone_threads`` (when given, with ``threads``): the torch threads
+    a batch of one runs with, ``threads`` those of larger batches (set in the inference thread
+    before a batch when they differ from the last one's)."""
 
     def __init__(
         self,
@@ -111,11 +127,17 @@ class MicroBatcher:
         max_wait_ms: float = 5.0,
         threads: int | None = None,
         executor: ThreadPoolExecutor | None = None,
+        lone_threads: int | None = None,
     ) -> None:
-        if max_batch < 1 or not max_wait_ms >= 0 or (threads is not None and threads < 1):
+        if (
+            max_batch < 1
+            or not max_wait_ms >= 0
+            or any(t is not None and t < 1 for t in (threads, lone_threads))
+            or (lone_threads is not None and threads is None)
+        ):
             raise ValueError(
-                f"need max_batch >= 1, max_wait_ms >= 0 and threads >= 1, got {max_batch}, "
-                f"{max_wait_ms}, {threads}"
+                f"need max_batch >= 1, max_wait_ms >= 0, threads >= 1 and lone_threads >= 1 "
+                f"(with threads), got {max_batch}, {max_wait_ms}, {threads}, {lone_threads}"
             )
         self.detect = detect
         self.max_batch = int(max_batch)
@@ -123,6 +145,9 @@ class MicroBatcher:
         self._queue: asyncio.Queue[_Pending] | None = None
         self._worker: asyncio.Task | None = None
         self._executor = executor or inference_executor(threads)
+        self._batch_threads = threads
+        self._lone_threads = threads if lone_threads is None else lone_threads
+        self._set_to: int | None = None  # what the inference thread was last set to
         self.batches = 0  # counters for /v1/model and the load benchmark
         self.requests = 0
         self.abandoned = 0  # requests whose client left before its answer (set by the app)
@@ -204,10 +229,20 @@ class MicroBatcher:
                 break
         return batch
 
+    def _use_threads(self, size: int) -> None:
+        """In the inference thread: the torch threads of a batch of ``size`` requests."""
+        if self._lone_threads == self._batch_threads:
+            return  # one count for every batch (the executor's)
+        wanted = self._lone_threads if size == 1 else self._batch_threads
+        if wanted != self._set_to:
+            _set_threads(wanted)
+            self._set_to = wanted
+
     def _detect_isolated(self, batch: list[_Pending]) -> list[Detection | BaseException]:
         """The batch's detections; when the batch fails, each request alone, so that only a
         request that fails by itself gets an error (a 500 for its client)."""
         requests = [p.request for p in batch]
+        self._use_threads(len(requests))
         try:
             return self.detect(requests)
         except Exception as error:

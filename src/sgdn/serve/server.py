@@ -83,26 +83,29 @@ def build_app(settings: ServerSettings):
     from sgdn.serve.batcher import inference_executor
 
     executor = inference_executor(settings.service.threads)
-    detector, choice = executor.submit(load_detector, settings).result()
+    detector, lone, batches = executor.submit(load_detector, settings).result()
     service = settings.service
     facts = dict(protocols(settings))
-    if choice is not None:
-        service = replace(service, threads=choice.threads)
-        facts["threads_measured_ms"] = {str(c): ms for c, ms in choice.measured_ms.items()}
+    if lone is not None:
+        batches = batches or lone
+        service = replace(service, threads=batches.threads, lone_threads=lone.threads)
+        facts["threads_measured_ms"] = {str(c): ms for c, ms in batches.measured_ms.items()}
+        facts["lone_threads_measured_ms"] = {str(c): ms for c, ms in lone.measured_ms.items()}
     return create_app(detector, service, executor=executor, facts=facts)
 
 
 def load_detector(settings: ServerSettings):
     """The service's detector, warmed up at batch 1 (and at the largest batch when compiled:
     compile now, not on a client's first request), and, unless ``--threads`` says, the torch
-    threads of its inference thread measured at batch 1
-    (:func:`sgdn.serve.batcher.choose_threads`; None when not chosen: a GPU, ONNX Runtime, a
-    given count or one core). Run it in the inference thread."""
+    threads of its inference thread (:func:`sgdn.serve.batcher.choose_threads`): for a lone
+    request measured at batch 1 after idle gaps (:data:`~sgdn.serve.batcher.LONE_GAP_S`), for
+    batches at ``--max-batch`` back to back (None when ``--max-batch 1``); both None when not
+    chosen: a GPU, ONNX Runtime, a given count or one core. Run it in the inference thread."""
     import numpy as np
     import torch
 
     from sgdn.detect.detector import GraspDetector
-    from sgdn.serve.batcher import choose_threads
+    from sgdn.serve.batcher import LONE_GAP_S, choose_threads
 
     detector = GraspDetector.from_checkpoint(
         settings.checkpoint, device=settings.device, dtype=settings.dtype,
@@ -115,8 +118,13 @@ def load_detector(settings: ServerSettings):
     most = torch.get_num_threads()
     given = settings.service.threads is not None
     if given or detector.device.type != "cpu" or detector.backend != "torch" or most < 2:
-        return detector, None
-    return detector, choose_threads(lambda: detector.detect(blank), (1, most))
+        return detector, None, None
+    counts, largest = (1, most), settings.service.max_batch
+    batches = None
+    if largest > 1:
+        batches = choose_threads(lambda: detector.detect([blank] * largest), counts, budget_s=2.0)
+    lone = choose_threads(lambda: detector.detect(blank), counts, gap_s=LONE_GAP_S)
+    return detector, lone, batches
 
 
 def app_from_environment():
