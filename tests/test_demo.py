@@ -38,6 +38,11 @@ def test_short_demo_writes_checkpoint_metrics_overlays_and_curves(tmp_path, caps
     assert detector.scale == 0.5 and detector.base_px == pytest.approx(16.0)  # original pixels
     printed = capsys.readouterr().out
     assert "direction-aware" in printed and "images/s" in printed
+    again = ["demo", "--out", str(out), "--minutes", "0.05", "--train-scenes", "4",
+             "--val-scenes", "2", "--test-scenes", "2", "--overlays", "0", "--sim-trials", "0",
+             "train.batch_size=4"]  # fmt: skip
+    assert main(again) == 0  # a second demo into the same folder replaces the first's run
+    assert json.loads((out / "metrics.json").read_text())["num_images"] == 2
 
 
 def test_demo_config_ships_inside_the_package():

@@ -9,7 +9,8 @@
 4. write into the output folder: ``checkpoint.pt`` (for ``sgdn predict / eval / export``),
    ``metrics.json`` (the keys of ``sgdn eval-predictions``' OUT with ``accuracy`` =
    direction-aware, plus ``accuracy_symmetric``, ``train_seconds``, ``images_per_s``),
-   ``overlays/*.png`` of test scenes, ``curves.png`` and the training run in ``run/``.
+   ``overlays/*.png`` of test scenes, ``curves.png`` and the training run in ``run/`` (an
+   earlier demo's run there is replaced: ``make demo`` runs again as it ran the first time).
 
 The test scenes never influence training: the model scored is the last one (no checkpoint is
 picked on them) and validation uses its own scenes.
@@ -118,7 +119,10 @@ def run_demo(settings: DemoSettings, log=print) -> dict:
         f"({SCENE_SIZE}x{SCENE_SIZE}) in {time.time() - started:.1f}s"
     )
     train_start = time.time()
-    summary = fit(cfg, out / "run", train_dataset=train, val_dataset=val, progress=False, log=log)
+    summary = fit(
+        cfg, out / "run", train_dataset=train, val_dataset=val, progress=False, log=log,
+        overwrite=True,
+    )  # fmt: skip
     train_seconds = time.time() - train_start
     model, cfg = summary["model"], summary["config"]  # cfg holds the resolved gripper base
     extra = {"demo": {"scene_size": SCENE_SIZE, "label_radius_px": LABEL_RADIUS_PX}}
