@@ -190,6 +190,27 @@ def test_eval_cli_takes_the_opening(tmp_path):
     ).opening == ("fingers")
 
 
+def test_predict_and_serve_take_the_candidate_settings(tmp_path):
+    from conftest import write_tiny_checkpoint
+    from sgdn.cli import build_parser
+    from sgdn.commands._options import detector_from_args
+
+    checkpoint = str(write_tiny_checkpoint(tmp_path / "tiny.pt", num_angle_bins=12, seed=0))
+    given = ["--candidates", "5", "--clearance-px", "2.5", "--direction-floor", "0.3"]
+    args = build_parser().parse_args(
+        ["predict", "--checkpoint", checkpoint, "--out", "p", "x.png", *given]
+    )
+    detector = detector_from_args(args)
+    assert (detector.candidates, detector.clearance_px, detector.direction_floor) == (5, 2.5, 0.3)
+    plain = detector_from_args(
+        build_parser().parse_args(["predict", "--checkpoint", checkpoint, "--out", "p", "x.png"])
+    )
+    assert (plain.candidates, plain.clearance_px) == (1, 0.0)  # the paper's point by default
+    assert plain.direction_floor == GraspDetector(BrightSpotModel(), 64).direction_floor
+    serve = build_parser().parse_args(["serve", "--checkpoint", checkpoint, *given])
+    assert (serve.candidates, serve.clearance_px, serve.direction_floor) == (5, 2.5, 0.3)
+
+
 @pytest.mark.skipif(not JACQUARD_SAMPLES.is_dir(), reason="needs ../shared/data/jacquard-samples")
 def test_real_jacquard_ball_is_cleared_from_its_depth():
     """The football of the Jacquard samples (held out in the object-wise splits; a width head

@@ -213,11 +213,22 @@ def test_concurrent_requests_are_batched_and_all_answered(server, local):
 
 
 def test_graceful_shutdown_finishes_requests_in_flight(checkpoint):
-    # also: the pure-Python parser and loop still serve (where httptools / uvloop are missing)
-    flags = ("--max-wait-ms", "1500", "--max-batch", "4", "--http", "h11", "--loop", "asyncio")
+    # also: the pure-Python parser and loop still serve (where httptools / uvloop are missing),
+    # and candidates checked against depth answer as the local detector with the same settings
+    flags = ("--max-wait-ms", "1500", "--max-batch", "4", "--http", "h11", "--loop", "asyncio",
+             "--candidates", "5", "--clearance-px", "1", "--direction-floor", "0.2")  # fmt: skip
     process, url = start_server(checkpoint, *flags)
     model = httpx.get(f"{url}/v1/model").json()
     assert (model["http"], model["loop"]) == ("h11", "asyncio")
+    assert (model["candidates"], model["clearance_px"], model["direction_floor"]) == (5, 1.0, 0.2)
+    rgb, depth = image(6), np.full((H, W), 0.6, np.float32)
+    depth[10:30, 20:40] = 0.55  # something above the table for fingertips to meet
+    files = {"image": ("a.png", png(rgb), "image/png"), "depth": ("d.npy", npy(depth), "x")}
+    answer = httpx.post(f"{url}/v1/detect", files=files, data={"top_k": "2", "threshold": "0"})
+    local = GraspDetector.from_checkpoint(
+        checkpoint, candidates=5, clearance_px=1.0, direction_floor=0.2, confidence_threshold=0.0
+    )
+    same_grasps(answer.json(), local.detect(rgb, depth=depth, top_k=2))
     files = {"image": ("a.png", png(image(5)), "image/png")}
     built = httpx.Request("POST", f"{url}/v1/detect", files=files)
     body, kind = built.read(), built.headers["content-type"]

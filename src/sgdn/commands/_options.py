@@ -76,6 +76,34 @@ def add_opening_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_candidate_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--candidates``, ``--clearance-px``, ``--direction-floor``: grasps whose fingertips are
+    clear in the depth image first (:class:`sgdn.detect.detector.GraspDetector`; defaults not
+    imported: parsers stay light)."""
+    parser.add_argument(
+        "--candidates", type=int, default=1, metavar="N",
+        help="with depth: N grasp peaks, each in every direction the network gives more than "
+        "--direction-floor, those whose fingertips land on nothing above the table first "
+        "(1, the default: the most confident point alone)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--clearance-px", type=float, default=0.0, metavar="C",
+        help="with --candidates: how much wider than the grasp the gripper opens, a side, in "
+        "pixels (0)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--direction-floor", type=float, default=None, metavar="P",
+        help="with --candidates: a peak's directions are the classes more probable than P "
+        "(default 0.05; 0.5: the likely ones alone)",
+    )  # fmt: skip
+
+
+def candidate_settings(args: argparse.Namespace) -> dict:
+    """The detector settings :func:`add_candidate_arguments` gave (none when not added)."""
+    chosen = {k: getattr(args, k, None) for k in ("candidates", "clearance_px", "direction_floor")}
+    return {k: v for k, v in chosen.items() if v is not None}
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """``--checkpoint FILE`` or ``--model NAME`` (a model shipped with sgdn): one is needed."""
     source = parser.add_mutually_exclusive_group(required=True)
@@ -94,6 +122,8 @@ def detector_from_args(args: argparse.Namespace, **overrides):
 
     if getattr(args, "opening", None) is not None:
         overrides.setdefault("opening", args.opening)
+    for key, value in candidate_settings(args).items():
+        overrides.setdefault(key, value)
     return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **overrides)
 
 

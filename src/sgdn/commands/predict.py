@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 
 from sgdn.commands._options import (
+    add_candidate_arguments,
     add_dtype_argument,
     add_model_arguments,
     add_opening_argument,
@@ -44,6 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-overlay", action="store_true", help="skip the PNG overlays")
     add_dtype_argument(parser)
     add_opening_argument(parser)
+    add_candidate_arguments(parser)
     parser.add_argument(
         "--gripper-base-m", type=float, default=None,
         help="the gripper's base d in metres: with depth, grasps take it instead of the "

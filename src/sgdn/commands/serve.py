@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from sgdn.commands._options import (
+    add_candidate_arguments,
     add_dtype_argument,
     add_model_arguments,
     add_opening_argument,
@@ -37,6 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     add_dtype_argument(parser)
     add_opening_argument(parser)
+    add_candidate_arguments(parser)
     parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
     )
@@ -62,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     settings = ServerSettings(
         checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,
-        http=args.http, loop=args.loop, opening=args.opening,
+        http=args.http, loop=args.loop, opening=args.opening, candidates=args.candidates,
+        clearance_px=args.clearance_px, direction_floor=args.direction_floor,
     )  # fmt: skip
     serve(settings)
     return 0

@@ -29,6 +29,9 @@ class ServerSettings:
     dtype: str = "auto"  # precision (sgdn.runtime.DTYPES)
     compile: bool = False  # torch.compile, then a warm-up call before the port opens
     opening: str = "fingers"  # grasp widths: sgdn.detect.opening.OPENINGS
+    candidates: int = 1  # peaks checked for clear fingertips where depth comes (1: none)
+    clearance_px: float = 0.0  # the gripper's pre-grasp margin a side, pixels
+    direction_floor: float | None = None  # checked directions' least probability (None: 0.05)
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     http: str = "auto"  # uvicorn's HTTP parser: auto (httptools when installed), httptools, h11
     loop: str = "auto"  # uvicorn's event loop: auto (uvloop when installed), uvloop, asyncio
@@ -107,9 +110,11 @@ def load_detector(settings: ServerSettings):
     from sgdn.detect.detector import GraspDetector
     from sgdn.serve.batcher import LONE_GAP_S, choose_threads
 
+    floor = settings.direction_floor
     detector = GraspDetector.from_checkpoint(
         settings.checkpoint, device=settings.device, dtype=settings.dtype,
-        compile=settings.compile, opening=settings.opening,
+        compile=settings.compile, opening=settings.opening, candidates=settings.candidates,
+        clearance_px=settings.clearance_px, **({} if floor is None else {"direction_floor": floor}),
     )  # fmt: skip
     size = detector.input_size
     blank = np.zeros((size, size, 3), np.uint8)
