@@ -34,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--threads", type=int, default=None,
         help="torch CPU threads for inference (default: measured at start-up, 1 or one per "
-        "core, whichever detects faster at batch 1; /v1/model shows the choice)",
+        "core, whichever detects faster, for batches at --max-batch and for a lone request "
+        "after idle; /v1/model shows the choices)",
     )  # fmt: skip
     add_dtype_argument(parser)
     add_opening_argument(parser)
