@@ -93,7 +93,7 @@ def decode(payload: bytes) -> np.ndarray:
     import cv2
 
     bgr = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_COLOR)
-    return np.ascontiguousarray(bgr[:, :, ::-1])
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)  # as the service does
 
 
 def in_process(detector, images: list[np.ndarray], payloads: list[bytes], max_batch: int,

@@ -104,7 +104,7 @@ def _image_bytes(rgb: ImageInput) -> bytes:
     import cv2
 
     image = load_rgb(rgb)
-    ok, encoded = cv2.imencode(".png", np.ascontiguousarray(image[:, :, ::-1]))
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     if not ok:
         raise ValueError("could not encode the image as PNG")
     return encoded.tobytes()

@@ -121,13 +121,15 @@ def _scene(rng: np.random.Generator, size: tuple[int, int]) -> np.ndarray:
 def _png(image: np.ndarray) -> bytes:
     import cv2
 
-    return cv2.imencode(".png", np.ascontiguousarray(image[:, :, ::-1]))[1].tobytes()
+    return cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))[1].tobytes()
 
 
 def _decode(data: bytes) -> np.ndarray:
     import cv2
 
-    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
+    return cv2.cvtColor(
+        cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
+    )
 
 
 def environment(detector: GraspDetector) -> dict:

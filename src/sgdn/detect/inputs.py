@@ -74,7 +74,7 @@ def load_rgb(image: ImageInput) -> np.ndarray:
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise ValueError(f"{path}: not an image OpenCV can read (expected PNG, JPEG, ...)")
-        return np.ascontiguousarray(bgr[:, :, ::-1])
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     if not isinstance(image, np.ndarray):
         raise TypeError(
             "expected an RGB image as a numpy uint8 array [H, W, 3] or an image file path, "

@@ -16,8 +16,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
 from sgdn.detect.detector import GraspDetector
 from sgdn.io import atomic_write
 
@@ -25,13 +23,15 @@ _END = object()
 
 
 def _reader(capture, frames: queue.Queue, max_frames: int | None, stop: threading.Event) -> None:
+    import cv2
+
     count = 0
     try:
         while not stop.is_set() and (max_frames is None or count < max_frames):
             ok, bgr = capture.read()
             if not ok:
                 break
-            frames.put(np.ascontiguousarray(bgr[:, :, ::-1]))
+            frames.put(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
             count += 1
     finally:
         frames.put(_END)
@@ -81,7 +81,7 @@ def predict_video(
             for image, detection in zip(batch, detector.detect(batch, top_k=top_k), strict=True):
                 if writer is None:
                     writer = _video_writer(partial, rate, image.shape)
-                writer.write(np.ascontiguousarray(draw_grasps(image, detection.grasps)[:, :, ::-1]))
+                writer.write(cv2.cvtColor(draw_grasps(image, detection.grasps), cv2.COLOR_RGB2BGR))
                 grasps = [{**g.as_dict(), "base": g.base} for g in detection.grasps]
                 record = {
                     "frame": count,
