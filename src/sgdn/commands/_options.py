@@ -76,25 +76,29 @@ def add_opening_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def add_candidate_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--candidates``, ``--clearance-px``, ``--direction-floor``: grasps whose fingertips are
-    clear in the depth image first (:class:`sgdn.detect.detector.GraspDetector`; defaults not
+def add_candidate_arguments(
+    parser: argparse.ArgumentParser, candidates: int = 1, clearance: bool = True
+) -> None:
+    """``--candidates`` (default ``candidates``), ``--clearance-px`` (with ``clearance``; ``sgdn
+    sim`` takes it from its gripper), ``--direction-floor``: grasps whose fingertips are clear in
+    the depth image first (:class:`sgdn.detect.detector.GraspDetector`; its defaults not
     imported: parsers stay light)."""
     parser.add_argument(
-        "--candidates", type=int, default=1, metavar="N",
+        "--candidates", type=int, default=candidates, metavar="N",
         help="with depth: N grasp peaks, each in every direction the network gives more than "
         "--direction-floor, those whose fingertips land on nothing above the table first "
-        "(1, the default: the most confident point alone)",
+        f"({candidates}; 1: the most confident point alone)",
     )  # fmt: skip
-    parser.add_argument(
-        "--clearance-px", type=float, default=0.0, metavar="C",
-        help="with --candidates: how much wider than the grasp the gripper opens, a side, in "
-        "pixels (0)",
-    )  # fmt: skip
+    if clearance:
+        parser.add_argument(
+            "--clearance-px", type=float, default=0.0, metavar="C",
+            help="with --candidates: how much wider than the grasp the gripper opens, a side, "
+            "in pixels (0)",
+        )  # fmt: skip
     parser.add_argument(
         "--direction-floor", type=float, default=None, metavar="P",
         help="with --candidates: a peak's directions are the classes more probable than P "
-        "(default 0.05; 0.5: the likely ones alone)",
+        "(default: the detector's, 0.05; 0.5: the likely ones alone)",
     )  # fmt: skip
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sgdn.commands._options import add_opening_argument, checkpoint_path
+from sgdn.commands._options import add_candidate_arguments, add_opening_argument, checkpoint_path
 from sgdn.sim.settings import GRIPPER_KINDS, POLICIES, SCENE_KINDS
 
 NAME = "sim"
@@ -33,17 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (1)")
     parser.add_argument("--json", default=None, metavar="OUT", help="write the report here")
     parser.add_argument("--video", default=None, metavar="DIR", help="videos + contact sheet")
-    add_opening_argument(parser)  # model policies only
-    parser.add_argument(
-        "--candidates", type=int, default=10,
-        help="model policies: grasp peaks checked for fingertips clear in the depth image, the "
-        "clear ones first (10; 1: the most confident point alone)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--direction-floor", type=float, default=None, metavar="P",
-        help="model policies: a checked peak's directions are the angle classes more probable "
-        "than P (default: the detector's, 0.05; 0.5: the likely ones alone)",
-    )  # fmt: skip
+    add_opening_argument(parser)  # model policies only, as the two below
+    add_candidate_arguments(parser, candidates=10, clearance=False)  # the gripper's margin
 
 
 def run(args: argparse.Namespace) -> int:
