@@ -101,13 +101,19 @@ def clear_object(
     of the image the grasps are in, when given, must be the depth's. ``foreground``: the
     depth's :func:`sgdn.data.crops.table_foreground` when the caller has found it already."""
     grasps = list(grasps)
-    if depth is None or not grasps:
+    found = _to_widen(grasps, depth, image_size, foreground)
+    if found is None:
         return grasps
-    foreground = _table_foreground(depth, image_size, foreground)
-    if foreground is None:
-        return grasps
-    mask = foreground.full()
+    mask = found.full()
     return [_widen_to_section(mask, grasp) for grasp in grasps]
+
+
+def _to_widen(grasps: list, depth, image_size, foreground: TableForeground | None):
+    """The :class:`TableForeground` that openings are widened on: None without grasps, without
+    depth or without a table plane in it (the grasps then stay as they are)."""
+    if depth is None or not grasps:
+        return None
+    return _table_foreground(depth, image_size, foreground)
 
 
 def _table_foreground(depth, image_size, foreground: TableForeground | None):
@@ -176,12 +182,10 @@ def clear_fingers(
     within it the centre-line width stays. Same arguments and no-depth behaviour as
     :func:`clear_object`."""
     grasps = list(grasps)
-    if depth is None or not grasps:
+    found = _to_widen(grasps, depth, image_size, foreground)
+    if found is None:
         return grasps
-    foreground = _table_foreground(depth, image_size, foreground)
-    if foreground is None:
-        return grasps
-    mask, raised = foreground.full(), foreground.raised()
+    mask, raised = found.full(), found.raised()
     return [_clear_tips(mask, raised, grasp) for grasp in grasps]
 
 
@@ -202,23 +206,23 @@ def fingers_clear(
         return np.ones(len(grasps), bool)
     raised = found.raised()
 
-    def radius(grasp: TriangleGrasp) -> float:
-        return FINGER_FRACTION * grasp.base
+    def clear(grasp: TriangleGrasp) -> bool:
+        tips = fingertips(grasp, [grasp.width + 2 * clearance_px])
+        return not _touches(raised, tips, _tip_radius(grasp), outside=True).any()
 
-    return np.array(
-        [
-            not _touches(raised, fingertips(g, [g.width + 2 * clearance_px]), radius(g), True).any()
-            for g in grasps
-        ],
-        bool,
-    )
+    return np.array([clear(grasp) for grasp in grasps], bool)
+
+
+def _tip_radius(grasp: TriangleGrasp) -> float:
+    """A fingertip's footprint radius in pixels (:data:`FINGER_FRACTION` of the base)."""
+    return FINGER_FRACTION * grasp.base
 
 
 def _clear_tips(mask: np.ndarray, raised: np.ndarray, grasp: TriangleGrasp) -> TriangleGrasp:
     """One grasp of :func:`clear_fingers`: ``mask`` the object foreground (the centre line's
     cross-section), ``raised`` everything above the table (where no fingertip may land)."""
     grasp = _widen_to_section(mask, grasp)
-    radius = FINGER_FRACTION * grasp.base
+    radius = _tip_radius(grasp)
     if not _touches(mask, fingertips(grasp, [grasp.width]), radius).any():
         return grasp  # no fingertip on the object: nothing to clear
     widths = grasp.width + np.arange(widening_limit(grasp.width, grasp.base) - grasp.width + 1)
