@@ -277,7 +277,8 @@ def main(argv=None) -> int:
         served = httpx.get(f"{url}/v1/model").json()  # threads chosen, precision, batching
         print("service: " + ", ".join(f"{k} {served.get(k)}" for k in (
             "dtype", "threads", "threads_measured_ms", "lone_threads", "lone_threads_measured_ms",
-            "omp_wait_policy", "max_batch", "http", "loop")))  # fmt: skip
+            "lanes", "lanes_measured_images_per_s", "omp_wait_policy", "max_batch", "http",
+            "loop")))  # fmt: skip
         memory_before = resident_mb(process.pid)
         # warm up at the largest concurrency: the working set of full batches is allocated
         # once, before "warm" is read, so growth after it is what the run itself adds

@@ -4,6 +4,7 @@ answers compared with the in-process GraspDetector on the same images."""
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
 import os
@@ -87,16 +88,33 @@ def test_health_model_and_openapi(server):
     # sgdn serve's idle OpenMP threads sleep unless the environment chose otherwise
     assert model["omp_wait_policy"] == os.environ.get("OMP_WAIT_POLICY", "PASSIVE")
     # no --threads: measured at start-up on a CPU of several cores, the fewest within 5 %
+    lanes = model.get("lanes_measured_images_per_s", {})
     for key in ("threads", "lone_threads"):  # batches at --max-batch, lone requests after a gap
         measured = {int(c): ms for c, ms in model.get(f"{key}_measured_ms", {}).items()}
-        if measured:
+        if key == "threads" and model["lanes"] > 1:
+            assert model[key] == 1  # batches side by side, one torch thread each
+        elif measured:
             fastest = min(measured.values())
             assert model[key] == min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
         else:
             assert model[key] is None
+    # and whether batches run side by side, one lane a core: when >= 5 % faster
+    if lanes:
+        cores = max(int(key.split("x")[0]) for key in lanes)
+        parallel = lanes[f"{cores}x1"] >= 1.05 * lanes[f"1x{measured_threads(model)}"]
+        assert model["lanes"] == (cores if parallel else 1)
+    else:
+        assert model["lanes"] == 1
     # uvicorn's compiled HTTP parser and event loop, which make test installs
     assert (model["http"], model["loop"]) == ("httptools", "uvloop")
     assert "/v1/detect" in httpx.get(f"{server}/openapi.json").json()["paths"]
+
+
+def measured_threads(model: dict) -> int:
+    """The batches' thread count the lanes were measured against (the fewest within 5 %)."""
+    measured = {int(c): ms for c, ms in model["threads_measured_ms"].items()}
+    fastest = min(measured.values())
+    return min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
 
 
 def test_multipart_and_json_answers_equal_the_local_detector(server, local):
@@ -296,6 +314,60 @@ def test_batcher_runs_a_lone_request_at_once_and_waits_only_for_requests_on_thei
     assert threads == [1, 2]  # a lone request on its own thread count, a batch on the other
     with pytest.raises(ValueError, match="lone_threads >= 1"):
         MicroBatcher(detect, lone_threads=1)  # lone threads need the batches' count too
+
+
+def test_batches_run_side_by_side_in_lanes_and_each_request_gets_its_own_answer():
+    import asyncio
+
+    from sgdn.serve.batcher import MicroBatcher
+
+    running, both, names = [], threading.Barrier(2, timeout=10), set()  # names: threads
+
+    def detect(requests):
+        running.append(list(requests))
+        names.add(threading.get_ident())
+        if len(running) <= 2:  # the first two batches: each waits until the other runs too
+            both.wait()
+        if "bad" in requests:
+            raise ValueError("a bad request")
+        return [f"detection of {r}" for r in requests]
+
+    async def scenario():
+        batcher = MicroBatcher(detect, max_batch=2, max_wait_ms=0, lanes=2)
+        assert batcher.lanes == 2
+        await batcher.start()
+        first = asyncio.create_task(batcher.submit("a"))
+        await asyncio.sleep(0.1)  # "a" runs in one lane, alone
+        rest = [asyncio.create_task(batcher.submit(r)) for r in ("b", "bad")]
+        answers = await asyncio.wait_for(
+            asyncio.gather(first, *rest, return_exceptions=True), timeout=20
+        )
+        await batcher.stop()
+        return answers
+
+    first, second, bad = asyncio.run(scenario())
+    assert (first.detection, first.batch_size) == ("detection of a", 1)
+    assert second.detection == "detection of b"
+    assert isinstance(bad, ValueError)  # the failed batch retried a request at a time
+    assert running[0] == ["a"] and "b" in running[1] and len(names) == 2
+    with pytest.raises(ValueError, match="lanes >= 1"):
+        MicroBatcher(detect, lanes=0)
+
+
+@pytest.mark.parametrize(("serial", "lanes"), [(False, 2), (True, 1)])
+def test_batches_run_side_by_side_when_that_detects_faster(serial, lanes):
+    from sgdn.serve.batcher import choose_lanes
+
+    lock = threading.Lock() if serial else contextlib.nullcontext()
+
+    def detect():  # 20 ms a batch; side by side unless one lock serialises them
+        with lock:
+            time.sleep(0.02)
+
+    choice = choose_lanes(detect, batch=4, cores=2, threads=2, budget_s=0.0)
+    assert (choice.lanes, choice.threads) == (lanes, 1 if lanes > 1 else 2)
+    assert choice.images_per_s["1x2"] == pytest.approx(200, rel=0.3)  # 4 images / 20 ms
+    assert choice.images_per_s["2x1"] == pytest.approx(200 if serial else 400, rel=0.3)
 
 
 @pytest.mark.parametrize(

@@ -37,6 +37,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "core, whichever detects faster, for batches at --max-batch and for a lone request "
         "after idle; /v1/model shows the choices)",
     )  # fmt: skip
+    parser.add_argument(
+        "--lanes", type=int, default=None,
+        help="batches run at once, each in an inference thread of its own sharing the model "
+        "(default: 1, or on CPU one a core with one torch thread each when that detected "
+        "faster at start-up; /v1/model shows the choice)",
+    )  # fmt: skip
     add_dtype_argument(parser)
     add_opening_argument(parser)
     add_candidate_arguments(parser)
@@ -61,7 +67,9 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.serve.app import ServeSettings
     from sgdn.serve.server import ServerSettings, serve
 
-    service = ServeSettings(args.max_batch, args.max_wait_ms, args.max_body_mb, args.threads)
+    service = ServeSettings(
+        args.max_batch, args.max_wait_ms, args.max_body_mb, args.threads, lanes=args.lanes
+    )
     settings = ServerSettings(
         checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,

@@ -53,6 +53,7 @@ class ServeSettings:
     max_body_mb: float = 20.0  # larger bodies get a 413
     threads: int | None = None  # torch CPU threads of the inference thread (None: measured)
     lone_threads: int | None = None  # those of a batch of one, when measured apart (None: threads)
+    lanes: int | None = None  # batches run at once, one inference thread each (None: measured)
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
 
 
@@ -82,6 +83,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "max_wait_ms": settings.max_wait_ms,
         "threads": settings.threads,
         "lone_threads": settings.lone_threads or settings.threads,
+        "lanes": settings.lanes or 1,
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
     }
 
@@ -105,7 +107,7 @@ def create_app(
     if detector is not None:
         batcher = MicroBatcher(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
-            executor, lone_threads=settings.lone_threads,
+            executor, lone_threads=settings.lone_threads, lanes=settings.lanes or 1,
         )  # fmt: skip
         info = {**model_info(detector, settings), **(facts or {})}
 

@@ -103,12 +103,66 @@ def choose_threads(
     return ThreadChoice(threads, medians)
 
 
-def inference_executor(threads: int | None = None) -> ThreadPoolExecutor:
-    """The one thread that runs the network. Load the model in it too: PyTorch work in a
-    second thread gives OpenMP a second team of threads, and the network then ran slower
-    (demo model, 2 cores: 11.5 against 9.1 ms a detection, README "The grasp service")."""
+@dataclass(frozen=True)
+class LaneChoice:
+    """Batches run at once (``lanes``) and each one's torch threads, and the images per second
+    each measured layout gave (keys ``"LANESxTHREADS"``)."""
+
+    lanes: int
+    threads: int
+    images_per_s: dict[str, float]
+
+
+def choose_lanes(
+    detect: Callable[[], object], batch: int, cores: int, threads: int, budget_s: float = 3.0
+) -> LaneChoice:
+    """Images per second of ``detect`` (a detection of ``batch`` images) in two layouts,
+    alternately, at least 3 rounds, then rounds until ``budget_s`` is spent: one lane with
+    ``threads`` torch threads, and ``cores`` lanes with one thread each, each running a batch
+    at the same time (this thread and ``cores - 1`` helpers). Keeps the lanes when they are at
+    least 5 % faster: with one thread a lane no OpenMP thread waits for another at every
+    layer (demo model, 2 AMD cores, idle OpenMP threads sleeping: 150-169 against 105-134
+    images/s, README "The grasp service"). Call it in the first lane's thread; leaves torch
+    there at ``threads``."""
+    import statistics
+
+    import torch
+
+    helpers = [inference_executor(1) for _ in range(cores - 1)]
+    rates: dict[str, list[float]] = {f"1x{threads}": [], f"{cores}x1": []}
+    started = time.perf_counter()
+    try:
+        for round_ in range(8):  # round 0 warms each layout up
+            for key in rates:
+                lanes = int(key.split("x")[0])
+                torch.set_num_threads(threads if lanes == 1 else 1)
+                start = time.perf_counter()
+                others = [h.submit(detect) for h in helpers[: lanes - 1]]
+                detect()
+                for other in others:
+                    other.result()
+                if round_:
+                    rates[key].append(lanes * batch / (time.perf_counter() - start))
+            if round_ >= 3 and time.perf_counter() - started > budget_s:
+                break
+    finally:
+        for helper in helpers:
+            helper.shutdown(wait=True)
+    medians = {key: statistics.median(r) for key, r in rates.items()}
+    parallel = cores > 1 and medians[f"{cores}x1"] >= 1.05 * medians[f"1x{threads}"]
+    torch.set_num_threads(threads)
+    return LaneChoice(cores if parallel else 1, 1 if parallel else threads, medians)
+
+
+def inference_executor(threads: int | None = None, lane: int = 0) -> ThreadPoolExecutor:
+    """The thread that runs the network (of the first lane; ``sgdn-inference-LANE_0`` for the
+    others). Load the model in it too: PyTorch work in a second thread with several torch
+    threads gives OpenMP a second team of threads, and the network then ran slower (demo model,
+    2 cores: 11.5 against 9.1 ms a detection, README "The grasp service"); lanes side by side
+    run with one torch thread each (:func:`choose_lanes`)."""
+    name = "sgdn-inference" + (f"-{lane}" if lane else "")
     return ThreadPoolExecutor(
-        1, thread_name_prefix="sgdn-inference", initializer=_set_threads, initargs=(threads,)
+        1, thread_name_prefix=name, initializer=_set_threads, initargs=(threads,)
     )
 
 
@@ -118,7 +172,11 @@ class MicroBatcher:
     detections in order, in ``executor`` (default: a new :func:`inference_executor`), which
     :meth:`stop` shuts down. ``lone_threads`` (when given, with ``threads``): the torch threads
     a batch of one runs with, ``threads`` those of larger batches (set in the inference thread
-    before a batch when they differ from the last one's)."""
+    before a batch when they differ from the last one's). ``lanes``: batches that may run at
+    once, each in an inference thread of its own (``executor`` is the first; the model is
+    shared, read only): while one lane's batch runs, the next batch forms and runs in another
+    (on CPU with one torch thread a lane, no OpenMP thread waits on another:
+    :func:`choose_lanes`)."""
 
     def __init__(
         self,
@@ -128,26 +186,32 @@ class MicroBatcher:
         threads: int | None = None,
         executor: ThreadPoolExecutor | None = None,
         lone_threads: int | None = None,
+        lanes: int = 1,
     ) -> None:
         if (
             max_batch < 1
+            or lanes < 1
             or not max_wait_ms >= 0
             or any(t is not None and t < 1 for t in (threads, lone_threads))
             or (lone_threads is not None and threads is None)
         ):
             raise ValueError(
-                f"need max_batch >= 1, max_wait_ms >= 0, threads >= 1 and lone_threads >= 1 "
-                f"(with threads), got {max_batch}, {max_wait_ms}, {threads}, {lone_threads}"
+                f"need max_batch >= 1, lanes >= 1, max_wait_ms >= 0, threads >= 1 and "
+                f"lone_threads >= 1 (with threads), got {max_batch}, {lanes}, {max_wait_ms}, "
+                f"{threads}, {lone_threads}"
             )
         self.detect = detect
         self.max_batch = int(max_batch)
         self.max_wait = float(max_wait_ms) / 1000.0
         self._queue: asyncio.Queue[_Pending] | None = None
         self._worker: asyncio.Task | None = None
-        self._executor = executor or inference_executor(threads)
+        self._executors = [executor or inference_executor(threads)]
+        self._executors += [inference_executor(threads, lane) for lane in range(1, int(lanes))]
+        self._free: asyncio.LifoQueue[int] | None = None  # lanes without a batch
+        self._running: set[asyncio.Task] = set()  # batches in their lanes
         self._batch_threads = threads
         self._lone_threads = threads if lone_threads is None else lone_threads
-        self._set_to: int | None = None  # what the inference thread was last set to
+        self._set_to: dict[int, int | None] = {}  # what each lane's thread was last set to
         self.batches = 0  # counters for /v1/model and the load benchmark
         self.requests = 0
         self.abandoned = 0  # requests whose client left before its answer (set by the app)
@@ -163,8 +227,16 @@ class MicroBatcher:
         finally:
             self._arriving -= 1
 
+    @property
+    def lanes(self) -> int:
+        return len(self._executors)
+
     async def start(self) -> None:
         self._queue = asyncio.Queue()
+        # the lane freed last runs the next batch: a lone request finds its thread's caches warm
+        self._free = asyncio.LifoQueue()
+        for lane in reversed(range(self.lanes)):  # the first lane (the model's loader) first
+            self._free.put_nowait(lane)
         self._worker = asyncio.create_task(self._run(), name="sgdn-batcher")
 
     async def stop(self) -> None:
@@ -173,8 +245,9 @@ class MicroBatcher:
             await self._queue.join()
         if self._worker is not None:
             self._worker.cancel()
-            await asyncio.gather(self._worker, return_exceptions=True)
-        self._executor.shutdown(wait=True)
+            await asyncio.gather(self._worker, *self._running, return_exceptions=True)
+        for executor in self._executors:
+            executor.shutdown(wait=True)
 
     async def submit(self, request: DetectRequest) -> Answer:
         if self._queue is None:
@@ -184,28 +257,44 @@ class MicroBatcher:
         return await future
 
     async def _run(self) -> None:
-        loop = asyncio.get_running_loop()
+        """Wait for a free lane, then form a batch and start it there (not waiting for it)."""
         while True:
+            lane = await self._free.get()
             batch = await self._collect()
             live = [p for p in batch if not p.future.done()]  # clients still waiting
             for _ in range(len(batch) - len(live)):
                 self._queue.task_done()
             if not live:
+                self._free.put_nowait(lane)
                 continue
-            started = time.perf_counter()
-            outcomes = await loop.run_in_executor(self._executor, self._detect_isolated, live)
-            batch_ms = 1000.0 * (time.perf_counter() - started)
-            self.batches += 1
-            self.requests += len(live)
-            for pending, outcome in zip(live, outcomes, strict=True):
-                if not pending.future.done():  # its client may have gone meanwhile
-                    if isinstance(outcome, BaseException):
-                        pending.future.set_exception(outcome)
-                    else:
-                        queue_ms = 1000.0 * (started - pending.queued)
-                        answer = Answer(outcome, queue_ms, batch_ms, len(live))
-                        pending.future.set_result(answer)
-                self._queue.task_done()
+            task = asyncio.create_task(self._run_batch(lane, live))
+            self._running.add(task)
+            task.add_done_callback(self._running.discard)
+
+    async def _run_batch(self, lane: int, live: list[_Pending]) -> None:
+        """One batch in ``lane``'s thread; answers each request's future, frees the lane."""
+        loop = asyncio.get_running_loop()
+        started = time.perf_counter()
+        try:
+            outcomes = await loop.run_in_executor(
+                self._executors[lane], self._detect_isolated, lane, live
+            )
+        except Exception as error:  # the lane's thread itself failed (its pool shut down)
+            outcomes = [error] * len(live)
+        finally:
+            self._free.put_nowait(lane)
+        batch_ms = 1000.0 * (time.perf_counter() - started)
+        self.batches += 1
+        self.requests += len(live)
+        for pending, outcome in zip(live, outcomes, strict=True):
+            if not pending.future.done():  # its client may have gone meanwhile
+                if isinstance(outcome, BaseException):
+                    pending.future.set_exception(outcome)
+                else:
+                    queue_ms = 1000.0 * (started - pending.queued)
+                    answer = Answer(outcome, queue_ms, batch_ms, len(live))
+                    pending.future.set_result(answer)
+            self._queue.task_done()
 
     async def _collect(self) -> list[_Pending]:
         """The first waiting request, those queued behind it, and those on their way that come
@@ -229,20 +318,20 @@ class MicroBatcher:
                 break
         return batch
 
-    def _use_threads(self, size: int) -> None:
-        """In the inference thread: the torch threads of a batch of ``size`` requests."""
+    def _use_threads(self, lane: int, size: int) -> None:
+        """In ``lane``'s thread: the torch threads of a batch of ``size`` requests."""
         if self._lone_threads == self._batch_threads:
             return  # one count for every batch (the executor's)
         wanted = self._lone_threads if size == 1 else self._batch_threads
-        if wanted != self._set_to:
+        if wanted != self._set_to.get(lane):
             _set_threads(wanted)
-            self._set_to = wanted
+            self._set_to[lane] = wanted
 
-    def _detect_isolated(self, batch: list[_Pending]) -> list[Detection | BaseException]:
+    def _detect_isolated(self, lane: int, batch: list[_Pending]) -> list[Detection | BaseException]:
         """The batch's detections; when the batch fails, each request alone, so that only a
         request that fails by itself gets an error (a 500 for its client)."""
         requests = [p.request for p in batch]
-        self._use_threads(len(requests))
+        self._use_threads(lane, len(requests))
         try:
             return self.detect(requests)
         except Exception as error:

@@ -44,6 +44,8 @@ class ServerSettings:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
         if self.service.max_batch < 1 or not self.service.max_wait_ms >= 0:
             raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
+        if self.service.lanes is not None and self.service.lanes < 1:
+            raise ValueError(f"lanes must be >= 1, got {self.service.lanes}")
         if not self.service.max_body_mb > 0:
             raise ValueError(f"max body must be > 0 MB, got {self.service.max_body_mb}")
         http, loop = ("auto", *PROTOCOLS["http"]), ("auto", *PROTOCOLS["loop"])
@@ -86,7 +88,7 @@ def build_app(settings: ServerSettings):
     from sgdn.serve.batcher import inference_executor
 
     executor = inference_executor(settings.service.threads)
-    detector, lone, batches = executor.submit(load_detector, settings).result()
+    detector, lone, batches, lanes = executor.submit(load_detector, settings).result()
     service = settings.service
     facts = dict(protocols(settings))
     if lone is not None:
@@ -94,6 +96,10 @@ def build_app(settings: ServerSettings):
         service = replace(service, threads=batches.threads, lone_threads=lone.threads)
         facts["threads_measured_ms"] = {str(c): ms for c, ms in batches.measured_ms.items()}
         facts["lone_threads_measured_ms"] = {str(c): ms for c, ms in lone.measured_ms.items()}
+    if lanes is not None:
+        service = replace(service, lanes=lanes.lanes, threads=lanes.threads)
+        if lanes.images_per_s:
+            facts["lanes_measured_images_per_s"] = lanes.images_per_s
     return create_app(detector, service, executor=executor, facts=facts)
 
 
@@ -103,12 +109,15 @@ def load_detector(settings: ServerSettings):
     threads of its inference thread (:func:`sgdn.serve.batcher.choose_threads`): for a lone
     request measured at batch 1 after idle gaps (:data:`~sgdn.serve.batcher.LONE_GAP_S`), for
     batches at ``--max-batch`` back to back (None when ``--max-batch 1``); both None when not
-    chosen: a GPU, ONNX Runtime, a given count or one core. Run it in the inference thread."""
+    chosen: a GPU, ONNX Runtime, a given count or one core. Then, unless ``--lanes`` or
+    ``--threads`` says, whether batches run one at a time or one a core at once
+    (:func:`~sgdn.serve.batcher.choose_lanes`; None when not chosen). Run it in the inference
+    thread."""
     import numpy as np
     import torch
 
     from sgdn.detect.detector import GraspDetector
-    from sgdn.serve.batcher import LONE_GAP_S, choose_threads
+    from sgdn.serve.batcher import LONE_GAP_S, LaneChoice, choose_lanes, choose_threads
 
     floor = settings.direction_floor
     detector = GraspDetector.from_checkpoint(
@@ -123,13 +132,20 @@ def load_detector(settings: ServerSettings):
     most = torch.get_num_threads()
     given = settings.service.threads is not None
     if given or detector.device.type != "cpu" or detector.backend != "torch" or most < 2:
-        return detector, None, None
+        return detector, None, None, None
     counts, largest = (1, most), settings.service.max_batch
-    batches = None
+    batches = lanes = None
     if largest > 1:
         batches = choose_threads(lambda: detector.detect([blank] * largest), counts, budget_s=2.0)
+        given_lanes = settings.service.lanes
+        if given_lanes is None:
+            lanes = choose_lanes(
+                lambda: detector.detect([blank] * largest), largest, most, batches.threads
+            )
+        elif given_lanes > 1:  # the cores shared out among the lanes
+            lanes = LaneChoice(given_lanes, max(1, most // given_lanes), {})
     lone = choose_threads(lambda: detector.detect(blank), counts, gap_s=LONE_GAP_S)
-    return detector, lone, batches
+    return detector, lone, batches, lanes
 
 
 def app_from_environment():
