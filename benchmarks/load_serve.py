@@ -218,8 +218,8 @@ async def one_level(url: str, payloads: list[bytes], concurrency: int, seconds: 
         **counts,
     }
     result["server_ms_p50"] = {
-        key: float(np.median([t[key] for t in inside])) if inside else float("nan")
-        for key in ("total", "decode", "queue", "batch", "batch_size")
+        key: float(np.median([t.get(key, np.nan) for t in inside])) if inside else float("nan")
+        for key in ("total", "read", "decode", "queue", "batch", "batch_size")
     }  # fmt: skip
     if paired is not None:
         result["paired_reference_ms"] = _percentiles(reference)

@@ -134,7 +134,7 @@ def test_multipart_and_json_answers_equal_the_local_detector(server, local):
         "base",
         "score",
     }
-    assert {"decode", "queue", "batch", "total"} <= set(answer["timing_ms"])
+    assert {"read", "decode", "queue", "batch", "total"} <= set(answer["timing_ms"])
     body = {"image": base64.b64encode(png(rgb)).decode(), "top_k": 3, "threshold": 0.0}
     as_json = httpx.post(f"{server}/v1/detect", json=body).json()
     same_grasps(as_json, _local(local, rgb, 3, 0.0))
@@ -269,7 +269,7 @@ def test_graceful_shutdown_finishes_requests_in_flight(checkpoint):
         process.send_signal(signal.SIGTERM)
         answer = post.result()
         assert answer.status_code == 200, answer.text
-        assert answer.json()["timing_ms"]["decode"] > 400  # it was still being read
+        assert answer.json()["timing_ms"]["read"] > 400  # it was still being read
     # uvicorn re-raises the signal once it has shut down gracefully
     assert process.wait(timeout=30) in (0, -signal.SIGTERM)
 
@@ -352,6 +352,41 @@ def test_batches_run_side_by_side_in_lanes_and_each_request_gets_its_own_answer(
     assert running[0] == ["a"] and "b" in running[1] and len(names) == 2
     with pytest.raises(ValueError, match="lanes >= 1"):
         MicroBatcher(detect, lanes=0)
+
+
+def test_requests_are_prepared_in_their_lane_and_a_bad_one_fails_alone():
+    import asyncio
+
+    from sgdn.serve.batcher import MicroBatcher
+
+    prepared, detected = [], []
+
+    def prepare(raw):  # the service decodes each request's image here
+        prepared.append(threading.get_ident())
+        if raw == "bad":
+            raise ValueError(f"cannot decode {raw}")
+        return raw.upper()
+
+    def detect(requests):
+        detected.append((threading.get_ident(), list(requests)))
+        return [f"detection of {r}" for r in requests]
+
+    async def scenario():
+        batcher = MicroBatcher(detect, max_batch=8, max_wait_ms=0, prepare=prepare)
+        await batcher.start()
+        with batcher.arrival():  # all three queued before the batch forms
+            tasks = [asyncio.create_task(batcher.submit(r)) for r in ("a", "bad", "b")]
+            await asyncio.sleep(0.05)
+        answers = await asyncio.gather(*tasks, return_exceptions=True)
+        await batcher.stop()
+        return answers
+
+    a, bad, b = asyncio.run(scenario())
+    assert (a.detection, b.detection) == ("detection of A", "detection of B")
+    assert a.batch_size == 3 and a.prepare_ms >= 0.0  # the batch the requests came in
+    assert isinstance(bad, ValueError) and "cannot decode bad" in str(bad)
+    assert [requests for _, requests in detected] == [["A", "B"]]  # one pass, without it
+    assert set(prepared) == {detected[0][0]}  # prepared in the thread that detected them
 
 
 @pytest.mark.parametrize(("serial", "lanes"), [(False, 2), (True, 1)])

@@ -4,12 +4,15 @@
   :mod:`sgdn.serve.requests`; answers ``{"grasps": [{"x", "y", "theta", "width", "base",
   "score"}], "poses": [...] (with depth and intrinsics), "no_grasp", "model", "timing_ms",
   "angles", "image_size", "affine", "pose_errors"}``: the grasp keys of PRED.json, in the
-  image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`);
+  image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`); ``timing_ms``:
+  ``read`` (the body, on the event loop), ``decode`` (the image, in the lane that detects it),
+  ``queue``, ``batch`` (the batch's detection), ``batch_size`` and ``total``;
 * ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching, the
-  inference thread's torch threads (``threads``; None: torch's default), those of a batch of
+  inference threads' torch threads (``threads``; None: torch's default), those of a batch of
   one (``lone_threads``) and, when they were measured at start-up, ``threads_measured_ms`` and
-  ``lone_threads_measured_ms``; from ``sgdn serve`` also uvicorn's ``http`` parser and event
-  ``loop``;
+  ``lone_threads_measured_ms``, the batches run side by side (``lanes``; measured:
+  ``lanes_measured_images_per_s``); from ``sgdn serve`` also uvicorn's ``http`` parser and
+  event ``loop``;
 * ``GET /healthz``: ``{"status": "ok"}``; the OpenAPI page is ``/docs``;
 * ``GET /``: the web app (:mod:`sgdn.serve.webapp`): detections on your images; with a
   labelling session (``sgdn label``) also ``/label`` and the ``/v1/label/...`` routes.
@@ -34,12 +37,17 @@ from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
-from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 
 from sgdn.detect.detector import GraspDetector
 from sgdn.serve.batcher import Answer, MicroBatcher
-from sgdn.serve.requests import FIELDS, RequestError, from_base64, parse_fields
+from sgdn.serve.requests import (
+    FIELDS,
+    RequestError,
+    check_fields,
+    decode_fields,
+    from_base64,
+)
 
 FILE_FIELDS = ("image", "depth")
 
@@ -108,6 +116,7 @@ def create_app(
         batcher = MicroBatcher(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
             executor, lone_threads=settings.lone_threads, lanes=settings.lanes or 1,
+            prepare=decode_fields,
         )  # fmt: skip
         info = {**model_info(detector, settings), **(facts or {})}
 
@@ -152,19 +161,21 @@ def create_app(
             raise RequestError(503, NO_MODEL)
         started = time.perf_counter()
         with batcher.arrival():  # a batch being formed waits for this request
-            fields = await read_fields(request)
-            detect_request = await run_in_threadpool(parse_fields, fields)
-        decoded = time.perf_counter()
-        try:
-            answer = await until_disconnected(request, batcher.submit(detect_request))
+            fields = check_fields(await read_fields(request))  # a 4xx at once when malformed
+        read = time.perf_counter()
+        try:  # its image is decoded in the lane that detects it
+            answer = await until_disconnected(request, batcher.submit(fields))
         except ClientGone:  # nobody reads the answer (a queued request was dropped unrun)
             batcher.abandoned += 1
             return JSONResponse({"error": "the client closed the connection"}, status_code=499)
+        except RequestError:
+            raise  # a 4xx saying what was expected
         except Exception as error:  # one request's failure, reported to it alone
             message = f"internal error in this request: {type(error).__name__}: {error}"
             return JSONResponse({"error": message}, status_code=500)
         timing = {
-            "decode": 1000 * (decoded - started),
+            "read": 1000 * (read - started),
+            "decode": answer.prepare_ms,
             "total": 1000 * (time.perf_counter() - started),
         }
         return JSONResponse(answer_json(answer, info, timing))

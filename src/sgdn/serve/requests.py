@@ -24,6 +24,7 @@ import binascii
 import io
 import json
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -44,19 +45,36 @@ class RequestError(Exception):
         self.message = message
 
 
+@dataclass(frozen=True)
+class CheckedFields:
+    """A request's fields checked, its files not yet decoded (:func:`check_fields`)."""
+
+    image: bytes
+    depth: bytes | None
+    intrinsics: tuple[float, float, float, float] | None
+    top_k: int
+    threshold: float | None
+    maps: bool
+
+
 def parse_fields(fields: dict[str, Any]) -> DetectRequest:
     """A :class:`DetectRequest` from raw fields (bytes for files, strings or JSON values else)."""
+    return decode_fields(check_fields(fields))
+
+
+def check_fields(fields: dict[str, Any]) -> CheckedFields:
+    """Every check that needs no decoding (names, numbers, intrinsics, the image's format and
+    size from its header): cheap, so that the service answers these at once."""
     unknown = sorted(set(fields) - set(FIELDS))
     if unknown:
         raise RequestError(422, f"unknown field(s) {unknown}; expected some of {list(FIELDS)}")
     if fields.get("image") is None:
         raise RequestError(422, "missing field 'image' (PNG or JPEG bytes)")
-    rgb = decode_image(fields["image"])
-    depth = None if fields.get("depth") is None else decode_depth(fields["depth"], rgb.shape)
+    check_image(fields["image"])
     intrinsics = (
         None if fields.get("intrinsics") is None else parse_intrinsics(fields["intrinsics"])
     )
-    if intrinsics is not None and depth is None:  # depth alone helps the object crop
+    if intrinsics is not None and fields.get("depth") is None:  # depth alone helps the crop
         raise RequestError(422, "7D poses need both 'depth' and 'intrinsics' (got no 'depth')")
     top_k = _integer(fields.get("top_k", 1), "top_k", 1, MAX_TOP_K)
     threshold = None
@@ -65,7 +83,17 @@ def parse_fields(fields: dict[str, Any]) -> DetectRequest:
         if not 0.0 <= threshold < 1.0:
             raise RequestError(422, f"'threshold' must be in [0, 1), got {threshold}")
     maps = _boolean(fields.get("maps", False), "maps")
-    return DetectRequest(rgb, depth, intrinsics, top_k, threshold, return_maps=maps)
+    return CheckedFields(fields["image"], fields.get("depth"), intrinsics, top_k, threshold, maps)
+
+
+def decode_fields(fields: CheckedFields) -> DetectRequest:
+    """The request with its image (and depth) decoded: 400 / 422 when they do not decode into
+    what is expected."""
+    rgb = decode_image(fields.image)
+    depth = None if fields.depth is None else decode_depth(fields.depth, rgb.shape)
+    return DetectRequest(
+        rgb, depth, fields.intrinsics, fields.top_k, fields.threshold, return_maps=fields.maps
+    )
 
 
 def from_base64(value: Any, name: str) -> bytes:
@@ -78,19 +106,25 @@ def from_base64(value: Any, name: str) -> bytes:
         raise RequestError(400, f"'{name}' is not valid base64") from None
 
 
-def decode_image(data: bytes) -> np.ndarray:
-    """``uint8 [H, W, 3]`` RGB from PNG/JPEG bytes (one decode); 400 when they are not a
-    complete image, 422 when the image is not 8-bit."""
-    import cv2
-
+def check_image(data: Any) -> None:
+    """400 unless ``data`` starts as a PNG or JPEG does and has a readable header, 413 when the
+    header gives more pixels than the limit (a huge image may compress to a small body)."""
     if not (data[:8] == b"\x89PNG\r\n\x1a\n" or data[:3] == b"\xff\xd8\xff"):
         raise RequestError(400, "'image' is neither PNG nor JPEG")
-    try:  # from the header, before decoding: a huge image may compress to a small body
+    try:
         check_image_pixels(*image_header_size(data), "'image'")
     except ImageTooLarge as error:
         raise RequestError(413, str(error)) from None
     except ValueError as error:
         raise RequestError(400, f"'image' is not a complete PNG or JPEG ({error})") from None
+
+
+def decode_image(data: bytes) -> np.ndarray:
+    """``uint8 [H, W, 3]`` RGB from PNG/JPEG bytes (one decode); 400 when they are not a
+    complete image, 422 when the image is not 8-bit."""
+    import cv2
+
+    check_image(data)
     # as the local detector reads files (IMREAD_COLOR: EXIF orientation applied, grey and
     # RGBA as RGB), keeping the bit depth so that 16-bit images are refused, not rescaled
     flags = cv2.IMREAD_COLOR | cv2.IMREAD_ANYDEPTH
