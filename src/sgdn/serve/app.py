@@ -37,6 +37,7 @@ from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 
 from sgdn.detect.detector import GraspDetector
@@ -62,7 +63,25 @@ class ServeSettings:
     threads: int | None = None  # torch CPU threads of the inference thread (None: measured)
     lone_threads: int | None = None  # those of a batch of one, when measured apart (None: threads)
     lanes: int | None = None  # batches run at once, one inference thread each (None: measured)
+    decode_in: str = "auto"  # where images are decoded: DECODE_IN
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
+
+
+DECODE_IN = ("auto", "lane", "pool")
+"""Where the service decodes a request's image: ``lane``, in the inference thread that detects
+it, just before its batch (a lone request decoded and detected by one warm thread; under load
+each lane decodes its own batch: on 2 CPU cores +14 % requests/s at concurrency 32 and p95 at
+concurrency 1 1.24 against 1.67x the paired in-process reference, README "The grasp
+service"); ``pool``, in a thread of its own as it arrives (a GPU then never waits for
+decoding); ``auto``: ``lane`` on CPU, ``pool`` on a GPU."""
+
+
+def decodes_in_lane(settings: ServeSettings, detector: GraspDetector) -> bool:
+    if settings.decode_in not in DECODE_IN:
+        raise ValueError(f"decode_in must be one of {DECODE_IN}, got {settings.decode_in!r}")
+    if settings.decode_in == "auto":
+        return detector.device.type == "cpu"
+    return settings.decode_in == "lane"
 
 
 def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, Any]:
@@ -92,6 +111,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "threads": settings.threads,
         "lone_threads": settings.lone_threads or settings.threads,
         "lanes": settings.lanes or 1,
+        "decode_in": "lane" if decodes_in_lane(settings, detector) else "pool",
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
     }
 
@@ -112,11 +132,13 @@ def create_app(
 
     batcher = None
     info = None
+    in_lane = False
     if detector is not None:
+        in_lane = decodes_in_lane(settings, detector)
         batcher = MicroBatcher(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
             executor, lone_threads=settings.lone_threads, lanes=settings.lanes or 1,
-            prepare=decode_fields,
+            prepare=decode_fields if in_lane else None,
         )  # fmt: skip
         info = {**model_info(detector, settings), **(facts or {})}
 
@@ -162,8 +184,11 @@ def create_app(
         started = time.perf_counter()
         with batcher.arrival():  # a batch being formed waits for this request
             fields = check_fields(await read_fields(request))  # a 4xx at once when malformed
-        read = time.perf_counter()
-        try:  # its image is decoded in the lane that detects it
+            read = time.perf_counter()
+            if not in_lane:  # decoded now, in a thread of its own
+                fields = await run_in_threadpool(decode_fields, fields)
+        decoded = time.perf_counter()
+        try:  # in_lane: its image is decoded in the lane that detects it
             answer = await until_disconnected(request, batcher.submit(fields))
         except ClientGone:  # nobody reads the answer (a queued request was dropped unrun)
             batcher.abandoned += 1
@@ -175,7 +200,7 @@ def create_app(
             return JSONResponse({"error": message}, status_code=500)
         timing = {
             "read": 1000 * (read - started),
-            "decode": answer.prepare_ms,
+            "decode": answer.prepare_ms if in_lane else 1000 * (decoded - read),
             "total": 1000 * (time.perf_counter() - started),
         }
         return JSONResponse(answer_json(answer, info, timing))

@@ -12,7 +12,7 @@ import os
 from dataclasses import asdict, dataclass, field, replace
 
 from sgdn.label.session import LabelSettings
-from sgdn.serve.app import ServeSettings, create_app
+from sgdn.serve.app import DECODE_IN, ServeSettings, create_app
 
 ENVIRONMENT = "SGDN_SERVE"  # the worker processes' settings, as JSON
 
@@ -46,6 +46,10 @@ class ServerSettings:
             raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
         if self.service.lanes is not None and self.service.lanes < 1:
             raise ValueError(f"lanes must be >= 1, got {self.service.lanes}")
+        if self.service.decode_in not in DECODE_IN:
+            raise ValueError(
+                f"decode_in must be one of {DECODE_IN}, got {self.service.decode_in!r}"
+            )
         if not self.service.max_body_mb > 0:
             raise ValueError(f"max body must be > 0 MB, got {self.service.max_body_mb}")
         http, loop = ("auto", *PROTOCOLS["http"]), ("auto", *PROTOCOLS["loop"])
