@@ -22,9 +22,13 @@ import statistics
 import time
 from pathlib import Path
 
+import httpx
 from load_serve import decode, in_process, load_images, load_reference, machine, one_level
 
 from sgdn.serve.process import start_server, stop_server
+
+CHOICES = ("threads", "lone_threads", "lanes", "decode_in", "lone_threads_measured_ms",
+           "lanes_measured_images_per_s")  # fmt: skip
 
 
 def cpu_seconds(pid: int) -> float:
@@ -66,6 +70,11 @@ def main(argv=None) -> int:
     print(f"machine: {machine()}; images: {kind}; concurrency {args.concurrency}, "
           f"{args.rounds} rounds of {args.seconds:g} s a variant")  # fmt: skip
     servers = {name: start(args.checkpoint, flags, env) for name, (flags, env) in variants.items()}
+    chosen = {}  # what each service chose at start-up (threads, lanes, decoding)
+    for name, (_, url) in servers.items():
+        model = httpx.get(f"{url}/v1/model").json()
+        chosen[name] = {key: model.get(key) for key in CHOICES}
+        print(f"{name}: " + ", ".join(f"{k} {v}" for k, v in chosen[name].items()))
     detector = load_reference(args.checkpoint, arrays, "auto")
     rounds = []
     try:
@@ -104,7 +113,7 @@ def main(argv=None) -> int:
     for name in servers:
         levels = [row["variants"][name] for row in rounds]
         summary[name] = {
-            "flags": variants[name][0], "env": variants[name][1],
+            "flags": variants[name][0], "env": variants[name][1], "chosen": chosen[name],
             "requests_per_s": statistics.mean(v["requests_per_s"] for v in levels),
             "vs_reference": statistics.mean(v["vs_reference"] for v in levels),
             "p95_ms": statistics.mean(v["latency_ms"]["p95"] for v in levels),
@@ -115,7 +124,7 @@ def main(argv=None) -> int:
             summary[name]["p95_vs_paired"] = statistics.mean(v["p95_vs_paired"] for v in levels)
         print(f"{name} ({variants[name][0]!r}, env {variants[name][1]}): " + ", ".join(
             f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
-            for k, v in summary[name].items() if k not in ("flags", "env")))  # fmt: skip
+            for k, v in summary[name].items() if k not in ("flags", "env", "chosen")))  # fmt: skip
     if args.json_out:
         report = {"machine": machine(), "images": kind, "settings": vars(args),
                   "rounds": rounds, "summary": summary}  # fmt: skip

@@ -105,9 +105,9 @@ def test_health_model_and_openapi(server):
         assert model["lanes"] == (cores if parallel else 1)
     else:
         assert model["lanes"] == 1
-    # uvicorn's compiled HTTP parser and event loop, which make test installs; on CPU each
-    # image is decoded in the lane that detects it
-    assert (model["http"], model["loop"], model["decode_in"]) == ("httptools", "uvloop", "lane")
+    # uvicorn's compiled HTTP parser and event loop, which make test installs; images decoded
+    # as they arrive
+    assert (model["http"], model["loop"], model["decode_in"]) == ("httptools", "uvloop", "pool")
     assert "/v1/detect" in httpx.get(f"{server}/openapi.json").json()["paths"]
 
 
@@ -234,13 +234,13 @@ def test_concurrent_requests_are_batched_and_all_answered(server, local):
 def test_graceful_shutdown_finishes_requests_in_flight(checkpoint):
     # also: the pure-Python parser and loop still serve (where httptools / uvloop are missing),
     # and candidates checked against depth answer as the local detector with the same settings
-    # and images decoded as they arrive (as on a GPU) answer as those decoded in the lane
+    # and images decoded in the lane that detects them answer as those decoded as they arrive
     flags = ("--max-wait-ms", "1500", "--max-batch", "4", "--http", "h11", "--loop", "asyncio",
              "--candidates", "5", "--clearance-px", "1", "--direction-floor", "0.2",
-             "--decode-in", "pool")  # fmt: skip
+             "--decode-in", "lane")  # fmt: skip
     process, url = start_server(checkpoint, *flags)
     model = httpx.get(f"{url}/v1/model").json()
-    assert (model["http"], model["loop"], model["decode_in"]) == ("h11", "asyncio", "pool")
+    assert (model["http"], model["loop"], model["decode_in"]) == ("h11", "asyncio", "lane")
     assert (model["candidates"], model["clearance_px"], model["direction_floor"]) == (5, 1.0, 0.2)
     rgb, depth = image(6), np.full((H, W), 0.6, np.float32)
     depth[10:30, 20:40] = 0.55  # something above the table for fingertips to meet

@@ -44,9 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "faster at start-up; /v1/model shows the choice)",
     )  # fmt: skip
     parser.add_argument(
-        "--decode-in", choices=("auto", "lane", "pool"), default="auto",
-        help="where request images are decoded: in the inference lane that detects them, or "
-        "in a thread each as they arrive (auto: lane on CPU, pool on a GPU)",
+        "--decode-in", choices=("pool", "lane"), default="pool",
+        help="where request images are decoded: in a thread each as they arrive (pool, the "
+        "default) or in the inference lane that detects them, before its batch (lane)",
     )  # fmt: skip
     add_dtype_argument(parser)
     add_opening_argument(parser)

@@ -5,7 +5,7 @@
   "score"}], "poses": [...] (with depth and intrinsics), "no_grasp", "model", "timing_ms",
   "angles", "image_size", "affine", "pose_errors"}``: the grasp keys of PRED.json, in the
   image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`); ``timing_ms``:
-  ``read`` (the body, on the event loop), ``decode`` (the image, in the lane that detects it),
+  ``read`` (the body, on the event loop), ``decode`` (the image: :data:`DECODE_IN`),
   ``queue``, ``batch`` (the batch's detection), ``batch_size`` and ``total``;
 * ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching, the
   inference threads' torch threads (``threads``; None: torch's default), those of a batch of
@@ -63,24 +63,22 @@ class ServeSettings:
     threads: int | None = None  # torch CPU threads of the inference thread (None: measured)
     lone_threads: int | None = None  # those of a batch of one, when measured apart (None: threads)
     lanes: int | None = None  # batches run at once, one inference thread each (None: measured)
-    decode_in: str = "auto"  # where images are decoded: DECODE_IN
+    decode_in: str = "pool"  # where images are decoded: DECODE_IN
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
 
 
-DECODE_IN = ("auto", "lane", "pool")
-"""Where the service decodes a request's image: ``lane``, in the inference thread that detects
-it, just before its batch (a lone request decoded and detected by one warm thread; under load
-each lane decodes its own batch: on 2 CPU cores +14 % requests/s at concurrency 32 and p95 at
-concurrency 1 1.24 against 1.67x the paired in-process reference, README "The grasp
-service"); ``pool``, in a thread of its own as it arrives (a GPU then never waits for
-decoding); ``auto``: ``lane`` on CPU, ``pool`` on a GPU."""
+DECODE_IN = ("pool", "lane")
+"""Where the service decodes a request's image: ``pool`` (the default), in a thread of its own
+as it arrives, so that the network (a GPU too) never waits for decoding; ``lane``, in the
+inference thread that detects it, just before its batch (each lane decodes its own batch).
+On 2 AMD cores with the demo model (``benchmarks/serve_ab.py``, 2026-12-18) ``lane`` gave
+-2 % and +3 % requests/s at concurrency 32 and a p95 at concurrency 1 3-11 ms longer in three
+A/B runs of four: an option, not the default (README "The grasp service")."""
 
 
-def decodes_in_lane(settings: ServeSettings, detector: GraspDetector) -> bool:
+def decodes_in_lane(settings: ServeSettings) -> bool:
     if settings.decode_in not in DECODE_IN:
         raise ValueError(f"decode_in must be one of {DECODE_IN}, got {settings.decode_in!r}")
-    if settings.decode_in == "auto":
-        return detector.device.type == "cpu"
     return settings.decode_in == "lane"
 
 
@@ -111,7 +109,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "threads": settings.threads,
         "lone_threads": settings.lone_threads or settings.threads,
         "lanes": settings.lanes or 1,
-        "decode_in": "lane" if decodes_in_lane(settings, detector) else "pool",
+        "decode_in": settings.decode_in,
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
     }
 
@@ -134,7 +132,7 @@ def create_app(
     info = None
     in_lane = False
     if detector is not None:
-        in_lane = decodes_in_lane(settings, detector)
+        in_lane = decodes_in_lane(settings)
         batcher = MicroBatcher(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
             executor, lone_threads=settings.lone_threads, lanes=settings.lanes or 1,

@@ -4,7 +4,7 @@ Requests wait in a queue; when a lane is free, a single worker takes the first, 
 request already queued and, while other requests are still being read
 (:meth:`MicroBatcher.arrival`), those that arrive within ``max_wait_ms`` (up to
 ``max_batch``), and runs them as one batch in that lane's inference thread: each request
-prepared there (the service decodes its image), then one network pass
+prepared there when a ``prepare`` is given, then one network pass
 (:meth:`sgdn.detect.detector.GraspDetector.detect_requests`), so the event loop keeps accepting
 requests meanwhile. With several lanes (:func:`choose_lanes`) batches run side by side. A lone
 request does not wait: with nothing on its way there is nothing to batch it with. Under load
@@ -37,8 +37,8 @@ class _Pending:
 @dataclass(frozen=True)
 class Answer:
     """A request's detection and how long it waited and ran (milliseconds): ``prepare_ms`` its
-    own preparation in the lane (the service: decoding its image), ``batch_ms`` the batch's
-    detection."""
+    own preparation in the lane (``sgdn serve --decode-in lane``: decoding its image),
+    ``batch_ms`` the batch's detection."""
 
     detection: Detection
     queue_ms: float
@@ -184,10 +184,9 @@ class MicroBatcher:
     shared, read only): while one lane's batch runs, the next batch forms and runs in another
     (on CPU with one torch thread a lane, no OpenMP thread waits on another:
     :func:`choose_lanes`). ``prepare`` (default: none) turns what :meth:`submit` was given into
-    a request, in the lane's thread, just before its batch runs: the service decodes images
-    there, so that a request alone is decoded and detected by one warm thread, and under load
-    each lane decodes its own batch instead of a thread a request fighting for the cores; what
-    ``prepare`` raises goes to that request alone (a 4xx for the service's client)."""
+    a request, in the lane's thread, just before its batch runs (``sgdn serve --decode-in
+    lane`` decodes images there); what it raises goes to that request alone (a 4xx for the
+    service's client)."""
 
     def __init__(
         self,
