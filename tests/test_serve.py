@@ -94,14 +94,14 @@ def test_health_model_and_openapi(server):
         if key == "threads" and model["lanes"] > 1:
             assert model[key] == 1  # batches side by side, one torch thread each
         elif measured:
-            fastest = min(measured.values())
-            assert model[key] == min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
+            assert model[key] == fewest_within_5_percent(measured)
         else:
             assert model[key] is None
     # and whether batches run side by side, one lane a core: when >= 5 % faster
     if lanes:
         cores = max(int(key.split("x")[0]) for key in lanes)
-        parallel = lanes[f"{cores}x1"] >= 1.05 * lanes[f"1x{measured_threads(model)}"]
+        batch_ms = {int(c): ms for c, ms in model["threads_measured_ms"].items()}
+        parallel = lanes[f"{cores}x1"] >= 1.05 * lanes[f"1x{fewest_within_5_percent(batch_ms)}"]
         assert model["lanes"] == (cores if parallel else 1)
     else:
         assert model["lanes"] == 1
@@ -111,11 +111,10 @@ def test_health_model_and_openapi(server):
     assert "/v1/detect" in httpx.get(f"{server}/openapi.json").json()["paths"]
 
 
-def measured_threads(model: dict) -> int:
-    """The batches' thread count the lanes were measured against (the fewest within 5 %)."""
-    measured = {int(c): ms for c, ms in model["threads_measured_ms"].items()}
-    fastest = min(measured.values())
-    return min(c for c, ms in measured.items() if ms <= 1.05 * fastest)
+def fewest_within_5_percent(ms_by_threads: dict[int, float]) -> int:
+    """The fewest threads whose milliseconds are within 5 % of the fastest."""
+    fastest = min(ms_by_threads.values())
+    return min(c for c, ms in ms_by_threads.items() if ms <= 1.05 * fastest)
 
 
 def test_multipart_and_json_answers_equal_the_local_detector(server, local):

@@ -66,6 +66,16 @@ class ServeSettings:
     decode_in: str = "pool"  # where images are decoded: DECODE_IN
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
 
+    def __post_init__(self) -> None:
+        if self.max_batch < 1 or not self.max_wait_ms >= 0:
+            raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
+        if self.lanes is not None and self.lanes < 1:
+            raise ValueError(f"lanes must be >= 1, got {self.lanes}")
+        if self.decode_in not in DECODE_IN:
+            raise ValueError(f"decode_in must be one of {DECODE_IN}, got {self.decode_in!r}")
+        if not self.max_body_mb > 0:
+            raise ValueError(f"max body must be > 0 MB, got {self.max_body_mb}")
+
 
 DECODE_IN = ("pool", "lane")
 """Where the service decodes a request's image: ``pool`` (the default), in a thread of its own
@@ -74,12 +84,6 @@ inference thread that detects it, just before its batch (each lane decodes its o
 On 2 AMD cores with the demo model (``benchmarks/serve_ab.py``, 2026-12-18) ``lane`` gave
 -2 % and +3 % requests/s at concurrency 32 and a p95 at concurrency 1 3-11 ms longer in three
 A/B runs of four: an option, not the default (README "The grasp service")."""
-
-
-def decodes_in_lane(settings: ServeSettings) -> bool:
-    if settings.decode_in not in DECODE_IN:
-        raise ValueError(f"decode_in must be one of {DECODE_IN}, got {settings.decode_in!r}")
-    return settings.decode_in == "lane"
 
 
 def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, Any]:
@@ -132,7 +136,7 @@ def create_app(
     info = None
     in_lane = False
     if detector is not None:
-        in_lane = decodes_in_lane(settings)
+        in_lane = settings.decode_in == "lane"
         batcher = MicroBatcher(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
             executor, lone_threads=settings.lone_threads, lanes=settings.lanes or 1,

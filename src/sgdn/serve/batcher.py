@@ -136,13 +136,13 @@ def choose_lanes(
     import torch
 
     helpers = [inference_executor(1) for _ in range(cores - 1)]
-    rates: dict[str, list[float]] = {f"1x{threads}": [], f"{cores}x1": []}
+    layouts = {f"1x{threads}": (1, threads), f"{cores}x1": (cores, 1)}  # key: (lanes, threads)
+    rates: dict[str, list[float]] = {key: [] for key in layouts}
     started = time.perf_counter()
     try:
         for round_ in range(8):  # round 0 warms each layout up
-            for key in rates:
-                lanes = int(key.split("x")[0])
-                torch.set_num_threads(threads if lanes == 1 else 1)
+            for key, (lanes, each) in layouts.items():
+                torch.set_num_threads(each)
                 start = time.perf_counter()
                 others = [h.submit(detect) for h in helpers[: lanes - 1]]
                 detect()
@@ -162,8 +162,8 @@ def choose_lanes(
 
 
 def inference_executor(threads: int | None = None, lane: int = 0) -> ThreadPoolExecutor:
-    """The thread that runs the network (of the first lane; ``sgdn-inference-LANE_0`` for the
-    others). Load the model in it too: PyTorch work in a second thread with several torch
+    """The thread that runs the network: the first lane's is named ``sgdn-inference``, the
+    others' ``sgdn-inference-LANE``. Load the model in the first one: PyTorch work in a second thread with several torch
     threads gives OpenMP a second team of threads, and the network then ran slower (demo model,
     2 cores: 11.5 against 9.1 ms a detection, README "The grasp service"); lanes side by side
     run with one torch thread each (:func:`choose_lanes`)."""

@@ -12,7 +12,7 @@ import os
 from dataclasses import asdict, dataclass, field, replace
 
 from sgdn.label.session import LabelSettings
-from sgdn.serve.app import DECODE_IN, ServeSettings, create_app
+from sgdn.serve.app import ServeSettings, create_app
 
 ENVIRONMENT = "SGDN_SERVE"  # the worker processes' settings, as JSON
 
@@ -42,16 +42,6 @@ class ServerSettings:
             raise ValueError(f"port must be in [0, 65535], got {self.port}")
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
-        if self.service.max_batch < 1 or not self.service.max_wait_ms >= 0:
-            raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
-        if self.service.lanes is not None and self.service.lanes < 1:
-            raise ValueError(f"lanes must be >= 1, got {self.service.lanes}")
-        if self.service.decode_in not in DECODE_IN:
-            raise ValueError(
-                f"decode_in must be one of {DECODE_IN}, got {self.service.decode_in!r}"
-            )
-        if not self.service.max_body_mb > 0:
-            raise ValueError(f"max body must be > 0 MB, got {self.service.max_body_mb}")
         http, loop = ("auto", *PROTOCOLS["http"]), ("auto", *PROTOCOLS["loop"])
         if self.http not in http or self.loop not in loop:
             raise ValueError(
@@ -140,12 +130,14 @@ def load_detector(settings: ServerSettings):
     counts, largest = (1, most), settings.service.max_batch
     batches = lanes = None
     if largest > 1:
-        batches = choose_threads(lambda: detector.detect([blank] * largest), counts, budget_s=2.0)
+
+        def full_batch() -> object:
+            return detector.detect([blank] * largest)
+
+        batches = choose_threads(full_batch, counts, budget_s=2.0)
         given_lanes = settings.service.lanes
         if given_lanes is None:
-            lanes = choose_lanes(
-                lambda: detector.detect([blank] * largest), largest, most, batches.threads
-            )
+            lanes = choose_lanes(full_batch, largest, most, batches.threads)
         elif given_lanes > 1:  # the cores shared out among the lanes
             lanes = LaneChoice(given_lanes, max(1, most // given_lanes), {})
     lone = choose_threads(lambda: detector.detect(blank), counts, gap_s=LONE_GAP_S)
