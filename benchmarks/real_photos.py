@@ -27,7 +27,10 @@ runs N folds side by side (each training uses one torch thread).
 
 ``--rescore`` scores the checkpoints an earlier call trained again instead of training anew
 (a fold without its ``last.pt`` still trains), e.g. with other decoding: ``--sigma S`` passes
-``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``).
+``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``), ``--min-opening
+PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
+``data.gripper_min_opening_px``). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a
+rescoring keeps the earlier ones.
 """
 
 from __future__ import annotations
@@ -135,8 +138,10 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
         seconds = time.time() - start
     row = {"fold": fold, "train_command": train, "train_seconds": seconds}
     decoding = [] if args.sigma is None else ["--sigma", str(args.sigma)]
+    if args.min_opening is not None:
+        decoding += ["--min-opening", str(args.min_opening)]
     for crop in ("object", "center"):
-        out = run_dir / f"eval-{crop}.json"
+        out = run_dir / (f"eval-{crop}-{args.tag}.json" if args.tag else f"eval-{crop}.json")
         evaluate = [
             *sgdn, "eval", "--checkpoint", str(checkpoint),
             "--data", spec, "--split", "object-wise", *METRIC, "--crop", crop,
@@ -153,7 +158,7 @@ def one_row(recipe: str, data: str, args) -> dict:
     """A table row: one split, or the pooled score of every fold."""
     row = {
         "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
-        "epochs": args.epochs,
+        "min_opening": args.min_opening, "epochs": args.epochs,
     }  # fmt: skip
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
@@ -180,7 +185,8 @@ def table(rows: list[dict]) -> str:
         ]
         data = row["data"] + (f", {row['folds']} folds" if row.get("folds") else "")
         lines.append(
-            f"| {row['recipe']} | {RECIPES[row['recipe']][0]} | {data} | {cells[0]} | {cells[1]} |"
+            f"| {row['recipe']}{_decoding(row)} | {RECIPES[row['recipe']][0]} | {data} "
+            f"| {cells[0]} | {cells[1]} |"
         )
     folds = {row.get("folds") for row in rows} - {None}
     split = (
@@ -201,7 +207,16 @@ def table(rows: list[dict]) -> str:
 
 
 def _key(row: dict) -> tuple:
-    return row["recipe"], row["data"], row.get("folds")
+    """A row's identity: recipe, data, folds and the decoding it was scored with."""
+    return row["recipe"], row["data"], row.get("folds"), row.get("sigma"), row.get("min_opening")
+
+
+def _decoding(row: dict) -> str:
+    """The rescoring's decoding, for the table (empty: each checkpoint's own)."""
+    parts = [] if row.get("sigma") is None else [f"sigma {row['sigma']:g}"]
+    if row.get("min_opening") is not None:
+        parts.append(f"min opening {row['min_opening']:g} px")
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 def main() -> int:
@@ -216,13 +231,18 @@ def main() -> int:
     parser.add_argument("--parallel", type=int, default=1, help="folds trained side by side")
     parser.add_argument("--rescore", action="store_true", help="score existing checkpoints")
     parser.add_argument("--sigma", type=float, default=None, help="sgdn eval --sigma")
+    parser.add_argument(
+        "--min-opening", type=float, default=None, metavar="PX", help="sgdn eval --min-opening"
+    )
+    parser.add_argument("--tag", default="", help="eval files eval-CROP-TAG.json")
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     results = Path(args.out) / "results.json"
     done = json.loads(results.read_text()) if results.exists() else []
     for recipe in args.only.split(";"):
         for data in args.data.split(","):
-            if not args.rescore and any(_key(r) == (recipe, data, args.folds) for r in done):
+            key = (recipe, data, args.folds, args.sigma, args.min_opening)
+            if not args.rescore and any(_key(r) == key for r in done):
                 continue  # kept from an earlier, interrupted call
             row = one_row(recipe, data, args)
             # read again: another call may have added rows meanwhile

@@ -7,9 +7,10 @@ Writes ``src/sgdn/pretrained/NAME.pt`` (weights as float16, :func:`sgdn.pretrain
 export_pretrained`) and its entry in ``registry.json`` (file, bytes, sha256, summary). The model
 card ``src/sgdn/pretrained/NAME.md`` is written by hand: it holds the measured numbers.
 
-``--confidence-sigma S`` stores another decoding (``train.confidence_sigma``: the smoothing of
-the grasp-probability map) in the shipped config; the weights are unchanged. The checkpoint may
-be a shipped model file itself, to re-ship it so.
+``--confidence-sigma S`` and ``--min-opening PX`` store another decoding in the shipped config
+(``train.confidence_sigma``: the smoothing of the grasp-probability map;
+``data.gripper_min_opening_px``: the narrowest opening); the weights are unchanged. The
+checkpoint may be a shipped model file itself, to re-ship it so.
 """
 
 from __future__ import annotations
@@ -27,12 +28,14 @@ def main() -> int:
     parser.add_argument("--name", required=True)
     parser.add_argument("--summary", required=True)
     parser.add_argument("--confidence-sigma", type=float, default=None)
+    parser.add_argument("--min-opening", type=float, default=None, metavar="PX")
     args = parser.parse_args()
     from sgdn.pretrained import export_pretrained
 
     file = f"{args.name}.pt"
     train = {} if args.confidence_sigma is None else {"confidence_sigma": args.confidence_sigma}
-    info = export_pretrained(args.checkpoint, FOLDER / file, train=train)
+    data = {} if args.min_opening is None else {"gripper_min_opening_px": args.min_opening}
+    info = export_pretrained(args.checkpoint, FOLDER / file, train=train, data=data)
     registry_path = FOLDER / "registry.json"
     registry = json.loads(registry_path.read_text())
     registry[args.name] = {"file": file, **info, "summary": args.summary}

@@ -88,6 +88,25 @@ def test_region_rule_thin_strip_and_both_directions():
     assert _angles_at(directional, 15, 20) == pytest.approx([0.0])
 
 
+def test_sparse_labels_get_thicker_strips():
+    """Below ``sparse_below`` rectangles an image's strips are ``sparse_opening_fraction`` of the
+    opening thick: 0.3 of 40 px = 12 -> |x - 20| <= 6, columns 14..26 (0.15: 17..23)."""
+    rect = np.array([[20.0, 15.0, 0.0, 40.0, 10.0]])
+    rule = RegionRule(0.15, 3.0, 1.0, sparse_opening_fraction=0.3, sparse_below=3)
+    for count, (first, last) in ((1, (14, 26)), (2, (14, 26)), (3, (17, 23)), (5, (17, 23))):
+        label = label_from_rectangles(rect.repeat(count, 0), (30, 40), region=rule)
+        cols = np.nonzero(label.confidence)[1]
+        assert (cols.min(), cols.max()) == (first, last), count
+    assert RegionRule(0.15).for_count(1) == RegionRule(0.15)  # no sparse fraction: unchanged
+    from sgdn.config import load_config
+
+    data = load_config(None, ["data.region_sparse_opening_fraction=0.3"]).data
+    assert RegionRule.from_config(data).for_count(19).opening_fraction == 0.3
+    assert RegionRule.from_config(data).for_count(20).opening_fraction == 0.15
+    with pytest.raises(ValueError, match="region_sparse_opening_fraction must be in"):
+        load_config(None, ["data.region_sparse_opening_fraction=1.5"])
+
+
 def test_rotated_rectangle_strip_follows_the_jaw():
     # opening along 90 deg (up on screen): the strip runs horizontally (along the jaw)
     rect = np.array([[20.0, 20.0, math.pi / 2, 40.0, 20.0]])

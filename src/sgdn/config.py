@@ -227,6 +227,11 @@ class DataConfig:
     # Triangle base d in original-image pixels for validation (the rectangle's jaw). None: the
     # dataset's own (synthetic scenes: 40 * image_size / 320) or the paper's 40 px.
     gripper_base_px: float | None = None
+    # The narrowest opening (triangle height) a detected grasp is given, original-image pixels,
+    # in validation and detection (sgdn.decoding.GraspDecoder.min_opening_px); 0: the width
+    # head's openings as they are (paper). The gripper must open wider than what it grasps,
+    # while the width head, trained on few thin objects, can read a few pixels
+    gripper_min_opening_px: float = 0.0
     # A file of "<image id> <object id>" lines naming each image's object, for object-wise
     # splits of data that carries no object ids (e.g. Cornell images without z.txt)
     object_ids: str | None = None
@@ -238,6 +243,11 @@ class DataConfig:
     # fraction of the jaw
     region_opening_fraction: float = 0.15
     region_jaw_fraction: float = 1.0
+    # Images with fewer than region_sparse_below rectangles (a few hand-labelled examples, as
+    # Cornell's 2-8, not an exhaustive set, as Jacquard's 38-186) get strips this fraction of
+    # the opening thick instead; None: every image alike
+    region_sparse_opening_fraction: float | None = None
+    region_sparse_below: int = 20
     # Training images decoded and resized once to the training scale, kept in this folder
     # (keyed by file and scale); None: decode every sample
     cache_dir: str | None = None
@@ -246,6 +256,15 @@ class DataConfig:
         for name in ("region_opening_fraction", "region_jaw_fraction"):
             value = getattr(self, name)
             _check(_finite(value) and 0 < value <= 1, f"data.{name} must be in (0, 1], got {value}")
+        sparse = self.region_sparse_opening_fraction
+        _check(
+            sparse is None or (_finite(sparse) and 0 < sparse <= 1),
+            f"data.region_sparse_opening_fraction must be in (0, 1] or null, got {sparse}",
+        )
+        _check(
+            self.region_sparse_below >= 1,
+            f"data.region_sparse_below must be >= 1 rectangles, got {self.region_sparse_below}",
+        )
         if self.split not in ("image-wise", "object-wise", "none"):
             raise ValueError(
                 f"data.split must be image-wise, object-wise or none, got {self.split!r}"
@@ -271,6 +290,11 @@ class DataConfig:
         _check(
             base is None or (_finite(base) and base > 0),
             f"data.gripper_base_px must be > 0 pixels (or null), got {base}",
+        )
+        floor = self.gripper_min_opening_px
+        _check(
+            _finite(floor) and floor >= 0,
+            f"data.gripper_min_opening_px must be >= 0 pixels, got {floor}",
         )
 
 

@@ -300,7 +300,9 @@ class GraspDecoder:
     * ``base_px``: the triangle base ``d`` of every grasp, in **original-image** pixels (the
       rectangle metric's jaw): the gripper's, not the network's;
     * ``sigma``: the grasp-probability map is smoothed by a Gaussian of this many network-input
-      pixels before points are picked (0: off; module docstring).
+      pixels before points are picked (0: off; module docstring);
+    * ``min_opening_px``: every grasp's width (opening) is at least this, in **original-image**
+      pixels, applied when a grasp is mapped back (0: the width head's as it is).
 
     Build it with :meth:`from_config` so that validation, ``sgdn eval``, ``sgdn predict``, the
     demo and the benchmarks decode a model the same way.
@@ -310,18 +312,20 @@ class GraspDecoder:
     min_distance: int = 5
     base_px: float = DEFAULT_BASE_PX
     sigma: float = 0.0
+    min_opening_px: float = 0.0
 
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> GraspDecoder:
         """The decoder of an experiment: ``train.confidence_threshold``,
-        ``train.confidence_sigma`` and ``data.gripper_base_px`` (``None`` in configs written
-        before it was resolved at the start of training: the paper's 40 px), unless given in
-        ``overrides``."""
+        ``train.confidence_sigma``, ``data.gripper_base_px`` (``None`` in configs written
+        before it was resolved at the start of training: the paper's 40 px) and
+        ``data.gripper_min_opening_px``, unless given in ``overrides``."""
         base = cfg.data.gripper_base_px
         settings = {
             "confidence_threshold": cfg.train.confidence_threshold,
             "sigma": float(cfg.train.confidence_sigma),
             "base_px": DEFAULT_BASE_PX if base is None else float(base),
+            "min_opening_px": float(cfg.data.gripper_min_opening_px),
         }
         settings.update(overrides)
         return cls(**settings)
@@ -333,6 +337,8 @@ class GraspDecoder:
             )
         if not (math.isfinite(self.sigma) and self.sigma >= 0):
             raise ValueError(f"smoothing sigma must be >= 0 pixels, got {self.sigma}")
+        if not (math.isfinite(self.min_opening_px) and self.min_opening_px >= 0):
+            raise ValueError(f"minimum opening must be >= 0 pixels, got {self.min_opening_px}")
         if self.min_distance < 0 or not self.base_px > 0:
             raise ValueError(
                 f"need min_distance >= 0 and base_px > 0, got {self.min_distance}, {self.base_px}"
@@ -353,9 +359,12 @@ class GraspDecoder:
         self, decoding: GraspDecoding, affine: np.ndarray
     ) -> tuple[TriangleGrasp, tuple[float, ...]]:
         """The grasp and its likely directions in the original image, whose pixels ``affine``
-        (``2 x 3``, original -> network input) mapped to the network input."""
+        (``2 x 3``, original -> network input) mapped to the network input; its width is at
+        least :attr:`min_opening_px`."""
         back = invert_affine(affine)
-        grasp = replace(map_grasp(decoding.grasp, back), base=self.base_px)
+        grasp = map_grasp(decoding.grasp, back)
+        width = max(grasp.width, self.min_opening_px)
+        grasp = replace(grasp, base=self.base_px, width=width)
         return grasp, self.angles_in_original(decoding, decoding.angles, affine)
 
     @staticmethod

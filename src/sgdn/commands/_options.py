@@ -76,6 +76,16 @@ def add_opening_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_min_opening_argument(parser: argparse.ArgumentParser) -> None:
+    """``--min-opening PX``: the narrowest opening a grasp is given (``GraspDecoder.
+    min_opening_px``; default: the model's ``data.gripper_min_opening_px``)."""
+    parser.add_argument(
+        "--min-opening", type=float, default=None, metavar="PX",
+        help="open every grasp at least this many original-image pixels (default: the model's "
+        "data.gripper_min_opening_px; 0: the width head's openings as they are)",
+    )  # fmt: skip
+
+
 def add_candidate_arguments(
     parser: argparse.ArgumentParser, candidates: int = 1, clearance: bool = True
 ) -> None:
@@ -126,6 +136,8 @@ def detector_from_args(args: argparse.Namespace, **overrides):
 
     if getattr(args, "opening", None) is not None:
         overrides.setdefault("opening", args.opening)
+    if getattr(args, "min_opening", None) is not None:
+        overrides.setdefault("min_opening_px", args.min_opening)
     for key, value in candidate_settings(args).items():
         overrides.setdefault(key, value)
     return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **overrides)

@@ -14,6 +14,7 @@ import sys
 from sgdn.commands._options import (
     add_dtype_argument,
     add_metric_arguments,
+    add_min_opening_argument,
     add_model_arguments,
     add_opening_argument,
     detector_from_args,
@@ -52,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
     add_dtype_argument(parser)
     add_opening_argument(parser)
+    add_min_opening_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -84,6 +86,8 @@ def run(args: argparse.Namespace) -> int:
         num_angle_bins=detector.num_angle_bins,
         crop=detector.crop,
         opening=detector.opening,
+        sigma=detector.decoder.sigma,
+        min_opening_px=detector.decoder.min_opening_px,
         num_dropped_predictions=0,
         num_dropped_ground_truth=dataset.num_dropped_rectangles,
         device=str(detector.device),

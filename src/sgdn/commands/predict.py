@@ -15,6 +15,7 @@ import argparse
 from sgdn.commands._options import (
     add_candidate_arguments,
     add_dtype_argument,
+    add_min_opening_argument,
     add_model_arguments,
     add_opening_argument,
     detector_from_args,
@@ -45,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-overlay", action="store_true", help="skip the PNG overlays")
     add_dtype_argument(parser)
     add_opening_argument(parser)
+    add_min_opening_argument(parser)
     add_candidate_arguments(parser)
     parser.add_argument(
         "--gripper-base-m", type=float, default=None,

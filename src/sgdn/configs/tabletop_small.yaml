@@ -39,6 +39,8 @@ data:
   split: none  # every image trains (little data); measure with --split object-wise
   test_fraction: 0.25
   eval_crop: object
+  gripper_min_opening_px: 20  # d / 2: the width head reads a few pixels on thin objects (README)
+  region_sparse_opening_fraction: 0.3  # images with a few hand-labelled rectangles (README)
   cache_dir: ~/.cache/sgdn/resized
   augment:
     crop_size: 160

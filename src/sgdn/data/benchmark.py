@@ -220,7 +220,7 @@ def benchmark_real_data(spec: str, cfg, repeat: int = 2, log=print) -> dict:
     cv2.setNumThreads(1)
     dataset = open_dataset(spec)
     augment = cfg.data.augment
-    region = RegionRule(cfg.data.region_opening_fraction, jaw_fraction=cfg.data.region_jaw_fraction)
+    region = RegionRule.from_config(cfg.data)
     device = _device()
     log(
         f"bench-data on {device}: {len(dataset)} samples of {spec}, training pipeline of "

@@ -24,7 +24,11 @@ centred strip ``|<p - c, u>| <= t / 2`` and ``|<p - c, n>| <= jaw_fraction * j /
 thickness ``t = max(min_thickness_px, opening_fraction * o)`` (defaults: 0.15 of the opening,
 at least 3 px; the whole jaw). A pixel belongs to it when its centre does. Symmetric rectangles
 give both directions ``theta`` and ``theta + pi``; directional ones only ``theta``. The width is
-the opening.
+the opening. **Sparse labels** (``sparse_opening_fraction``): an image with fewer than
+``sparse_below`` rectangles (20 by default) is labelled by hand with a few examples of its good
+grasps (Cornell: 2-8 rectangles an image), not exhaustively (Jacquard: 38-186), so centres a
+little further along the closing direction are likely good too; its strips are then
+``sparse_opening_fraction`` of the opening thick instead (None: every image alike).
 
 **Overflow**: a pixel keeps the first ``S`` distinct angles in rectangle order; further angles
 are dropped and counted (``return_dropped=True`` returns the count).
@@ -33,7 +37,7 @@ are dropped and counted (``return_dropped=True`` returns the count).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import chain
 from pathlib import Path
 
@@ -55,6 +59,24 @@ class RegionRule:
     opening_fraction: float = 0.15  # the strip where fingers close is thin along the opening
     min_thickness_px: float = 3.0  # so small rectangles still give a connected strip
     jaw_fraction: float = 1.0  # the whole jaw length: every point on the jaw line is a centre
+    sparse_opening_fraction: float | None = None  # images labelled with a few examples only
+    sparse_below: int = 20  # ... have fewer rectangles than this
+
+    @classmethod
+    def from_config(cls, data) -> RegionRule:
+        """The rule of a :class:`~sgdn.config.DataConfig` (its ``region_*`` fields)."""
+        return cls(
+            opening_fraction=data.region_opening_fraction,
+            jaw_fraction=data.region_jaw_fraction,
+            sparse_opening_fraction=data.region_sparse_opening_fraction,
+            sparse_below=data.region_sparse_below,
+        )
+
+    def for_count(self, count: int) -> RegionRule:
+        """The rule for an image of ``count`` rectangles (sparse labels: module docstring)."""
+        if self.sparse_opening_fraction is None or count >= self.sparse_below:
+            return self
+        return replace(self, opening_fraction=self.sparse_opening_fraction)
 
     def thickness(self, opening: np.ndarray) -> np.ndarray:
         return np.maximum(self.min_thickness_px, self.opening_fraction * np.asarray(opening))
@@ -365,6 +387,7 @@ def label_from_rectangles(
     """
     rects = np.asarray(rectangles, dtype=np.float64).reshape(-1, 5)
     builder = LabelBuilder(shape)
+    region = region.for_count(len(rects))
     for rect in rects:
         rows, cols = rectangle_region_pixels(rect, shape, region)
         theta = rect[2]

@@ -270,9 +270,15 @@ class GraspDetector:
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
         them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
         ``candidates``, ``clearance_px``, ``direction_floor``, ``confidence_threshold``,
-        ``min_distance``, ``base_px``, ``sigma``.
+        ``min_distance``, ``base_px``, ``sigma``, ``min_opening_px``.
         """
-        decoder_keys = ("confidence_threshold", "min_distance", "base_px", "sigma")
+        decoder_keys = (
+            "confidence_threshold",
+            "min_distance",
+            "base_px",
+            "sigma",
+            "min_opening_px",
+        )
         decoder = GraspDecoder.from_config(
             cfg, **{k: overrides.pop(k) for k in decoder_keys if k in overrides}
         )

@@ -104,6 +104,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "device": str(detector.device),
         "dtype": detector.dtype,
         "opening": detector.opening,
+        "min_opening_px": detector.decoder.min_opening_px,
         "candidates": detector.candidates,
         "clearance_px": detector.clearance_px,
         "direction_floor": detector.direction_floor,

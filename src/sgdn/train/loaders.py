@@ -52,9 +52,7 @@ def target_datasets(
             f"data.augment.crop_size ({augment.crop_size}) must equal model.input_size "
             f"({cfg.model.input_size}): the crop is the network input"
         )
-    region = RegionRule(
-        opening_fraction=data.region_opening_fraction, jaw_fraction=data.region_jaw_fraction
-    )
+    region = RegionRule.from_config(data)
     eval_transform = build_eval_transform(
         cfg.model.input_size, data.eval_crop, augment.scale, augment.long_side
     )
