@@ -29,7 +29,7 @@ runs N folds side by side (each training uses one torch thread).
 (a fold without its ``last.pt`` still trains), e.g. with other decoding: ``--sigma S`` passes
 ``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``), ``--min-opening
 PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
-``data.gripper_min_opening_px``). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a
+``train.min_opening_px``). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a
 rescoring keeps the earlier ones.
 """
 

@@ -9,7 +9,7 @@ card ``src/sgdn/pretrained/NAME.md`` is written by hand: it holds the measured n
 
 ``--confidence-sigma S`` and ``--min-opening PX`` store another decoding in the shipped config
 (``train.confidence_sigma``: the smoothing of the grasp-probability map;
-``data.gripper_min_opening_px``: the narrowest opening); the weights are unchanged. The
+``train.min_opening_px``: the narrowest opening); the weights are unchanged. The
 checkpoint may be a shipped model file itself, to re-ship it so.
 """
 
@@ -34,8 +34,9 @@ def main() -> int:
 
     file = f"{args.name}.pt"
     train = {} if args.confidence_sigma is None else {"confidence_sigma": args.confidence_sigma}
-    data = {} if args.min_opening is None else {"gripper_min_opening_px": args.min_opening}
-    info = export_pretrained(args.checkpoint, FOLDER / file, train=train, data=data)
+    if args.min_opening is not None:
+        train["min_opening_px"] = args.min_opening
+    info = export_pretrained(args.checkpoint, FOLDER / file, train=train)
     registry_path = FOLDER / "registry.json"
     registry = json.loads(registry_path.read_text())
     registry[args.name] = {"file": file, **info, "summary": args.summary}

@@ -176,15 +176,16 @@ def test_predict_video_writes_an_annotated_mp4_and_a_json_line_per_frame(
 
 
 def test_predict_takes_a_minimum_opening(checkpoint, tmp_path):
-    """``--min-opening PX`` opens every grasp at least PX original pixels (default: the
-    checkpoint's data.gripper_min_opening_px, 0 here)."""
+    """``--min-opening PX`` opens every grasp at least PX network-input pixels (default: the
+    checkpoint's train.min_opening_px, 0 here); the tiny model's centre crop keeps the image's
+    scale, so here they are original pixels too (the decoder's test maps other scales)."""
     image = write_image(tmp_path / "a.png")
     widths = {}
-    for floor in (None, 500.0):
+    for floor in (None, 400.0):
         out = tmp_path / f"out-{floor}"
         extra = [] if floor is None else ["--min-opening", str(floor)]
         args = ["predict", "--checkpoint", str(checkpoint), str(image), "--out", str(out)]
         assert main([*args, "--top-k", "3", "--threshold", "0.0", *extra]) == 0
         widths[floor] = [g["width"] for g in json.loads((out / "a.json").read_text())["grasps"]]
-    assert widths[None] and max(widths[None]) < 500  # a random 64 px net: far narrower
-    assert widths[500.0] == [500.0] * len(widths[None])
+    assert widths[None] and max(widths[None]) < 400  # a random 64 px net: far narrower
+    assert widths[400.0] == pytest.approx([400.0] * len(widths[None]))

@@ -179,7 +179,7 @@ def test_decoder_and_detector_take_sigma_from_the_config():
         load_config(None, ["train.confidence_sigma=-1"])
 
 
-def test_min_opening_floors_widths_in_original_pixels():
+def test_min_opening_floors_widths_in_network_input_pixels():
     import numpy as np
 
     from sgdn.decoding import GraspDecoder
@@ -190,25 +190,24 @@ def test_min_opening_floors_widths_in_original_pixels():
     plain = GraspDecoder(confidence_threshold=0.5).grasps(out, [halve])[0][0]
     assert plain.width == pytest.approx(12.0, abs=1e-3)  # 6 input px = 12 original px
     assert (plain.x, plain.y) == pytest.approx((24.0, 20.0))
-    floored = GraspDecoder(confidence_threshold=0.5, min_opening_px=20.0).grasps(out, [halve])
+    floored = GraspDecoder(confidence_threshold=0.5, min_opening_px=10.0).grasps(out, [halve])
     grasp = floored[0][0]
-    assert grasp.width == pytest.approx(20.0) and (grasp.x, grasp.y, grasp.theta) == (
-        plain.x, plain.y, plain.theta,
-    )  # fmt: skip
-    wide = GraspDecoder(confidence_threshold=0.5, min_opening_px=10.0).grasps(out, [halve])
-    assert wide[0][0].width == pytest.approx(12.0, abs=1e-3)  # wider than the floor: unchanged
+    assert grasp.width == pytest.approx(20.0)  # 10 input px = 20 original px
+    assert (grasp.x, grasp.y, grasp.theta) == (plain.x, plain.y, plain.theta)
+    low = GraspDecoder(confidence_threshold=0.5, min_opening_px=5.0).grasps(out, [halve])
+    assert low[0][0].width == pytest.approx(12.0, abs=1e-3)  # wider than the floor: unchanged
     with pytest.raises(ValueError, match="minimum opening must be >= 0"):
         GraspDecoder(min_opening_px=-1.0)
 
 
-def test_min_opening_comes_from_the_config_and_the_command_line():
+def test_min_opening_comes_from_the_config():
     from sgdn.config import load_config
     from sgdn.decoding import GraspDecoder
     from sgdn.detect.detector import GraspDetector
 
-    cfg = load_config(None, ["data.gripper_min_opening_px=20", "model.backbone=resnet18"])
+    cfg = load_config(None, ["train.min_opening_px=20", "model.backbone=resnet18"])
     assert GraspDecoder.from_config(cfg).min_opening_px == 20.0
     assert GraspDecoder.from_config(load_config(None)).min_opening_px == 0.0  # the paper
     assert GraspDetector.from_config(cfg, min_opening_px=5.0).decoder.min_opening_px == 5.0
-    with pytest.raises(ValueError, match="data.gripper_min_opening_px must be >= 0"):
-        load_config(None, ["data.gripper_min_opening_px=-3"])
+    with pytest.raises(ValueError, match="train.min_opening_px must be >= 0"):
+        load_config(None, ["train.min_opening_px=-3"])

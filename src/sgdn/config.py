@@ -112,6 +112,11 @@ class TrainConfig:
     # Gaussian sigma (network-input pixels) smoothing the grasp-probability map before grasp
     # points are picked, in validation and detection (sgdn.decoding); 0: the raw map (paper)
     confidence_sigma: float = 0.0
+    # The narrowest opening (triangle height) a grasp is decoded with, network-input pixels, in
+    # validation and detection (sgdn.decoding.GraspDecoder.min_opening_px); 0: the width head's
+    # openings as they are (paper). The gripper opens wider than what it grasps, while a width
+    # head trained on a few dozen photos can read a few pixels on a thin object
+    min_opening_px: float = 0.0
     num_workers: int = 4  # DataLoader workers per process (0: load in the main process)
     device: str = "auto"  # "auto" (cuda if available), "cpu", "cuda", "cuda:1", ...
     amp: str = "auto"  # "auto" (bf16 on a supporting GPU), "bf16" or "off"; CPU is always off
@@ -128,6 +133,11 @@ class TrainConfig:
         _check(
             _finite(sigma) and sigma >= 0,
             f"train.confidence_sigma must be >= 0 pixels, got {sigma}",
+        )
+        floor = self.min_opening_px
+        _check(
+            _finite(floor) and floor >= 0,
+            f"train.min_opening_px must be >= 0 pixels, got {floor}",
         )
         if self.amp not in ("auto", "bf16", "off"):
             raise ValueError(f"train.amp must be 'auto', 'bf16' or 'off', got {self.amp!r}")
@@ -227,11 +237,6 @@ class DataConfig:
     # Triangle base d in original-image pixels for validation (the rectangle's jaw). None: the
     # dataset's own (synthetic scenes: 40 * image_size / 320) or the paper's 40 px.
     gripper_base_px: float | None = None
-    # The narrowest opening (triangle height) a detected grasp is given, original-image pixels,
-    # in validation and detection (sgdn.decoding.GraspDecoder.min_opening_px); 0: the width
-    # head's openings as they are (paper). The gripper must open wider than what it grasps,
-    # while the width head, trained on few thin objects, can read a few pixels
-    gripper_min_opening_px: float = 0.0
     # A file of "<image id> <object id>" lines naming each image's object, for object-wise
     # splits of data that carries no object ids (e.g. Cornell images without z.txt)
     object_ids: str | None = None
@@ -290,11 +295,6 @@ class DataConfig:
         _check(
             base is None or (_finite(base) and base > 0),
             f"data.gripper_base_px must be > 0 pixels (or null), got {base}",
-        )
-        floor = self.gripper_min_opening_px
-        _check(
-            _finite(floor) and floor >= 0,
-            f"data.gripper_min_opening_px must be >= 0 pixels, got {floor}",
         )
 
 

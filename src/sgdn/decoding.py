@@ -301,7 +301,7 @@ class GraspDecoder:
       rectangle metric's jaw): the gripper's, not the network's;
     * ``sigma``: the grasp-probability map is smoothed by a Gaussian of this many network-input
       pixels before points are picked (0: off; module docstring);
-    * ``min_opening_px``: every grasp's width (opening) is at least this, in **original-image**
+    * ``min_opening_px``: every grasp's width (opening) is at least this many network-input
       pixels, applied when a grasp is mapped back (0: the width head's as it is).
 
     Build it with :meth:`from_config` so that validation, ``sgdn eval``, ``sgdn predict``, the
@@ -317,15 +317,15 @@ class GraspDecoder:
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> GraspDecoder:
         """The decoder of an experiment: ``train.confidence_threshold``,
-        ``train.confidence_sigma``, ``data.gripper_base_px`` (``None`` in configs written
-        before it was resolved at the start of training: the paper's 40 px) and
-        ``data.gripper_min_opening_px``, unless given in ``overrides``."""
+        ``train.confidence_sigma``, ``train.min_opening_px`` and ``data.gripper_base_px``
+        (``None`` in configs written before it was resolved at the start of training: the
+        paper's 40 px), unless given in ``overrides``."""
         base = cfg.data.gripper_base_px
         settings = {
             "confidence_threshold": cfg.train.confidence_threshold,
             "sigma": float(cfg.train.confidence_sigma),
             "base_px": DEFAULT_BASE_PX if base is None else float(base),
-            "min_opening_px": float(cfg.data.gripper_min_opening_px),
+            "min_opening_px": float(cfg.train.min_opening_px),
         }
         settings.update(overrides)
         return cls(**settings)
@@ -360,11 +360,11 @@ class GraspDecoder:
     ) -> tuple[TriangleGrasp, tuple[float, ...]]:
         """The grasp and its likely directions in the original image, whose pixels ``affine``
         (``2 x 3``, original -> network input) mapped to the network input; its width is at
-        least :attr:`min_opening_px`."""
+        least :attr:`min_opening_px` network-input pixels before it is mapped."""
         back = invert_affine(affine)
-        grasp = map_grasp(decoding.grasp, back)
-        width = max(grasp.width, self.min_opening_px)
-        grasp = replace(grasp, base=self.base_px, width=width)
+        g = decoding.grasp
+        opened = replace(g, width=max(g.width, self.min_opening_px))
+        grasp = replace(map_grasp(opened, back), base=self.base_px)
         return grasp, self.angles_in_original(decoding, decoding.angles, affine)
 
     @staticmethod

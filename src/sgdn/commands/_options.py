@@ -77,12 +77,12 @@ def add_opening_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def add_min_opening_argument(parser: argparse.ArgumentParser) -> None:
-    """``--min-opening PX``: the narrowest opening a grasp is given (``GraspDecoder.
-    min_opening_px``; default: the model's ``data.gripper_min_opening_px``)."""
+    """``--min-opening PX``: the narrowest opening a grasp is decoded with (``GraspDecoder.
+    min_opening_px``; default: the model's ``train.min_opening_px``)."""
     parser.add_argument(
         "--min-opening", type=float, default=None, metavar="PX",
-        help="open every grasp at least this many original-image pixels (default: the model's "
-        "data.gripper_min_opening_px; 0: the width head's openings as they are)",
+        help="open every grasp at least this many network-input pixels (default: the model's "
+        "train.min_opening_px; 0: the width head's openings as they are)",
     )  # fmt: skip
 
 

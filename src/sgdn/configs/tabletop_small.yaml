@@ -31,6 +31,7 @@ train:
   val_every: 5
   confidence_threshold: 0.05  # report the best pixel unless it is clearly not a grasp
   confidence_sigma: 3.0  # pick the best neighbourhood, not the best pixel (README "Real photos")
+  min_opening_px: 20  # network-input pixels: 36 px of a Cornell photo (README "Real photos")
   num_workers: 2
   num_threads: 1  # a shared 2-core CPU: one torch thread per process is several times faster
   device: cpu
@@ -39,7 +40,6 @@ data:
   split: none  # every image trains (little data); measure with --split object-wise
   test_fraction: 0.25
   eval_crop: object
-  gripper_min_opening_px: 20  # d / 2: the width head reads a few pixels on thin objects (README)
   region_sparse_opening_fraction: 0.3  # images with a few hand-labelled rectangles (README)
   cache_dir: ~/.cache/sgdn/resized
   augment:

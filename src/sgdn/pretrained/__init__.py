@@ -103,7 +103,7 @@ def export_pretrained(
     """Write the weights and config of a training checkpoint as a shippable model file:
     float tensors as float16, no optimizer, scheduler or RNG state. ``train`` and ``data``
     replace keys of the stored config's sections of those names (its decoding, e.g.
-    ``confidence_sigma``, ``gripper_min_opening_px``), checked as a config. Returns ``{"bytes",
+    ``confidence_sigma``, ``min_opening_px``), checked as a config. Returns ``{"bytes",
     "sha256"}`` of the file (for :data:`REGISTRY`); refuses files over :data:`MAX_BYTES`."""
     from sgdn.checkpoint import load_checkpoint
     from sgdn.config import config_from_dict
