@@ -125,6 +125,7 @@ def test_eval_json_failures_and_predictions_rescore(checkpoint, tmp_path, capsys
     result = json.loads(out.read_text())
     assert {"accuracy", "num_images", "num_correct", "per_image", "settings"} <= set(result)
     assert result["num_images"] == 4 and result["num_angle_bins"] == 36
+    assert (result["sigma"], result["min_opening_px"]) == (0.0, 0.0)  # the decoding it scored
     wrong = [i for i, ok in result["per_image"].items() if not ok]
     assert sorted(p.stem for p in failures.glob("*.png")) == sorted(wrong)
     rescore = tmp_path / "rescore.json"

@@ -97,24 +97,19 @@ def card(name: str) -> str:
     return entry(name).card_path.read_text(encoding="utf-8")
 
 
-def export_pretrained(
-    checkpoint: str | Path, out: str | Path, train: dict | None = None, data: dict | None = None
-) -> dict:
+def export_pretrained(checkpoint: str | Path, out: str | Path, train: dict | None = None) -> dict:
     """Write the weights and config of a training checkpoint as a shippable model file:
-    float tensors as float16, no optimizer, scheduler or RNG state. ``train`` and ``data``
-    replace keys of the stored config's sections of those names (its decoding, e.g.
-    ``confidence_sigma``, ``min_opening_px``), checked as a config. Returns ``{"bytes",
-    "sha256"}`` of the file (for :data:`REGISTRY`); refuses files over :data:`MAX_BYTES`."""
+    float tensors as float16, no optimizer, scheduler or RNG state. ``train`` replaces keys of
+    the stored config's ``train`` section (e.g. its decoding: ``confidence_sigma``,
+    ``min_opening_px``), checked as a config. Returns ``{"bytes", "sha256"}`` of the file (for
+    :data:`REGISTRY`); refuses files over :data:`MAX_BYTES`."""
     from sgdn.checkpoint import load_checkpoint
     from sgdn.config import config_from_dict
     from sgdn.io import atomic_torch_save
 
     state = load_checkpoint(checkpoint)
-    config = dict(state["config"])
-    for section, changes in (("train", train), ("data", data)):
-        if changes:
-            config[section] = {**config[section], **changes}
-    if config != state["config"]:
+    if train:
+        config = {**state["config"], "train": {**state["config"]["train"], **train}}
         config_from_dict(config)  # refuse unknown keys and bad values before writing
         state = {**state, "config": config}
     weights = {
