@@ -95,6 +95,18 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
     ),
     "batch 8": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
     "angle weight 4": ("angle loss weight 4", ["loss.angle_weight=4"]),
+    "cornell x2": (
+        "joint data only: every Cornell photo twice an epoch (data.train_repeats)",
+        ["data.train_repeats=[2,1]"],
+    ),
+    "ema 0.99": (
+        "validate and save a moving average of the weights (train.ema_decay=0.99)",
+        ["train.ema_decay=0.99"],
+    ),
+    "cornell x2, ema 0.99": (
+        "joint data only: Cornell photos twice an epoch and the weights' moving average",
+        ["data.train_repeats=[2,1]", "train.ema_decay=0.99"],
+    ),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],

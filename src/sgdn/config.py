@@ -117,6 +117,9 @@ class TrainConfig:
     # openings as they are (paper). The gripper opens wider than what it grasps, while a width
     # head trained on a few dozen photos can read a few pixels on a thin object
     min_opening_px: float = 0.0
+    # Validate and save an exponential moving average of the weights, updated after every
+    # step with this decay (sgdn.train.averaging); 0: the last weights (paper)
+    ema_decay: float = 0.0
     num_workers: int = 4  # DataLoader workers per process (0: load in the main process)
     device: str = "auto"  # "auto" (cuda if available), "cpu", "cuda", "cuda:1", ...
     amp: str = "auto"  # "auto" (bf16 on a supporting GPU), "bf16" or "off"; CPU is always off
@@ -138,6 +141,10 @@ class TrainConfig:
         _check(
             _finite(floor) and floor >= 0,
             f"train.min_opening_px must be >= 0 pixels, got {floor}",
+        )
+        _check(
+            _finite(self.ema_decay) and 0 <= self.ema_decay < 1,
+            f"train.ema_decay must be in [0, 1) (0: off), got {self.ema_decay}",
         )
         if self.amp not in ("auto", "bf16", "off"):
             raise ValueError(f"train.amp must be 'auto', 'bf16' or 'off', got {self.amp!r}")
@@ -243,6 +250,10 @@ class DataConfig:
     # Extra training scenes (a dataset spec, e.g. synth:400:0:320:tabletop), added to the
     # training split only: validation stays on the held-out part of data.spec
     extra_train: str | None = None
+    # How many times each part of data.spec ("A+B+...", in order) appears in an epoch of
+    # training, e.g. [2, 1]: a few photos of one's own objects weigh twice beside a larger
+    # set; extra_train scenes appear once. None: every training image once
+    train_repeats: list[int] | None = None
     # Region labels from parallel-jaw rectangles (sgdn.data.labels.RegionRule): the strip's
     # thickness along the closing direction as a fraction of the opening, and its length as a
     # fraction of the jaw
@@ -261,6 +272,12 @@ class DataConfig:
         for name in ("region_opening_fraction", "region_jaw_fraction"):
             value = getattr(self, name)
             _check(_finite(value) and 0 < value <= 1, f"data.{name} must be in (0, 1], got {value}")
+        repeats = self.train_repeats
+        _check(
+            repeats is None
+            or (len(repeats) > 0 and all(isinstance(r, int) and r >= 1 for r in repeats)),
+            f"data.train_repeats must be a list of integers >= 1 (or null), got {repeats}",
+        )
         sparse = self.region_sparse_opening_fraction
         _check(
             sparse is None or (_finite(sparse) and 0 < sparse <= 1),

@@ -149,6 +149,10 @@ class ConcatDataset:
         which, inner = self._where[index]
         return self.datasets[which][inner]
 
+    def part_of(self, index: int) -> int:
+        """Which of the joined datasets (0, 1, ...) holds position ``index``."""
+        return self._where[index][0]
+
     def cache_key(self, index: int) -> str | None:
         which, inner = self._where[index]
         return cache_key(self.datasets[which], inner)

@@ -64,7 +64,8 @@ def target_datasets(
 
 def training_source(cfg: ExperimentConfig, source, indices, region=None):
     """``(dataset, indices, augment)`` of the training split: ``data.extra_train`` scenes added
-    (:class:`sgdn.data.dataset.ConcatDataset`), and with ``data.cache_dir`` every image decoded
+    (:class:`sgdn.data.dataset.ConcatDataset`), each image of part p of ``data.spec`` listed
+    ``data.train_repeats[p]`` times (every copy augmented anew), and with ``data.cache_dir`` every image decoded
     and resized once to the training scale, with its region label by ``region``
     (:class:`sgdn.data.cache.ResizedCache`; the augmentation then zooms about the cached
     scale)."""
@@ -73,11 +74,15 @@ def training_source(cfg: ExperimentConfig, source, indices, region=None):
     from sgdn.data.dataset import ConcatDataset, Subset
 
     data = cfg.data
+    indices = list(range(len(source))) if indices is None else [int(i) for i in indices]
+    copies = repeats_of(source, indices, data.train_repeats)
     if data.extra_train:
         from sgdn.data import open_dataset
 
-        base = source if indices is None else Subset(source, indices)
-        source, indices = ConcatDataset([base, open_dataset(data.extra_train)]), None
+        extra = open_dataset(data.extra_train)
+        source = ConcatDataset([Subset(source, indices), extra])
+        indices, copies = list(range(len(source))), copies + [1] * len(extra)
+    indices = [i for i, n in zip(indices, copies, strict=True) for _ in range(n)]
     augment = data.augment
     if data.cache_dir:
         from sgdn.data.cache import ResizedCache
@@ -85,6 +90,23 @@ def training_source(cfg: ExperimentConfig, source, indices, region=None):
         source = ResizedCache(source, data.cache_dir, augment.scale, augment.long_side, region)
         augment = replace(augment, scale=1.0, long_side=None)
     return source, indices, augment
+
+
+def repeats_of(source, indices: list[int], repeats: list[int] | None) -> list[int]:
+    """How many times each of ``indices`` trains in an epoch: ``repeats[p]`` for an image of
+    part p of ``source`` (a :class:`sgdn.data.dataset.ConcatDataset` of ``A+B+...``; any other
+    dataset is one part); None: once each."""
+    if repeats is None:
+        return [1] * len(indices)
+    parts = getattr(source, "datasets", [source])
+    if len(repeats) != len(parts):
+        names = " + ".join(getattr(p, "name", "?") for p in parts)
+        raise ValueError(
+            f"data.train_repeats {list(repeats)} names {len(repeats)} part(s), but the data "
+            f"has {len(parts)} ({names}): give one count per part of data.spec, in order"
+        )
+    part_of = getattr(source, "part_of", lambda index: 0)
+    return [int(repeats[part_of(i)]) for i in indices]
 
 
 class EpochIndexSampler(torch.utils.data.Sampler):

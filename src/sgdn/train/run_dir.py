@@ -26,6 +26,7 @@ from sgdn.checkpoint import load_checkpoint, save_checkpoint, set_rng_state, unw
 from sgdn.config import ExperimentConfig, dump_config
 from sgdn.io import atomic_write, atomic_write_text, remove_stale_temporaries
 from sgdn.model.losses import LOSS_TERMS
+from sgdn.train.averaging import TRAIN_WEIGHTS, averaged_or_trained
 
 CSV_COLUMNS = (
     "epoch",
@@ -104,8 +105,13 @@ class RunDirectory:
 
         self._writer = SummaryWriter(str(self.path / "tensorboard"), purge_step=first_epoch)
 
-    def write_epoch(self, row: dict, model, optimizer, scheduler, cfg: ExperimentConfig) -> None:
-        """Record one epoch: TensorBoard, checkpoints (best when it improved, last), CSV, curves."""
+    def write_epoch(
+        self, row: dict, model, optimizer, scheduler, cfg: ExperimentConfig, average=None
+    ) -> None:
+        """Record one epoch: TensorBoard, checkpoints (best when it improved, last), CSV, curves.
+
+        With ``average`` (:class:`sgdn.train.averaging.WeightAverage`) the checkpoints' ``model``
+        is the averaged network and ``last.pt`` carries the trained weights beside it."""
         self.history.append(row)
         if self._writer is not None:
             for key, value in row.items():
@@ -115,20 +121,21 @@ class RunDirectory:
         epoch = row["epoch"]
         if row.get("val_accuracy") is not None and row["val_accuracy"] > self.best["accuracy"]:
             self.best = {"accuracy": row["val_accuracy"], "epoch": epoch}
-            save_checkpoint(self.best_checkpoint, model, None, None, epoch, cfg, self._extra())
+            saved = averaged_or_trained(model, average)
+            save_checkpoint(self.best_checkpoint, saved, None, None, epoch, cfg, self._extra())
         if epoch % cfg.train.checkpoint_every == 0 or epoch == cfg.train.epochs:
-            save_checkpoint(
-                self.last_checkpoint, model, optimizer, scheduler, epoch, cfg, self._extra()
-            )
+            extra = self._extra() | ({} if average is None else average.extra_state())
+            saved = averaged_or_trained(model, average)
+            save_checkpoint(self.last_checkpoint, saved, optimizer, scheduler, epoch, cfg, extra)
         write_metrics_csv(self.path / "metrics.csv", self.history)
         plot_curves(self.path / "curves.png", self.history)
 
     def _extra(self) -> dict:
         return {"history": self.history, "best": self.best}
 
-    def restore(self, model, optimizer, scheduler, cfg: ExperimentConfig) -> int:
-        """Load ``last.pt`` into the model, optimizer, scheduler and RNGs, and the history and
-        best so far; returns the number of epochs completed."""
+    def restore(self, model, optimizer, scheduler, cfg: ExperimentConfig, average=None) -> int:
+        """Load ``last.pt`` into the model (and ``average``), optimizer, scheduler and RNGs, and
+        the history and best so far; returns the number of epochs completed."""
         path = self.last_checkpoint
         state = load_checkpoint(path, map_location="cpu")
         stored = state["config"]["model"]
@@ -139,11 +146,19 @@ class RunDirectory:
         ]  # fmt: skip
         if differs:
             raise ValueError(f"{path}: the checkpoint's model differs from the config in {differs}")
-        unwrap_model(model).load_state_dict(state["model"])
+        extra = state.get("extra", {})
+        if average is None:
+            if TRAIN_WEIGHTS in extra:
+                raise ValueError(
+                    f"{path}: the checkpoint was written with train.ema_decay (its model is the "
+                    "average): resume it with the same train.ema_decay"
+                )
+            unwrap_model(model).load_state_dict(state["model"])
+        else:
+            average.restore(state["model"], extra, str(path))
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         set_rng_state(state["rng"])
-        extra = state.get("extra", {})
         self.best = dict(extra.get("best") or {"accuracy": -1.0, "epoch": None})
         self.history = list(extra.get("history", []))
         return int(state["epoch"])

@@ -38,6 +38,7 @@ from sgdn.metric import MetricSettings, evaluate_predictions
 from sgdn.model import build_model
 from sgdn.model.losses import LOSS_TERMS, SGDNLoss, check_finite
 from sgdn.runtime import Runtime, all_reduce_mean, any_rank, make_runtime
+from sgdn.train.averaging import WeightAverage, averaged_or_trained
 from sgdn.train.loaders import (
     epoch_seed,
     make_loader,
@@ -65,8 +66,10 @@ def train_one_epoch(
     max_steps: int | None = None,
     deadline: float | None = None,
     progress: bool = False,
+    average: WeightAverage | None = None,
 ) -> dict[str, Any]:
     """One pass over ``loader``; returns mean loss terms, samples/s, data-wait share, indices.
+    ``average`` (``train.ema_decay``) takes in the weights after every step.
 
     Stops with ``FloatingPointError`` naming the term when a loss is not finite (checked on
     the values averaged over all ranks, so every rank stops together).
@@ -91,6 +94,8 @@ def train_one_epoch(
             dict(zip(TERMS, values, strict=True)), f"at epoch {epoch + 1} step {steps + 1}"
         )
         optimizer.step()
+        if average is not None:
+            average.update()
         sums += values.double().cpu()
         steps += 1
         samples += images.shape[0]
@@ -284,15 +289,17 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
     )
     scheduler = _scheduler(optimizer, cfg)
     start_epoch = 0
+    average = WeightAverage(model, cfg.train.ema_decay) if cfg.train.ema_decay else None
     if resume:
-        start_epoch = run.restore(model, optimizer, scheduler, cfg)
+        start_epoch = run.restore(model, optimizer, scheduler, cfg, average)
         log(f"resuming {run.path} after epoch {start_epoch}")
     elif cfg.model.init_weights:
         load_init_weights(model, cfg.model.init_weights, cfg.model)
         log(f"network weights from {cfg.model.init_weights}")
     trained = nn.parallel.DistributedDataParallel(model) if runtime.distributed else model
     if runtime.is_main:
-        train_ids = [train_set.dataset.image_ids[i] for i in train_set.indices]
+        # one line an image (data.train_repeats lists some images several times)
+        train_ids = list(dict.fromkeys(train_set.dataset.image_ids[i] for i in train_set.indices))
         val_ids = [val_set.dataset.image_ids[i] for i in val_set.indices]
         run.prepare(cfg, train_ids, val_ids)
         run.open_tensorboard(start_epoch + 1)
@@ -315,7 +322,7 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         row.update(
             train_one_epoch(
                 trained, loss_fn, loader, optimizer, runtime, epoch,
-                cfg.train.max_steps_per_epoch, deadline, progress,
+                cfg.train.max_steps_per_epoch, deadline, progress, average,
             )
         )  # fmt: skip
         seen.append(row.pop("seen_indices"))
@@ -323,11 +330,12 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         out_of_time = any_rank(deadline is not None and time.time() > deadline, runtime)
         last = epoch + 1 == cfg.train.epochs or out_of_time
         if runtime.is_main and ((epoch + 1) % cfg.train.val_every == 0 or last):
-            row.update(evaluate(model, loss_fn, val_loader, val_src, runtime, decoder))
+            scored = averaged_or_trained(model, average)
+            row.update(evaluate(scored, loss_fn, val_loader, val_src, runtime, decoder))
             val_terms = {t: torch.tensor(row[f"val_{t}"]) for t in TERMS}
             check_finite(val_terms, f"in validation after epoch {epoch + 1}")
         if runtime.is_main:
-            run.write_epoch(row, model, optimizer, scheduler, cfg)
+            run.write_epoch(row, model, optimizer, scheduler, cfg, average)
             budget = ""
             if deadline is not None:
                 budget = f"{(time.time() - started) / 60:.1f}/{cfg.train.max_minutes:g} min"
@@ -349,7 +357,7 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         "seen_indices": seen,
         "rank": runtime.rank,
         "config": cfg,
-        "model": model,
+        "model": averaged_or_trained(model, average),
     }
 
 
