@@ -107,6 +107,11 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "joint data only: Cornell photos twice an epoch and the weights' moving average",
         ["data.train_repeats=[2,1]", "train.ema_decay=0.99"],
     ),
+    "real x2, ema 0.99": (
+        "joint data only: every real image twice an epoch (the synthetic scenes once) and the "
+        "weights' moving average",
+        ["data.train_repeats=[2,2]", "train.ema_decay=0.99"],
+    ),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],

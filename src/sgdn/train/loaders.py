@@ -65,10 +65,10 @@ def target_datasets(
 def training_source(cfg: ExperimentConfig, source, indices, region=None):
     """``(dataset, indices, augment)`` of the training split: ``data.extra_train`` scenes added
     (:class:`sgdn.data.dataset.ConcatDataset`), each image of part p of ``data.spec`` listed
-    ``data.train_repeats[p]`` times (every copy augmented anew), and with ``data.cache_dir`` every image decoded
-    and resized once to the training scale, with its region label by ``region``
-    (:class:`sgdn.data.cache.ResizedCache`; the augmentation then zooms about the cached
-    scale)."""
+    ``data.train_repeats[p]`` times (every copy augmented anew), and with ``data.cache_dir``
+    every image decoded and resized once to the training scale, with its region label by
+    ``region`` (:class:`sgdn.data.cache.ResizedCache`; the augmentation then zooms about the
+    cached scale)."""
     from dataclasses import replace
 
     from sgdn.data.dataset import ConcatDataset, Subset
