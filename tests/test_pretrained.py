@@ -147,3 +147,14 @@ def test_tabletop_small_was_trained_with_the_shipped_config():
     assert asdict(shipped.data.augment) == asdict(config.data.augment)
     assert shipped.data.region_opening_fraction == config.data.region_opening_fraction
     assert shipped.train.confidence_sigma == config.train.confidence_sigma
+
+
+def test_the_card_names_the_data_weighting_the_model_was_trained_with():
+    from sgdn.checkpoint import checkpoint_config, load_checkpoint
+
+    shipped = checkpoint_config(load_checkpoint(pretrained.model_path("tabletop-small")))
+    repeats = shipped.data.train_repeats
+    card = pretrained.card("tabletop-small")
+    if repeats is not None:
+        assert f"data.train_repeats=[{','.join(str(r) for r in repeats)}]" in card
+    assert shipped.train.ema_decay == 0.0 or f"train.ema_decay={shipped.train.ema_decay:g}" in card
