@@ -96,17 +96,19 @@ def repeats_of(source, indices: list[int], repeats: list[int] | None) -> list[in
     """How many times each of ``indices`` trains in an epoch: ``repeats[p]`` for an image of
     part p of ``source`` (a :class:`sgdn.data.dataset.ConcatDataset` of ``A+B+...``; any other
     dataset is one part); None: once each."""
+    from sgdn.data.dataset import ConcatDataset
+
     if repeats is None:
         return [1] * len(indices)
-    parts = getattr(source, "datasets", [source])
+    joined = isinstance(source, ConcatDataset)
+    parts = source.datasets if joined else [source]
     if len(repeats) != len(parts):
         names = " + ".join(getattr(p, "name", "?") for p in parts)
         raise ValueError(
             f"data.train_repeats {list(repeats)} names {len(repeats)} part(s), but the data "
             f"has {len(parts)} ({names}): give one count per part of data.spec, in order"
         )
-    part_of = getattr(source, "part_of", lambda index: 0)
-    return [int(repeats[part_of(i)]) for i in indices]
+    return [int(repeats[source.part_of(i) if joined else 0]) for i in indices]
 
 
 class EpochIndexSampler(torch.utils.data.Sampler):

@@ -119,13 +119,12 @@ class RunDirectory:
                     self._writer.add_scalar(key.replace("_", "/", 1), value, row["epoch"])
             self._writer.flush()
         epoch = row["epoch"]
+        saved = averaged_or_trained(model, average)
         if row.get("val_accuracy") is not None and row["val_accuracy"] > self.best["accuracy"]:
             self.best = {"accuracy": row["val_accuracy"], "epoch": epoch}
-            saved = averaged_or_trained(model, average)
             save_checkpoint(self.best_checkpoint, saved, None, None, epoch, cfg, self._extra())
         if epoch % cfg.train.checkpoint_every == 0 or epoch == cfg.train.epochs:
             extra = self._extra() | ({} if average is None else average.extra_state())
-            saved = averaged_or_trained(model, average)
             save_checkpoint(self.last_checkpoint, saved, optimizer, scheduler, epoch, cfg, extra)
         write_metrics_csv(self.path / "metrics.csv", self.history)
         plot_curves(self.path / "curves.png", self.history)
