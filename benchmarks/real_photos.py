@@ -112,6 +112,15 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "weights' moving average",
         ["data.train_repeats=[2,2]", "train.ema_decay=0.99"],
     ),
+    "cornell x3": (
+        "joint data only: every Cornell photo three times an epoch",
+        ["data.train_repeats=[3,1]"],
+    ),
+    "cornell x2, 45 epochs": (
+        "joint data only: Cornell photos twice an epoch, 45 epochs (decays after 30 and 39)",
+        ["data.train_repeats=[2,1]", "train.epochs=45", "train.val_every=45",
+         "train.lr_milestones=[30,39]"],
+    ),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],

@@ -158,3 +158,36 @@ def test_the_card_names_the_data_weighting_the_model_was_trained_with():
     if repeats is not None:
         assert f"data.train_repeats=[{','.join(str(r) for r in repeats)}]" in card
     assert shipped.train.ema_decay == 0.0 or f"train.ema_decay={shipped.train.ema_decay:g}" in card
+
+
+def test_a_run_fine_tunes_a_shipped_model_named_as_its_init_weights(tmp_path):
+    """``--init-weights tabletop-small``: the run starts from the shipped (sha256-checked)
+    weights; a file of that name would win; neither is refused naming both."""
+    from tests.test_train import FakeScenes
+
+    from sgdn.checkpoint import load_init_weights, load_model
+    from sgdn.config import load_config
+    from sgdn.model import build_model
+    from sgdn.train import fit
+
+    shipped = pretrained.model_path("tabletop-small")
+    assert pretrained.weights_file("tabletop-small") == shipped
+    assert pretrained.weights_file(str(tmp_path)) == tmp_path
+    config = Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml"
+    settings = [
+        "model.pretrained=null", "model.init_weights=tabletop-small", "model.input_size=64",
+        "data.augment.crop_size=64", "train.epochs=1", "train.max_steps_per_epoch=1",
+        "train.batch_size=2", "train.num_workers=0", "train.val_every=5",
+    ]  # fmt: skip
+    cfg = load_config(config, settings)
+    start = load_init_weights(build_model(cfg.model), shipped, cfg.model)
+    reference, _ = load_model(shipped)
+    expected = reference.state_dict()
+    assert all(torch.equal(t, expected[k]) for k, t in start.state_dict().items())
+    lines: list[str] = []
+    data = dict(train_dataset=FakeScenes(2, seed=1), val_dataset=FakeScenes(2, seed=2))
+    fit(cfg, tmp_path / "tuned", progress=False, log=lines.append, **data)
+    assert f"network weights from tabletop-small ({shipped})" in lines
+    unknown = load_config(config, [*settings, "model.init_weights=no-such-model"])
+    with pytest.raises(FileNotFoundError, match="no-such-model: no such .*known models"):
+        fit(unknown, tmp_path / "unknown", progress=False, log=lines.append, **data)

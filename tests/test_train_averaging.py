@@ -97,6 +97,21 @@ def test_training_source_repeats_the_split_and_adds_extra_scenes_once():
     assert len(ids) == 7 and len(set(ids[5:])) == 2  # each extra scene once
 
 
+def test_fit_logs_the_copies_and_writes_each_image_once(tmp_path):
+    import dataclasses
+
+    joint = ConcatDataset([FakeScenes(3), _Renamed(FakeScenes(2), "other")])
+    cfg = tiny_config(epochs=1)
+    cfg = dataclasses.replace(
+        cfg, data=dataclasses.replace(cfg.data, split="none", train_repeats=(2, 1))
+    )
+    lines: list[str] = []
+    fit(cfg, tmp_path / "run", dataset=joint, progress=False, log=lines.append)
+    assert "; 5 train (8 an epoch) / 5 validation images;" in lines[0]
+    written = (tmp_path / "run" / "splits" / "train.txt").read_text().split()
+    assert written == ["fake000", "fake001", "fake002", "other000", "other001"]
+
+
 class _Renamed:
     """A dataset with its image ids prefixed otherwise (so two can be joined)."""
 
@@ -110,4 +125,12 @@ class _Renamed:
         return len(self.dataset)
 
     def __getitem__(self, index):
-        return self.dataset[index]
+        sample = self.dataset[index]
+        sample.image_id = self.image_ids[index]
+        return sample
+
+    def ground_truth(self, image_id: str):
+        return self[self.image_ids.index(image_id)].ground_truth()
+
+    def object_id(self, image_id: str) -> str:
+        return image_id

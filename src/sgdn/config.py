@@ -49,7 +49,8 @@ class ModelConfig:
     pretrained: str | None = None
     backbone_weights: str | None = None  # local state-dict file for the backbone (offline)
     # a checkpoint (sgdn train / demo) of the same network whose weights start this run, e.g.
-    # synthetic pretraining, then real fine-tuning; they replace pretrained / backbone_weights
+    # synthetic pretraining, then real fine-tuning; they replace pretrained / backbone_weights.
+    # Or a shipped model's name (sgdn.pretrained: "tabletop-small") to fine-tune it
     init_weights: str | None = None
     # Backbone stages that keep their (pretrained) weights and batch-norm statistics, from the
     # input: 0 trains everything, 1 freezes the stem, n the stem and n - 1 stages after it

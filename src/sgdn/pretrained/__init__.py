@@ -92,6 +92,21 @@ def model_path(name: str) -> Path:
     return model.path
 
 
+def weights_file(value: str | Path) -> Path:
+    """The checkpoint file ``model.init_weights`` names: a path, or the checked file of the
+    shipped model of that name (``--init-weights tabletop-small``: fine-tune it on one's own
+    photos) when no file of that name exists; neither is an error naming both."""
+    path = Path(value)
+    if path.exists():
+        return path
+    if str(value) in REGISTRY:
+        return model_path(str(value))
+    raise FileNotFoundError(
+        f"model.init_weights {value}: no such checkpoint file, nor a shipped model "
+        f"(known models: {available()})"
+    )
+
+
 def card(name: str) -> str:
     """The model card of ``name`` (Markdown)."""
     return entry(name).card_path.read_text(encoding="utf-8")

@@ -37,6 +37,7 @@ from sgdn.geometry import DEFAULT_BASE_PX
 from sgdn.metric import MetricSettings, evaluate_predictions
 from sgdn.model import build_model
 from sgdn.model.losses import LOSS_TERMS, SGDNLoss, check_finite
+from sgdn.pretrained import weights_file
 from sgdn.runtime import Runtime, all_reduce_mean, any_rank, make_runtime
 from sgdn.train.averaging import WeightAverage, averaged_or_trained
 from sgdn.train.loaders import (
@@ -294,20 +295,23 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         start_epoch = run.restore(model, optimizer, scheduler, cfg, average)
         log(f"resuming {run.path} after epoch {start_epoch}")
     elif cfg.model.init_weights:
-        load_init_weights(model, cfg.model.init_weights, cfg.model)
-        log(f"network weights from {cfg.model.init_weights}")
+        source = weights_file(cfg.model.init_weights)
+        load_init_weights(model, source, cfg.model)
+        named = "" if str(source) == cfg.model.init_weights else f" ({source})"
+        log(f"network weights from {cfg.model.init_weights}{named}")
     trained = nn.parallel.DistributedDataParallel(model) if runtime.distributed else model
     if runtime.is_main:
         # one line an image (data.train_repeats lists some images several times)
         train_ids = list(dict.fromkeys(train_set.dataset.image_ids[i] for i in train_set.indices))
         val_ids = [val_set.dataset.image_ids[i] for i in val_set.indices]
         run.prepare(cfg, train_ids, val_ids)
+        copies = "" if len(train_set) == len(train_ids) else f" ({len(train_set)} an epoch)"
         run.open_tensorboard(start_epoch + 1)
         log(
             f"training {cfg.name}: {cfg.model.backbone}, k = {cfg.model.num_angle_bins}, "
             f"{cfg.model.input_size} px, on {runtime.device} ({runtime.precision}) x "
-            f"{runtime.world_size} process(es); {len(train_set)} train / {len(val_set)} "
-            f"validation images; gripper base {cfg.data.gripper_base_px:g} px; "
+            f"{runtime.world_size} process(es); {len(train_ids)} train{copies} / "
+            f"{len(val_set)} validation images; gripper base {cfg.data.gripper_base_px:g} px; "
             f"run directory {run.path}"
         )
     deadline = started + 60 * cfg.train.max_minutes if cfg.train.max_minutes else None

@@ -1,0 +1,174 @@
+"""Fine-tuning on a few photos of one's own objects: how much it adds to the zero-shot model.
+
+A user with new objects labels a few photos of each and fine-tunes the shipped model on them
+(``sgdn train --config configs/tabletop_small.yaml --init-weights tabletop-small --data ...``).
+This measures that step on the real samples without ever scoring an image the model trained
+on: the fold checkpoints of ``benchmarks/real_photos.py --folds K`` never saw their held-out
+objects (they stand in for ``tabletop-small`` and the user's new objects). For each fold, the
+held-out images of each object are sorted by id; the first half (rounded down, at least one)
+become the user's labelled photos, the rest the photos scored. Each fold model is scored on
+those test photos as it is (zero-shot) and after fine-tuning on the labelled ones, with the
+peer metric (top-1, ``--angle-mode symmetric --iou raster --jaw half-opening``) and the
+checkpoint's own decoding and crop.
+
+    python benchmarks/real_photos.py --out runs/cv --folds 4 --parallel 2 --epochs 30 \\
+        --data joint --only "cornell x2"                      # the fold models, if not there
+    python benchmarks/fine_tune_own.py --runs runs/cv/cornell-x2-joint --folds 4 --out runs/ft
+
+The fine-tuning recipe is fixed here (``TUNE``: 20 epochs at learning rate 3e-4, no decay,
+the config's frozen stages and augmentation), not chosen on the scored photos. The images are
+linked (not copied) into ``OUT/data/foldF/{tune,test}``, in the layouts the datasets ship in.
+Writes ``OUT/results.json`` and prints a table; every command is printed and kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+CONFIG = "configs/tabletop_small.yaml"
+METRIC = ["--angle-mode", "symmetric", "--iou", "raster", "--jaw", "half-opening"]
+CORNELL_OBJECTS = ROOT / "benchmarks" / "cornell_samples_objects.txt"
+TUNE = ["train.epochs=20", "train.val_every=20", "train.lr=3e-4", "train.lr_milestones=[]"]
+
+
+def object_of(image_id: str, cornell: dict[str, str]) -> str:
+    """Cornell ids by the object list, Jacquard ids ``<k>_<hash>`` by their hash."""
+    return cornell.get(image_id) or image_id.split("_", 1)[1]
+
+
+def halves(ids: list[str], cornell: dict[str, str]) -> tuple[list[str], list[str]]:
+    """(labelled, scored) image ids: per object, the first half by id (at least one), the rest."""
+    by_object: dict[str, list[str]] = {}
+    for image_id in sorted(ids):
+        by_object.setdefault(object_of(image_id, cornell), []).append(image_id)
+    tune, test = [], []
+    for images in by_object.values():
+        cut = max(1, len(images) // 2)
+        tune += images[:cut]
+        test += images[cut:]
+    return tune, test
+
+
+def link_images(ids: list[str], folder: Path) -> str:
+    """Link the files of ``ids`` into ``folder/cornell`` and ``folder/jacquard`` as the samples
+    lay them out; the ``--data`` spec of the parts that got images."""
+    parts = []
+    for kind, pattern in (("cornell", "pcd*r.png"), ("jacquard", "*_RGB.png")):
+        source = SHARED / f"{kind}-samples"
+        wanted = {i for i in ids if i.startswith("pcd") == (kind == "cornell")}
+        for image in sorted(source.rglob(pattern)):
+            image_id = image.name[: -len("r.png")] if kind == "cornell" else image.name[:-8]
+            if image_id not in wanted:
+                continue
+            target = folder / kind / image.parent.relative_to(source)
+            target.mkdir(parents=True, exist_ok=True)
+            for file in image.parent.glob(f"{image_id}*"):
+                link = target / file.name
+                if not link.exists():
+                    os.symlink(file, link)
+        if wanted:
+            parts.append(f"{kind}:{folder / kind}")
+    return "+".join(parts)
+
+
+def run(command: list[str], log: Path) -> None:
+    print("$", shlex.join(command), flush=True)
+    with open(log, "a") as handle:
+        handle.write("$ " + shlex.join(command) + "\n")
+        handle.flush()
+        done = subprocess.run(command, cwd=ROOT, stdout=handle, stderr=subprocess.STDOUT)
+    if done.returncode:
+        raise SystemExit(f"failed ({done.returncode}): see {log}")
+
+
+def score(checkpoint: Path, spec: str, out: Path, log: Path) -> dict:
+    sgdn = [sys.executable, "-m", "sgdn"]
+    command = [
+        *sgdn, "eval", "--checkpoint", str(checkpoint), "--data", spec, "--split", "all",
+        *METRIC, "--json", str(out),
+    ]  # fmt: skip
+    run(command, log)
+    result = json.loads(out.read_text())
+    return {"num_correct": result["num_correct"], "num_images": result["num_images"],
+            "per_image": result["per_image"], "command": command}  # fmt: skip
+
+
+def one_fold(fold: int, args, cornell: dict[str, str]) -> dict:
+    run_dir = Path(f"{args.runs}-fold{fold}of{args.folds}")
+    source = run_dir / "checkpoints" / "last.pt"
+    held_out = (run_dir / "splits" / "val.txt").read_text().split()
+    tune, test = halves(held_out, cornell)
+    data = Path(args.out) / "data" / f"fold{fold}"
+    tune_spec, test_spec = link_images(tune, data / "tune"), link_images(test, data / "test")
+    out = Path(args.out) / f"fold{fold}"
+    log = Path(args.out) / f"fold{fold}.log"
+    tuned = out / "checkpoints" / "last.pt"
+    train = [
+        sys.executable, "-m", "sgdn", "train", "--config", CONFIG, "--data", tune_spec,
+        "--split", "none", "--init-weights", str(source), "--out", str(out), "--no-progress",
+        "--overwrite", *TUNE,
+    ]  # fmt: skip
+    if not tuned.is_file():
+        run(train, log)
+    return {
+        "fold": fold, "tune": tune, "test": test, "train_command": train,
+        "zero_shot": score(source, test_spec, out.parent / f"fold{fold}-zero-shot.json", log),
+        "fine_tuned": score(tuned, test_spec, out.parent / f"fold{fold}-fine-tuned.json", log),
+    }  # fmt: skip
+
+
+def table(rows: list[dict]) -> str:
+    lines = [
+        "| fold | labelled photos | scored photos | zero-shot | fine-tuned |",
+        "|---|---|---|---|---|",
+    ]
+    for row in rows:
+        z, t = row["zero_shot"], row["fine_tuned"]
+        lines.append(
+            f"| {row['fold']} | {len(row['tune'])} | {len(row['test'])} | "
+            f"{z['num_correct']}/{z['num_images']} | {t['num_correct']}/{t['num_images']} |"
+        )
+    for source in ("cornell", "jacquard"):
+        counts = {
+            kind: sum(
+                ok
+                for r in rows
+                for i, ok in r[kind]["per_image"].items()
+                if i.startswith("pcd") == (source == "cornell")
+            )  # fmt: skip
+            for kind in ("zero_shot", "fine_tuned")
+        }
+        images = sum(
+            1 for r in rows for i in r["test"] if i.startswith("pcd") == (source == "cornell")
+        )
+        lines.append(f"| {source} | | {images} | {counts['zero_shot']} | {counts['fine_tuned']} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--runs", required=True, help="fold run directories RUNS-foldFofK")
+    parser.add_argument("--folds", type=int, default=4)
+    parser.add_argument("--out", default="runs/fine_tune_own")
+    args = parser.parse_args()
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    cornell = dict(
+        line.split() for line in CORNELL_OBJECTS.read_text().splitlines()
+        if line.strip() and not line.startswith("#")
+    )  # fmt: skip
+    rows = [one_fold(fold, args, cornell) for fold in range(args.folds)]
+    (Path(args.out) / "results.json").write_text(json.dumps(rows, indent=1))
+    print(table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
