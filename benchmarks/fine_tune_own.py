@@ -26,15 +26,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shlex
-import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
-CONFIG = "configs/tabletop_small.yaml"
-METRIC = ["--angle-mode", "symmetric", "--iou", "raster", "--jaw", "half-opening"]
+from real_photos import CONFIG, METRIC, ROOT, SHARED, run  # benchmarks/ beside this file
+
 CORNELL_OBJECTS = ROOT / "benchmarks" / "cornell_samples_objects.txt"
 TUNE = ["train.epochs=20", "train.val_every=20", "train.lr=3e-4", "train.lr_milestones=[]"]
 
@@ -77,16 +73,6 @@ def link_images(ids: list[str], folder: Path) -> str:
         if wanted:
             parts.append(f"{kind}:{folder / kind}")
     return "+".join(parts)
-
-
-def run(command: list[str], log: Path) -> None:
-    print("$", shlex.join(command), flush=True)
-    with open(log, "a") as handle:
-        handle.write("$ " + shlex.join(command) + "\n")
-        handle.flush()
-        done = subprocess.run(command, cwd=ROOT, stdout=handle, stderr=subprocess.STDOUT)
-    if done.returncode:
-        raise SystemExit(f"failed ({done.returncode}): see {log}")
 
 
 def score(checkpoint: Path, spec: str, out: Path, log: Path) -> dict:
