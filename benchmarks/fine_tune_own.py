@@ -31,6 +31,9 @@ from pathlib import Path
 
 from real_photos import CONFIG, METRIC, ROOT, SHARED, run  # benchmarks/ beside this file
 
+from sgdn.data.spec import image_id_of_file
+from sgdn.data.splits import read_id_list, read_object_ids
+
 CORNELL_OBJECTS = ROOT / "benchmarks" / "cornell_samples_objects.txt"
 TUNE = ["train.epochs=20", "train.val_every=20", "train.lr=3e-4", "train.lr_milestones=[]"]
 
@@ -61,7 +64,7 @@ def link_images(ids: list[str], folder: Path) -> str:
         source = SHARED / f"{kind}-samples"
         wanted = {i for i in ids if i.startswith("pcd") == (kind == "cornell")}
         for image in sorted(source.rglob(pattern)):
-            image_id = image.name[: -len("r.png")] if kind == "cornell" else image.name[:-8]
+            image_id = image_id_of_file(image)
             if image_id not in wanted:
                 continue
             target = folder / kind / image.parent.relative_to(source)
@@ -90,7 +93,7 @@ def score(checkpoint: Path, spec: str, out: Path, log: Path) -> dict:
 def one_fold(fold: int, args, cornell: dict[str, str]) -> dict:
     run_dir = Path(f"{args.runs}-fold{fold}of{args.folds}")
     source = run_dir / "checkpoints" / "last.pt"
-    held_out = (run_dir / "splits" / "val.txt").read_text().split()
+    held_out = read_id_list(run_dir / "splits" / "val.txt")
     tune, test = halves(held_out, cornell)
     data = Path(args.out) / "data" / f"fold{fold}"
     tune_spec, test_spec = link_images(tune, data / "tune"), link_images(test, data / "test")
@@ -146,10 +149,7 @@ def main() -> int:
     parser.add_argument("--out", default="runs/fine_tune_own")
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    cornell = dict(
-        line.split() for line in CORNELL_OBJECTS.read_text().splitlines()
-        if line.strip() and not line.startswith("#")
-    )  # fmt: skip
+    cornell = read_object_ids(CORNELL_OBJECTS)
     rows = [one_fold(fold, args, cornell) for fold in range(args.folds)]
     (Path(args.out) / "results.json").write_text(json.dumps(rows, indent=1))
     print(table(rows))
