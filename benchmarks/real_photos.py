@@ -5,6 +5,8 @@ real samples with whole objects held out, scores the last checkpoint on the held
 with the peer settings (``--angle-mode symmetric --iou raster --jaw half-opening``, top-1) and
 both label-free crops, and writes ``OUT/results.md`` (the table) and ``OUT/results.json``.
 Every command it runs is printed and kept in the JSON, so each row can be rerun alone.
+A score over several sample sets (``--data joint``) also counts each set apart, as the goals
+are set (``by_source`` in the JSON: ``pcd…`` ids are Cornell's).
 
 Splits: Cornell samples object-wise with the object ids of
 ``benchmarks/cornell_samples_objects.txt`` (the folder has no z.txt), Jacquard samples
@@ -138,6 +140,23 @@ def run(command: list[str], log: Path) -> None:
         raise SystemExit(f"failed ({done.returncode}): see {log}")
 
 
+def source_of(image_id: str) -> str:
+    """The sample set an image id comes from: Cornell's are ``pcdNNNN``, Jacquard's
+    ``N_<object hash>``."""
+    return "cornell" if image_id.startswith("pcd") else "jacquard"
+
+
+def by_source(per_image: dict) -> dict:
+    """``{source: {"num_correct", "num_images"}}`` of an eval's ``per_image`` entries (image id
+    -> correct), so a joint fold's score reads per sample set, as the goals are set."""
+    counts: dict = {}
+    for image_id, correct in per_image.items():
+        count = counts.setdefault(source_of(image_id), {"num_correct": 0, "num_images": 0})
+        count["num_correct"] += bool(correct)
+        count["num_images"] += 1
+    return counts
+
+
 def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     """Train one recipe on one split (fold ``fold`` of ``args.folds``, or the seed-0 split) and
     score its last checkpoint on the held-out objects with both crops."""
@@ -176,6 +195,7 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
         run(evaluate, log)
         result = json.loads(out.read_text())
         row[crop] = {k: result[k] for k in ("accuracy", "num_correct", "num_images")}
+        row[crop]["by_source"] = by_source(result["per_image"])
         row[f"{crop}_command"] = evaluate
     return row
 
@@ -196,7 +216,19 @@ def one_row(recipe: str, data: str, args) -> dict:
         correct = sum(p[crop]["num_correct"] for p in parts)
         images = sum(p[crop]["num_images"] for p in parts)
         row[crop] = {"accuracy": correct / images, "num_correct": correct, "num_images": images}
+        row[crop]["by_source"] = _pooled_sources([p[crop].get("by_source", {}) for p in parts])
     return row
+
+
+def _pooled_sources(parts: list[dict]) -> dict:
+    """The folds' per-source counts added up."""
+    pooled: dict = {}
+    for part in parts:
+        for source, count in part.items():
+            total = pooled.setdefault(source, {"num_correct": 0, "num_images": 0})
+            total["num_correct"] += count["num_correct"]
+            total["num_images"] += count["num_images"]
+    return pooled
 
 
 def table(rows: list[dict]) -> str:
@@ -205,10 +237,7 @@ def table(rows: list[dict]) -> str:
         "|---|---|---|---|---|",
     ]
     for row in rows:
-        cells = [
-            f"{100 * row[c]['accuracy']:.1f} % ({row[c]['num_correct']}/{row[c]['num_images']})"
-            for c in ("object", "center")
-        ]
+        cells = [_cell(row[c]) for c in ("object", "center")]
         data = row["data"] + (f", {row['folds']} folds" if row.get("folds") else "")
         lines.append(
             f"| {row['recipe']}{_decoding(row)} | {RECIPES[row['recipe']][0]} | {data} "
@@ -230,6 +259,19 @@ def table(rows: list[dict]) -> str:
         "`python benchmarks/real_photos.py`."
     )
     return "\n".join(lines)
+
+
+def _cell(score: dict) -> str:
+    """``81.6 % (62/76)``, with the count of each sample set when there are several:
+    ``81.6 % (62/76: cornell 44/53, jacquard 18/23)``."""
+    cell = f"{100 * score['accuracy']:.1f} % ({score['num_correct']}/{score['num_images']}"
+    sources = score.get("by_source", {})
+    if len(sources) > 1:
+        cell += ": " + ", ".join(
+            f"{name} {count['num_correct']}/{count['num_images']}"
+            for name, count in sorted(sources.items())
+        )
+    return cell + ")"
 
 
 def _key(row: dict) -> tuple:
