@@ -16,9 +16,20 @@ checkpoint's own decoding and crop.
     python benchmarks/fine_tune_own.py --runs runs/cv/cornell-x2-joint --folds 4 --out runs/ft
 
 The fine-tuning recipe is fixed here (``TUNE``: 20 epochs at learning rate 3e-4, no decay,
-the config's frozen stages and augmentation), not chosen on the scored photos. The images are
-linked (not copied) into ``OUT/data/foldF/{tune,test}``, in the layouts the datasets ship in.
-Writes ``OUT/results.json`` and prints a table; every command is printed and kept.
+the config's frozen stages and augmentation), not chosen on the scored photos.
+
+``--mixed`` also measures the other way to use the labelled photos: training the shipped
+recipe anew on the samples the fold model trained on plus the labelled photos, each of those
+twice an epoch (``data.train_repeats``: the samples' Cornell photos twice, Jacquard scenes
+once, as the shipped recipe; the 60 synthetic scenes once), scored on the same photos. Fixed
+beforehand too: the shipped recipe's 30 epochs, nothing tuned.
+
+The images are linked (not copied) into ``OUT/data/foldF/{tune,test,train}``, in the layouts
+the datasets ship in. Writes ``OUT/results.json`` and prints a table; every command is
+printed and kept.
+
+    python benchmarks/fine_tune_own.py --runs runs/cv/cornell-x2-joint --folds 4 --out runs/ft \
+        --mixed --parallel 2
 """
 
 from __future__ import annotations
@@ -27,15 +38,19 @@ import argparse
 import json
 import os
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from real_photos import CONFIG, METRIC, ROOT, SHARED, run  # benchmarks/ beside this file
+from real_photos import CONFIG, METRIC, ROOT, SHARED, run, source_of  # benchmarks/ beside this
 
 from sgdn.data.spec import image_id_of_file
 from sgdn.data.splits import read_id_list, read_object_ids
 
 CORNELL_OBJECTS = ROOT / "benchmarks" / "cornell_samples_objects.txt"
 TUNE = ["train.epochs=20", "train.val_every=20", "train.lr=3e-4", "train.lr_milestones=[]"]
+# --mixed: the shipped recipe's data rule (README "Real photos"), the labelled photos twice
+REPEATS = {"cornell": 2, "jacquard": 1, "own": 2}
+SYNTHETIC = "data.extra_train=synth:60:1:480:tabletop"
 
 
 def object_of(image_id: str, cornell: dict[str, str]) -> str:
@@ -59,10 +74,16 @@ def halves(ids: list[str], cornell: dict[str, str]) -> tuple[list[str], list[str
 def link_images(ids: list[str], folder: Path) -> str:
     """Link the files of ``ids`` into ``folder/cornell`` and ``folder/jacquard`` as the samples
     lay them out; the ``--data`` spec of the parts that got images."""
+    return "+".join(spec for _, spec in linked_parts(ids, folder))
+
+
+def linked_parts(ids: list[str], folder: Path) -> list[tuple[str, str]]:
+    """:func:`link_images`'s parts: ``(kind, spec)`` of each that got images (ids of neither
+    sample set, e.g. synthetic scenes in a split file, are left out)."""
     parts = []
     for kind, pattern in (("cornell", "pcd*r.png"), ("jacquard", "*_RGB.png")):
         source = SHARED / f"{kind}-samples"
-        wanted = {i for i in ids if i.startswith("pcd") == (kind == "cornell")}
+        wanted = {i for i in ids if source_of(i) == kind}
         for image in sorted(source.rglob(pattern)):
             image_id = image_id_of_file(image)
             if image_id not in wanted:
@@ -73,9 +94,9 @@ def link_images(ids: list[str], folder: Path) -> str:
                 link = target / file.name
                 if not link.exists():
                     os.symlink(file, link)
-        if wanted:
-            parts.append(f"{kind}:{folder / kind}")
-    return "+".join(parts)
+        if any((folder / kind).rglob(pattern)):
+            parts.append((kind, f"{kind}:{folder / kind}"))
+    return parts
 
 
 def score(checkpoint: Path, spec: str, out: Path, log: Path) -> dict:
@@ -107,38 +128,60 @@ def one_fold(fold: int, args, cornell: dict[str, str]) -> dict:
     ]  # fmt: skip
     if not tuned.is_file():
         run(train, log)
-    return {
+    row = {
         "fold": fold, "tune": tune, "test": test, "train_command": train,
         "zero_shot": score(source, test_spec, out.parent / f"fold{fold}-zero-shot.json", log),
         "fine_tuned": score(tuned, test_spec, out.parent / f"fold{fold}-fine-tuned.json", log),
     }  # fmt: skip
+    if args.mixed:
+        trained_on = read_id_list(run_dir / "splits" / "train.txt")
+        samples, own = linked_parts(trained_on, data / "train"), linked_parts(tune, data / "tune")
+        mixed, command = train_mixed(samples, own, out.parent / f"fold{fold}-mixed")
+        row["mixed_command"] = command
+        row["mixed"] = score(mixed, test_spec, out.parent / f"fold{fold}-mixed.json", log)
+    return row
+
+
+def train_mixed(samples: list[tuple[str, str]], own: list[tuple[str, str]], out: Path):
+    """Train the shipped recipe anew on ``samples`` plus the labelled photos ``own`` (each
+    ``(kind, spec)`` parts, :data:`REPEATS` copies an epoch); ``(last checkpoint, command)``."""
+    parts = samples + [("own", spec) for _, spec in own]
+    repeats = ",".join(str(REPEATS[kind]) for kind, _ in parts)
+    command = [
+        sys.executable, "-m", "sgdn", "train", "--config", CONFIG,
+        "--data", "+".join(spec for _, spec in parts), "--split", "none", SYNTHETIC,
+        f"data.train_repeats=[{repeats}]", "train.epochs=30", "train.val_every=30",
+        "--out", str(out), "--no-progress", "--overwrite",
+    ]  # fmt: skip
+    checkpoint = out / "checkpoints" / "last.pt"
+    if not checkpoint.is_file():
+        run(command, Path(f"{out}.log"))
+    return checkpoint, command
 
 
 def table(rows: list[dict]) -> str:
+    kinds = [k for k in ("zero_shot", "fine_tuned", "mixed") if all(k in r for r in rows)]
+    names = {
+        "zero_shot": "zero-shot",
+        "fine_tuned": "fine-tuned",
+        "mixed": "trained anew with them",
+    }
     lines = [
-        "| fold | labelled photos | scored photos | zero-shot | fine-tuned |",
-        "|---|---|---|---|---|",
+        "| fold | labelled photos | scored photos | " + " | ".join(names[k] for k in kinds) + " |",
+        "|---|---|---|" + "---|" * len(kinds),
     ]
     for row in rows:
-        z, t = row["zero_shot"], row["fine_tuned"]
+        scores = [f"{row[k]['num_correct']}/{row[k]['num_images']}" for k in kinds]
         lines.append(
-            f"| {row['fold']} | {len(row['tune'])} | {len(row['test'])} | "
-            f"{z['num_correct']}/{z['num_images']} | {t['num_correct']}/{t['num_images']} |"
+            f"| {row['fold']} | {len(row['tune'])} | {len(row['test'])} | {' | '.join(scores)} |"
         )
     for source in ("cornell", "jacquard"):
-        counts = {
-            kind: sum(
-                ok
-                for r in rows
-                for i, ok in r[kind]["per_image"].items()
-                if i.startswith("pcd") == (source == "cornell")
-            )  # fmt: skip
-            for kind in ("zero_shot", "fine_tuned")
-        }
-        images = sum(
-            1 for r in rows for i in r["test"] if i.startswith("pcd") == (source == "cornell")
-        )
-        lines.append(f"| {source} | | {images} | {counts['zero_shot']} | {counts['fine_tuned']} |")
+        counts = [
+            sum(ok for r in rows for i, ok in r[k]["per_image"].items() if source_of(i) == source)
+            for k in kinds
+        ]
+        images = sum(1 for r in rows for i in r["test"] if source_of(i) == source)
+        lines.append(f"| {source} | | {images} | {' | '.join(map(str, counts))} |")
     return "\n".join(lines)
 
 
@@ -147,10 +190,13 @@ def main() -> int:
     parser.add_argument("--runs", required=True, help="fold run directories RUNS-foldFofK")
     parser.add_argument("--folds", type=int, default=4)
     parser.add_argument("--out", default="runs/fine_tune_own")
+    parser.add_argument("--mixed", action="store_true", help="also train anew with the photos")
+    parser.add_argument("--parallel", type=int, default=1, help="folds trained side by side")
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     cornell = read_object_ids(CORNELL_OBJECTS)
-    rows = [one_fold(fold, args, cornell) for fold in range(args.folds)]
+    with ThreadPoolExecutor(args.parallel) as pool:
+        rows = list(pool.map(lambda fold: one_fold(fold, args, cornell), range(args.folds)))
     (Path(args.out) / "results.json").write_text(json.dumps(rows, indent=1))
     print(table(rows))
     return 0
