@@ -120,8 +120,12 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
     ),
     "cornell x2, 45 epochs": (
         "joint data only: Cornell photos twice an epoch, 45 epochs (decays after 30 and 39)",
-        ["data.train_repeats=[2,1]", "train.epochs=45", "train.val_every=45",
-         "train.lr_milestones=[30,39]"],
+        [
+            "data.train_repeats=[2,1]",
+            "train.epochs=45",
+            "train.val_every=45",
+            "train.lr_milestones=[30,39]",
+        ],
     ),
     "no pretraining": (
         "random backbone init, every stage trains",
