@@ -19,10 +19,10 @@ The fine-tuning recipe is fixed here (``TUNE``: 20 epochs at learning rate 3e-4,
 the config's frozen stages and augmentation), not chosen on the scored photos.
 
 ``--mixed`` also measures the other way to use the labelled photos: training the shipped
-recipe anew on the samples the fold model trained on plus the labelled photos, each of those
-twice an epoch (``data.train_repeats``: the samples' Cornell photos twice, Jacquard scenes
-once, as the shipped recipe; the 60 synthetic scenes once), scored on the same photos. Fixed
-beforehand too: the shipped recipe's 30 epochs, nothing tuned.
+recipe anew on the samples the fold model trained on plus the labelled photos, the labelled
+photos twice an epoch (``data.train_repeats``; the samples' Cornell photos twice and Jacquard
+scenes once, as the shipped recipe; the 60 synthetic scenes once), scored on the same photos.
+Fixed beforehand too: the shipped recipe's 30 epochs, nothing tuned.
 
 The images are linked (not copied) into ``OUT/data/foldF/{tune,test,train}``, in the layouts
 the datasets ship in. Writes ``OUT/results.json`` and prints a table; every command is
