@@ -41,7 +41,8 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from real_photos import CONFIG, METRIC, ROOT, SHARED, run, source_of  # benchmarks/ beside this
+# real_photos: benchmarks/ beside this file
+from real_photos import CONFIG, METRIC, ROOT, SHARED, by_source, pooled_sources, run, source_of
 
 from sgdn.data.spec import image_id_of_file
 from sgdn.data.splits import read_id_list, read_object_ids
@@ -71,32 +72,34 @@ def halves(ids: list[str], cornell: dict[str, str]) -> tuple[list[str], list[str
     return tune, test
 
 
-def link_images(ids: list[str], folder: Path) -> str:
+def link_images(ids: list[str], folder: Path) -> list[tuple[str, str]]:
     """Link the files of ``ids`` into ``folder/cornell`` and ``folder/jacquard`` as the samples
-    lay them out; the ``--data`` spec of the parts that got images."""
-    return "+".join(spec for _, spec in linked_parts(ids, folder))
-
-
-def linked_parts(ids: list[str], folder: Path) -> list[tuple[str, str]]:
-    """:func:`link_images`'s parts: ``(kind, spec)`` of each that got images (ids of neither
-    sample set, e.g. synthetic scenes in a split file, are left out)."""
+    lay them out; ``(kind, --data spec)`` of each part that got images (ids of neither sample
+    set, e.g. synthetic scenes in a split file, are left out)."""
     parts = []
     for kind, pattern in (("cornell", "pcd*r.png"), ("jacquard", "*_RGB.png")):
         source = SHARED / f"{kind}-samples"
         wanted = {i for i in ids if source_of(i) == kind}
+        linked = False
         for image in sorted(source.rglob(pattern)):
             image_id = image_id_of_file(image)
             if image_id not in wanted:
                 continue
+            linked = True
             target = folder / kind / image.parent.relative_to(source)
             target.mkdir(parents=True, exist_ok=True)
             for file in image.parent.glob(f"{image_id}*"):
                 link = target / file.name
                 if not link.exists():
                     os.symlink(file, link)
-        if any((folder / kind).rglob(pattern)):
+        if linked:
             parts.append((kind, f"{kind}:{folder / kind}"))
     return parts
+
+
+def spec_of(parts: list[tuple[str, str]]) -> str:
+    """The ``--data`` spec of :func:`link_images`'s parts."""
+    return "+".join(spec for _, spec in parts)
 
 
 def score(checkpoint: Path, spec: str, out: Path, log: Path) -> dict:
@@ -117,7 +120,8 @@ def one_fold(fold: int, args, cornell: dict[str, str]) -> dict:
     held_out = read_id_list(run_dir / "splits" / "val.txt")
     tune, test = halves(held_out, cornell)
     data = Path(args.out) / "data" / f"fold{fold}"
-    tune_spec, test_spec = link_images(tune, data / "tune"), link_images(test, data / "test")
+    own = link_images(tune, data / "tune")
+    tune_spec, test_spec = spec_of(own), spec_of(link_images(test, data / "test"))
     out = Path(args.out) / f"fold{fold}"
     log = Path(args.out) / f"fold{fold}.log"
     tuned = out / "checkpoints" / "last.pt"
@@ -135,7 +139,7 @@ def one_fold(fold: int, args, cornell: dict[str, str]) -> dict:
     }  # fmt: skip
     if args.mixed:
         trained_on = read_id_list(run_dir / "splits" / "train.txt")
-        samples, own = linked_parts(trained_on, data / "train"), linked_parts(tune, data / "tune")
+        samples = link_images(trained_on, data / "train")
         mixed, command = train_mixed(samples, own, out.parent / f"fold{fold}-mixed")
         row["mixed_command"] = command
         row["mixed"] = score(mixed, test_spec, out.parent / f"fold{fold}-mixed.json", log)
@@ -149,7 +153,7 @@ def train_mixed(samples: list[tuple[str, str]], own: list[tuple[str, str]], out:
     repeats = ",".join(str(REPEATS[kind]) for kind, _ in parts)
     command = [
         sys.executable, "-m", "sgdn", "train", "--config", CONFIG,
-        "--data", "+".join(spec for _, spec in parts), "--split", "none", SYNTHETIC,
+        "--data", spec_of(parts), "--split", "none", SYNTHETIC,
         f"data.train_repeats=[{repeats}]", "train.epochs=30", "train.val_every=30",
         "--out", str(out), "--no-progress", "--overwrite",
     ]  # fmt: skip
@@ -175,13 +179,11 @@ def table(rows: list[dict]) -> str:
         lines.append(
             f"| {row['fold']} | {len(row['tune'])} | {len(row['test'])} | {' | '.join(scores)} |"
         )
+    pooled = {k: pooled_sources([by_source(r[k]["per_image"]) for r in rows]) for k in kinds}
     for source in ("cornell", "jacquard"):
-        counts = [
-            sum(ok for r in rows for i, ok in r[k]["per_image"].items() if source_of(i) == source)
-            for k in kinds
-        ]
+        counts = [str(pooled[k].get(source, {}).get("num_correct", 0)) for k in kinds]
         images = sum(1 for r in rows for i in r["test"] if source_of(i) == source)
-        lines.append(f"| {source} | | {images} | {' | '.join(map(str, counts))} |")
+        lines.append(f"| {source} | | {images} | {' | '.join(counts)} |")
     return "\n".join(lines)
 
 

@@ -220,11 +220,11 @@ def one_row(recipe: str, data: str, args) -> dict:
         correct = sum(p[crop]["num_correct"] for p in parts)
         images = sum(p[crop]["num_images"] for p in parts)
         row[crop] = {"accuracy": correct / images, "num_correct": correct, "num_images": images}
-        row[crop]["by_source"] = _pooled_sources([p[crop].get("by_source", {}) for p in parts])
+        row[crop]["by_source"] = pooled_sources([p[crop].get("by_source", {}) for p in parts])
     return row
 
 
-def _pooled_sources(parts: list[dict]) -> dict:
+def pooled_sources(parts: list[dict]) -> dict:
     """The folds' per-source counts added up."""
     pooled: dict = {}
     for part in parts:
