@@ -127,6 +127,11 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
             "train.lr_milestones=[30,39]",
         ],
     ),
+    "cornell x2, hflip": (
+        "joint data only: Cornell photos twice an epoch, and mirrored crops half the time "
+        "(data.augment.hflip: rotations and mirrors, the whole symmetry group of a grasp)",
+        ["data.train_repeats=[2,1]", "data.augment.hflip=true"],
+    ),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],
