@@ -32,7 +32,8 @@ runs N folds side by side (each training uses one torch thread).
 ``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``), ``--min-opening
 PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
 ``train.min_opening_px``). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a
-rescoring keeps the earlier ones.
+rescoring keeps the earlier ones. ``--fold-ids 0,1`` trains and scores only those folds of the
+K (a partial row, pooled over them and marked so in the table).
 """
 
 from __future__ import annotations
@@ -213,12 +214,13 @@ def one_row(recipe: str, data: str, args) -> dict:
     """A table row: one split, or the pooled score of every fold."""
     row = {
         "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
-        "min_opening": args.min_opening, "epochs": args.epochs,
+        "min_opening": args.min_opening, "epochs": args.epochs, "fold_ids": args.fold_ids,
     }  # fmt: skip
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
+    fold_ids = args.fold_ids or list(range(args.folds))
     with ThreadPoolExecutor(args.parallel) as pool:
-        parts = list(pool.map(lambda i: train_and_score(recipe, data, args, i), range(args.folds)))
+        parts = list(pool.map(lambda i: train_and_score(recipe, data, args, i), fold_ids))
     row["per_fold"] = parts
     row["train_seconds"] = sum(p["train_seconds"] or 0.0 for p in parts)
     for crop in ("object", "center"):
@@ -248,6 +250,8 @@ def table(rows: list[dict]) -> str:
     for row in rows:
         cells = [_cell(row[c]) for c in ("object", "center")]
         data = row["data"] + (f", {row['folds']} folds" if row.get("folds") else "")
+        if row.get("fold_ids"):
+            data += f" (only folds {','.join(map(str, row['fold_ids']))})"
         lines.append(
             f"| {row['recipe']}{_decoding(row)} | {RECIPES[row['recipe']][0]} | {data} "
             f"| {cells[0]} | {cells[1]} |"
@@ -284,8 +288,9 @@ def _cell(score: dict) -> str:
 
 
 def _key(row: dict) -> tuple:
-    """A row's identity: recipe, data, folds and the decoding it was scored with."""
-    return row["recipe"], row["data"], row.get("folds"), row.get("sigma"), row.get("min_opening")
+    """A row's identity: recipe, data, folds (all, or the ones run) and its decoding."""
+    folds = row.get("folds"), tuple(row.get("fold_ids") or ())
+    return row["recipe"], row["data"], *folds, row.get("sigma"), row.get("min_opening")
 
 
 def _decoding(row: dict) -> str:
@@ -294,6 +299,11 @@ def _decoding(row: dict) -> str:
     if row.get("min_opening") is not None:
         parts.append(f"min opening {row['min_opening']:g} px")
     return f" ({', '.join(parts)})" if parts else ""
+
+
+def _fold_ids(text: str) -> list[int]:
+    """``"0,1"`` -> ``[0, 1]`` (the folds a partial row runs)."""
+    return sorted({int(part) for part in text.split(",") if part.strip()})
 
 
 def main() -> int:
@@ -312,13 +322,18 @@ def main() -> int:
         "--min-opening", type=float, default=None, metavar="PX", help="sgdn eval --min-opening"
     )
     parser.add_argument("--tag", default="", help="eval files eval-CROP-TAG.json")
+    parser.add_argument(
+        "--fold-ids", default=None, type=_fold_ids, help="only these folds, e.g. 0,1"
+    )
     args = parser.parse_args()
+    if args.fold_ids and not (args.folds and all(0 <= i < args.folds for i in args.fold_ids)):
+        parser.error(f"--fold-ids {args.fold_ids} needs --folds K with every id in 0..K-1")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     results = Path(args.out) / "results.json"
     done = json.loads(results.read_text()) if results.exists() else []
     for recipe in args.only.split(";"):
         for data in args.data.split(","):
-            key = (recipe, data, args.folds, args.sigma, args.min_opening)
+            key = _key({**vars(args), "recipe": recipe, "data": data})
             if not args.rescore and any(_key(r) == key for r in done):
                 continue  # kept from an earlier, interrupted call
             row = one_row(recipe, data, args)
