@@ -259,7 +259,8 @@ def table(rows: list[dict]) -> str:
     folds = {row.get("folds") for row in rows} - {None}
     split = (
         f"{'/'.join(map(str, sorted(folds)))}-fold object-wise cross-validation (every image "
-        "scored once, by the model of the fold that held its object out)"
+        f"{'of the folds run ' if any(r.get('fold_ids') for r in rows) else ''}scored once, by "
+        "the model of the fold that held its object out)"
         if folds
         else "object-wise split (test fraction 0.25, seed 0 unless the row says)"
     )
