@@ -329,6 +329,8 @@ def main() -> int:
     args = parser.parse_args()
     if args.fold_ids and not (args.folds and all(0 <= i < args.folds for i in args.fold_ids)):
         parser.error(f"--fold-ids {args.fold_ids} needs --folds K with every id in 0..K-1")
+    if args.fold_ids == list(range(args.folds or 0)):
+        args.fold_ids = None  # every fold: the whole row, keyed and labelled as one
     Path(args.out).mkdir(parents=True, exist_ok=True)
     results = Path(args.out) / "results.json"
     done = json.loads(results.read_text()) if results.exists() else []
