@@ -133,6 +133,11 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "(data.augment.hflip: rotations and mirrors, the whole symmetry group of a grasp)",
         ["data.train_repeats=[2,1]", "data.augment.hflip=true"],
     ),
+    "cornell x2, frozen-3": (
+        "joint data only: Cornell photos twice an epoch, and the third backbone stage "
+        "fine-tunes too (model.frozen_stages=3: only the stem and the first two stay frozen)",
+        ["data.train_repeats=[2,1]", "model.frozen_stages=3"],
+    ),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],
