@@ -138,6 +138,11 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "fine-tunes too (model.frozen_stages=3: only the stem and the first two stay frozen)",
         ["data.train_repeats=[2,1]", "model.frozen_stages=3"],
     ),
+    "cornell x2, seed 1": (
+        "joint data only: the shipped recipe with another training seed (train.seed=1: head "
+        "init, batch order, augmentation), for the spread between two runs of one recipe",
+        ["data.train_repeats=[2,1]", "train.seed=1"],
+    ),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],
