@@ -6,8 +6,9 @@ each fold's held-out images (nothing any member trained on):
 
 * each member alone (its checkpoint's crop and decoding, as ``sgdn eval`` does);
 * ``ensemble``: one detector whose network maps are the mean of the members' (confidence,
-  angle and width logits averaged before decoding; members' time added up, so this is an upper
-  bound for what distilling them into one model could give, not a model to ship as it is);
+  angle and width logits averaged before decoding; the members must see the same input: size,
+  scale and crop). It costs the members' time added up, so it is not a model to ship as it is
+  but what distilling them into one model could aim at;
 * ``soup`` (``--soup``): one model whose weights are the members' mean (the members start from
   the same ImageNet backbone and training seed's head init unless a seed differs), at one
   model's time.
@@ -20,6 +21,7 @@ member's decoding (crop, sigma, minimum opening, threshold) decodes the ensemble
     python benchmarks/fold_ensemble.py --folds 4 --soup --out runs/ens/results.json \\
         --runs runs/cv/cornell-x2-joint runs/cv/cornell-x2-seed-1-joint
 
+Run from the repository root (the fold checkpoints name their object list relative to it).
 ``--runs`` takes run-directory prefixes as ``benchmarks/fine_tune_own.py`` does (``PREFIX-foldFofK``
 is fold F's run); ``--fold-ids 0,1`` scores only those folds. Writes the JSON (atomically) and
 prints a table: correct images per sample set, per fold and pooled.
@@ -40,7 +42,7 @@ from real_photos import DATA, _fold_ids, by_source, pooled_sources
 from sgdn.checkpoint import load_checkpoint
 from sgdn.data import open_dataset
 from sgdn.data.splits import held_out_ids
-from sgdn.detect.detector import GraspDetector
+from sgdn.detect.detector import GraspDetector, eval_scale
 from sgdn.detect.evaluate import evaluate_detector
 from sgdn.io import atomic_write_json
 from sgdn.metric import MetricSettings
@@ -107,6 +109,11 @@ def one_fold(fold: int, args, dataset) -> dict:
         )
     print(f"fold {fold}: {len(held[0])} held-out images, {len(paths)} members", file=sys.stderr)
     row = {"fold": fold, "members": [str(p) for p in paths]}
+    inputs = {(m.config.model.input_size, eval_scale(m.config), m.crop) for m in members}
+    if len(inputs) > 1:
+        raise SystemExit(
+            f"fold {fold}: the members see different inputs (size, scale, crop): {inputs}"
+        )
     row["single"] = [score(m, dataset, held[0]) for m in members]
     ensemble = GraspDetector.from_checkpoint(paths[0])
     ensemble.network = mean_network(members)
