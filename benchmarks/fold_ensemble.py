@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -107,13 +108,13 @@ def one_fold(fold: int, args, dataset) -> dict:
         raise SystemExit(
             f"fold {fold}: the members held out different images (split settings differ)"
         )
-    print(f"fold {fold}: {len(held[0])} held-out images, {len(paths)} members", file=sys.stderr)
-    row = {"fold": fold, "members": [str(p) for p in paths]}
     inputs = {(m.config.model.input_size, eval_scale(m.config), m.crop) for m in members}
     if len(inputs) > 1:
         raise SystemExit(
             f"fold {fold}: the members see different inputs (size, scale, crop): {inputs}"
         )
+    print(f"fold {fold}: {len(held[0])} held-out images, {len(paths)} members", file=sys.stderr)
+    row = {"fold": fold, "members": [str(p) for p in paths]}
     row["single"] = [score(m, dataset, held[0]) for m in members]
     ensemble = GraspDetector.from_checkpoint(paths[0])
     ensemble.network = mean_network(members)
@@ -168,7 +169,7 @@ def main() -> int:
     kinds = ["ensemble", "soup"] if args.soup else ["ensemble"]
     print(table(rows, kinds, args.runs))
     atomic_write_json(args.out, {"runs": args.runs, "folds": args.folds, "fold_ids": folds,
-                                 "settings": "peer metric top-1", "rows": rows})  # fmt: skip
+                                 "settings": asdict(SETTINGS), "rows": rows})  # fmt: skip
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
 
