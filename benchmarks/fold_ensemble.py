@@ -152,7 +152,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", nargs="+", required=True, help="run prefixes (PREFIX-foldFofK)")
     parser.add_argument("--folds", type=int, required=True, help="K of the cross-validation")
-    parser.add_argument("--fold-ids", default=None, help="only these folds, e.g. 0,1")
+    parser.add_argument(
+        "--fold-ids", default=None, type=_fold_ids, help="only these folds, e.g. 0,1"
+    )
     parser.add_argument(
         "--data", default="joint", choices=sorted(DATA), help="real_photos.py --data"
     )
@@ -161,7 +163,7 @@ def main() -> int:
     args = parser.parse_args()
     if len(args.runs) < 2:
         parser.error("--runs needs at least two run prefixes to average")
-    folds = _fold_ids(args.fold_ids) if args.fold_ids else list(range(args.folds))
+    folds = args.fold_ids or list(range(args.folds))
     if any(not 0 <= f < args.folds for f in folds):
         parser.error(f"--fold-ids must be in 0..{args.folds - 1}, got {args.fold_ids}")
     dataset = open_dataset(DATA[args.data][0])
