@@ -28,10 +28,11 @@ runs N folds side by side (each training uses one torch thread).
     python benchmarks/real_photos.py --out runs/cv --folds 4 --parallel 2 --only "base;all stages"
 
 ``--rescore`` scores the checkpoints an earlier call trained again instead of training anew
-(a fold without its ``last.pt`` still trains), e.g. with other decoding: ``--sigma S`` passes
+(a fold without its ``last.pt`` still trains; one whose ``last.pt`` has fewer than ``--epochs``
+epochs, an interrupted run, is resumed first), e.g. with other decoding: ``--sigma S`` passes
 ``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``), ``--min-opening
 PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
-``train.min_opening_px``). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a
+``train.min_opening_px``), ``--tta MODE`` passes ``sgdn eval --tta MODE`` (default none). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a
 rescoring keeps the earlier ones. ``--fold-ids 0,1`` trains and scores only those folds of the
 K (a partial row, pooled over them and marked so in the table).
 """
@@ -46,6 +47,8 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+
+from sgdn.detect.tta import TTA_MODES
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
@@ -201,10 +204,15 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     if not (args.rescore and checkpoint.is_file()):
         run(train, log)
         seconds = time.time() - start
+    elif epochs_done(checkpoint) < args.epochs:  # an interrupted run: finish it, then score
+        run([*sgdn, "train", "--resume", str(run_dir), "--no-progress"], log)
+        seconds = time.time() - start
     row = {"fold": fold, "train_command": train, "train_seconds": seconds}
     decoding = [] if args.sigma is None else ["--sigma", str(args.sigma)]
     if args.min_opening is not None:
         decoding += ["--min-opening", str(args.min_opening)]
+    if args.tta != "none":
+        decoding += ["--tta", args.tta]
     for crop in ("object", "center"):
         out = run_dir / (f"eval-{crop}-{args.tag}.json" if args.tag else f"eval-{crop}.json")
         evaluate = [
@@ -220,11 +228,19 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     return row
 
 
+def epochs_done(checkpoint: Path) -> int:
+    """The epochs a run's ``last.pt`` has completed (fewer than asked: it was interrupted)."""
+    from sgdn.checkpoint import load_checkpoint
+
+    return int(load_checkpoint(checkpoint)["epoch"])
+
+
 def one_row(recipe: str, data: str, args) -> dict:
     """A table row: one split, or the pooled score of every fold."""
     row = {
         "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
-        "min_opening": args.min_opening, "epochs": args.epochs, "fold_ids": args.fold_ids,
+        "min_opening": args.min_opening, "tta": args.tta, "epochs": args.epochs,
+        "fold_ids": args.fold_ids,
     }  # fmt: skip
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
@@ -301,7 +317,8 @@ def _cell(score: dict) -> str:
 def _key(row: dict) -> tuple:
     """A row's identity: recipe, data, folds (all, or the ones run) and its decoding."""
     folds = row.get("folds"), tuple(row.get("fold_ids") or ())
-    return row["recipe"], row["data"], *folds, row.get("sigma"), row.get("min_opening")
+    decoding = row.get("sigma"), row.get("min_opening"), row.get("tta", "none")
+    return row["recipe"], row["data"], *folds, *decoding
 
 
 def _decoding(row: dict) -> str:
@@ -309,6 +326,8 @@ def _decoding(row: dict) -> str:
     parts = [] if row.get("sigma") is None else [f"sigma {row['sigma']:g}"]
     if row.get("min_opening") is not None:
         parts.append(f"min opening {row['min_opening']:g} px")
+    if row.get("tta", "none") != "none":
+        parts.append(f"tta {row['tta']}")
     return f" ({', '.join(parts)})" if parts else ""
 
 
@@ -331,6 +350,9 @@ def main() -> int:
     parser.add_argument("--sigma", type=float, default=None, help="sgdn eval --sigma")
     parser.add_argument(
         "--min-opening", type=float, default=None, metavar="PX", help="sgdn eval --min-opening"
+    )
+    parser.add_argument(
+        "--tta", choices=TTA_MODES, default="none", help="sgdn eval --tta (turned/mirrored copies)"
     )
     parser.add_argument("--tag", default="", help="eval files eval-CROP-TAG.json")
     parser.add_argument(

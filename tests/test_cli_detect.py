@@ -190,3 +190,29 @@ def test_predict_takes_a_minimum_opening(checkpoint, tmp_path):
         widths[floor] = [g["width"] for g in json.loads((out / "a.json").read_text())["grasps"]]
     assert widths[None] and max(widths[None]) < 400  # a random 64 px net: far narrower
     assert widths[400.0] == pytest.approx([400.0] * len(widths[None]))
+
+
+def test_eval_predict_and_bench_take_test_time_averaging(checkpoint, tmp_path):
+    data = f"cornell:{write_cornell(tmp_path / 'cornell')}"
+    out = tmp_path / "eval.json"
+    common = ["--data", data, "--split", "all", "--threshold", "0.0"]
+    assert main(["eval", "--checkpoint", str(checkpoint), *common, "--json", str(out)]) == 0
+    plain = json.loads(out.read_text())
+    assert plain["tta"] == "none"
+    args = ["eval", "--checkpoint", str(checkpoint), *common, "--json", str(out), "--tta", "rot4"]
+    assert main(args) == 0
+    averaged = json.loads(out.read_text())
+    assert averaged["tta"] == "rot4" and averaged["num_images"] == plain["num_images"] == 4
+    image = write_image(tmp_path / "a.png")
+    grasps = {}
+    for mode in ("none", "d4"):
+        folder = tmp_path / f"pred-{mode}"
+        run = ["predict", "--checkpoint", str(checkpoint), str(image), "--out", str(folder)]
+        assert main([*run, "--threshold", "0.0", "--tta", mode]) == 0
+        grasps[mode] = json.loads((folder / "a.json").read_text())["grasps"][0]
+    assert grasps["none"] != grasps["d4"]  # a random network: its copies disagree
+    report = tmp_path / "bench.json"
+    bench = ["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "1", "--warmup", "0",
+             "--iterations", "1", "--image-size", "48x80", "--tta", "hflip", "--json", str(report)]  # fmt: skip
+    assert main(bench) == 0
+    assert {r["tta"] for r in json.loads(report.read_text())["results"]} == {"hflip"}

@@ -76,6 +76,18 @@ def add_opening_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_tta_argument(parser: argparse.ArgumentParser) -> None:
+    """``--tta``: test-time averaging over turned and mirrored copies (the values of
+    :data:`sgdn.detect.tta.TTA_MODES`, not imported: parsers stay light; a test checks they
+    agree)."""
+    parser.add_argument(
+        "--tta", choices=["none", "hflip", "rot4", "d4"], default="none",
+        help="average the network's maps over copies of each input: mirrored (hflip, 2 "
+        "passes), the four quarter turns (rot4, 4 passes), both (d4, 8 passes); none: one pass, "
+        "the default",
+    )  # fmt: skip
+
+
 def add_min_opening_argument(parser: argparse.ArgumentParser) -> None:
     """``--min-opening PX``: the narrowest opening a grasp is decoded with (``GraspDecoder.
     min_opening_px``; default: the model's ``train.min_opening_px``)."""
@@ -138,6 +150,8 @@ def detector_from_args(args: argparse.Namespace, **overrides):
         overrides.setdefault("opening", args.opening)
     if getattr(args, "min_opening", None) is not None:
         overrides.setdefault("min_opening_px", args.min_opening)
+    if getattr(args, "tta", None) is not None:
+        overrides.setdefault("tta", args.tta)
     for key, value in candidate_settings(args).items():
         overrides.setdefault(key, value)
     return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **overrides)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sgdn.commands._options import add_float_heads_argument
+from sgdn.commands._options import add_float_heads_argument, add_tta_argument
 
 NAME = "bench"
 HELP = "Benchmark a checkpoint or a config: latency, images/s (network and end to end), memory."
@@ -34,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--compile", action="store_true",
         help="torch.compile the network (the first call's time is reported separately)",
     )  # fmt: skip
+    add_tta_argument(parser)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--image-size", default="480x640", help="end-to-end image HxW")
@@ -72,7 +73,7 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     def build(dtype):
         return GraspDetector.from_checkpoint(
             checkpoint, device=args.device, dtype=dtype, channels_last=args.channels_last,
-            compile=args.compile,
+            compile=args.compile, tta=args.tta,
         )  # fmt: skip
 
     if args.dtype != "all":
@@ -106,7 +107,7 @@ def _int8_detector(args: argparse.Namespace, checkpoint, tmp: str):
         checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration,
         float_heads=args.float_heads,
     )  # fmt: skip
-    return GraspDetector.from_checkpoint(path)
+    return GraspDetector.from_checkpoint(path, tta=args.tta)
 
 
 def _random_checkpoint(args: argparse.Namespace, path):
@@ -145,6 +146,8 @@ def run(args: argparse.Namespace) -> int:
         detectors = make_detectors(args, tmp)
         env = environment(next(iter(detectors.values())))
         print(describe_environment(env))
+        if args.tta != "none":
+            print(f"test-time averaging: {args.tta} (every image's copies in the network's time)")
         results = []
         for detector in detectors.values():
             rows = benchmark(
@@ -153,7 +156,13 @@ def run(args: argparse.Namespace) -> int:
             built_int8 = detector.dtype == "int8" and args.calibration  # quantised here
             extra = {"float_heads": args.float_heads} if built_int8 else {}
             results += [
-                {**row, "dtype": detector.dtype, "backend": detector.backend, **extra}
+                {
+                    **row,
+                    "dtype": detector.dtype,
+                    "backend": detector.backend,
+                    "tta": detector.tta,
+                    **extra,
+                }
                 for row in rows
             ]
     print(format_results(results))

@@ -17,6 +17,7 @@ from sgdn.commands._options import (
     add_min_opening_argument,
     add_model_arguments,
     add_opening_argument,
+    add_tta_argument,
     detector_from_args,
     metric_settings_from_args,
     model_source,
@@ -54,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_dtype_argument(parser)
     add_opening_argument(parser)
     add_min_opening_argument(parser)
+    add_tta_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         opening=detector.opening,
         sigma=detector.decoder.sigma,
         min_opening_px=detector.decoder.min_opening_px,
+        tta=detector.tta,
         num_dropped_predictions=0,
         num_dropped_ground_truth=dataset.num_dropped_rectangles,
         device=str(detector.device),

@@ -37,6 +37,7 @@ from sgdn.detect.opening import (
     clear_object,
     fingers_clear,
 )
+from sgdn.detect.tta import averaged_network, check_angle_bins, tta_copies
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
@@ -169,7 +170,9 @@ class GraspDetector:
     by the direction's probability; ``top_k`` of them are kept, each with its point's likely
     directions as ``angles``. A direction the network gives 5 % can be the one that fits: in
     the one-way trials (a wall beside the object) the likely direction's fingertips land on
-    the wall in most scenes.
+    the wall in most scenes. ``tta`` (:data:`sgdn.detect.tta.TTA_MODES`, default ``"none"``)
+    averages the maps of turned and mirrored copies of each input: ``"rot4"`` costs four
+    network passes, ``"d4"`` eight (README "Real photos" has what they measured).
 
     Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
     setting from the model's config, as its validation did.
@@ -193,6 +196,7 @@ class GraspDetector:
         candidates: int = 1,
         clearance_px: float = 0.0,
         direction_floor: float = DIRECTION_FLOOR,
+        tta: str = "none",
         **decoder_settings: Any,
     ):
         if opening not in OPENINGS:
@@ -203,6 +207,10 @@ class GraspDetector:
             raise ValueError(f"clearance_px must be >= 0 pixels, got {clearance_px!r}")
         if not 0 <= direction_floor < 1:
             raise ValueError(f"direction_floor must be in [0, 1), got {direction_floor!r}")
+        tta_copies(tta)  # refuses an unknown mode
+        if config is not None:
+            check_angle_bins(tta, config.model.num_angle_bins)
+        self.tta = tta
         self.direction_floor = float(direction_floor)
         self.opening = opening
         self.candidates = candidates
@@ -269,7 +277,7 @@ class GraspDetector:
         None), input size, evaluation crop and scale (``data.augment.scale``), and its
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
         them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
-        ``candidates``, ``clearance_px``, ``direction_floor``, ``confidence_threshold``,
+        ``candidates``, ``clearance_px``, ``direction_floor``, ``tta``, ``confidence_threshold``,
         ``min_distance``, ``base_px``, ``sigma``, ``min_opening_px``.
         """
         decoder_keys = (
@@ -392,7 +400,11 @@ class GraspDetector:
 
     @torch.inference_mode()
     def network(self, batch: torch.Tensor) -> Any:
-        """The model's ``GraspOutputs`` for an input batch (autocast for bf16 / fp16)."""
+        """The model's ``GraspOutputs`` for an input batch (autocast for bf16 / fp16), averaged
+        over the turned and mirrored copies of :attr:`tta` (:mod:`sgdn.detect.tta`)."""
+        return averaged_network(self._forward, self.tta)(batch)
+
+    def _forward(self, batch: torch.Tensor) -> Any:
         if self.channels_last:
             batch = batch.contiguous(memory_format=torch.channels_last)
         if self._weights_dtype is not None:

@@ -108,6 +108,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "candidates": detector.candidates,
         "clearance_px": detector.clearance_px,
         "direction_floor": detector.direction_floor,
+        "tta": detector.tta,
         "backend": detector.backend,
         "max_batch": settings.max_batch,
         "max_wait_ms": settings.max_wait_ms,

@@ -32,6 +32,7 @@ class ServerSettings:
     candidates: int = 1  # peaks checked for clear fingertips where depth comes (1: none)
     clearance_px: float = 0.0  # the gripper's pre-grasp margin a side, pixels
     direction_floor: float | None = None  # checked directions' least probability (None: 0.05)
+    tta: str = "none"  # test-time averaging: sgdn.detect.tta.TTA_MODES
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     http: str = "auto"  # uvicorn's HTTP parser: auto (httptools when installed), httptools, h11
     loop: str = "auto"  # uvicorn's event loop: auto (uvloop when installed), uvloop, asyncio
@@ -117,7 +118,8 @@ def load_detector(settings: ServerSettings):
     detector = GraspDetector.from_checkpoint(
         settings.checkpoint, device=settings.device, dtype=settings.dtype,
         compile=settings.compile, opening=settings.opening, candidates=settings.candidates,
-        clearance_px=settings.clearance_px, **({} if floor is None else {"direction_floor": floor}),
+        clearance_px=settings.clearance_px, tta=settings.tta,
+        **({} if floor is None else {"direction_floor": floor}),
     )  # fmt: skip
     size = detector.input_size
     blank = np.zeros((size, size, 3), np.uint8)
