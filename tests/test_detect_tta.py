@@ -144,3 +144,16 @@ def _experiment(model_cfg):
     from sgdn.config import ExperimentConfig
 
     return replace(ExperimentConfig(), model=model_cfg)
+
+
+def test_batches_average_as_their_images_alone():
+    # copies pass the network together or apart (PASS_IMAGES): the same maps either way
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(backbone="resnet18", num_angle_bins=K, input_size=32)).eval()
+    network = averaged_network(model, "rot4")
+    x = torch.rand(9, 3, 32, 32)
+    with torch.no_grad():
+        together = network(x)
+        alone = [network(x[i : i + 1]) for i in range(len(x))]
+    for field, parts in zip(together, zip(*alone, strict=True), strict=True):
+        assert torch.allclose(field, torch.cat(parts), atol=1e-4)

@@ -91,22 +91,34 @@ def outputs_back(outputs: Any, copy: Copy) -> Any:
     )
 
 
+PASS_IMAGES = 8
+"""Copies go through the network together up to this many images a pass (one copy a pass for
+batches of 8 or more). On 2 CPU cores (``tabletop-small``, 160 px) a pass of 32 images took a
+third longer than four of 8, while four copies of one image took 16 % less together than
+apart."""
+
+
 def averaged_network(network: Callable[[torch.Tensor], Any], mode: str) -> Callable:
-    """``network`` (batch -> ``GraspOutputs``) averaged over the copies of ``mode``: all copies
-    in one batch of ``B * copies`` images, logits averaged in the input's frame (in fp32,
-    whatever precision the network ran in)."""
+    """``network`` (batch -> ``GraspOutputs``) averaged over the copies of ``mode`` (passes of
+    :data:`PASS_IMAGES` images), logits summed in the input's frame in fp32, whatever precision
+    the network ran in."""
     copies = tta_copies(mode)
     if len(copies) == 1:
         return network
 
     def averaged(batch: torch.Tensor) -> Any:
-        size = batch.shape[0]
-        outputs = network(torch.cat([transform_input(batch, c) for c in copies]))
-        check_angle_bins(mode, outputs.angle.shape[1])
-        backs = [
-            outputs_back(type(outputs)(*(t[i * size : (i + 1) * size] for t in outputs)), c)
-            for i, c in enumerate(copies)
-        ]
-        return type(outputs)(*(torch.stack(f).float().mean(0) for f in zip(*backs, strict=True)))
+        size, total = batch.shape[0], None
+        together = max(1, PASS_IMAGES // max(size, 1))
+        for start in range(0, len(copies), together):
+            group = copies[start : start + together]
+            outputs = network(torch.cat([transform_input(batch, c) for c in group]))
+            check_angle_bins(mode, outputs.angle.shape[1])
+            for i, copy in enumerate(group):
+                part = type(outputs)(*(t[i * size : (i + 1) * size] for t in outputs))
+                fields = [f.float() for f in outputs_back(part, copy)]
+                total = (
+                    fields if total is None else [t + f for t, f in zip(total, fields, strict=True)]
+                )
+        return type(outputs)(*(t / len(copies) for t in total))
 
     return averaged
