@@ -32,8 +32,9 @@ runs N folds side by side (each training uses one torch thread).
 epochs, an interrupted run, is resumed first), e.g. with other decoding: ``--sigma S`` passes
 ``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``), ``--min-opening
 PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
-``train.min_opening_px``), ``--tta MODE`` passes ``sgdn eval --tta MODE`` (default none). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a
-rescoring keeps the earlier ones. ``--fold-ids 0,1`` trains and scores only those folds of the
+``train.min_opening_px``), ``--tta MODE`` passes ``sgdn eval --tta MODE`` (default none: one
+pass). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a rescoring keeps the earlier
+ones. ``--fold-ids 0,1`` trains and scores only those folds of the
 K (a partial row, pooled over them and marked so in the table).
 """
 

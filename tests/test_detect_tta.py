@@ -125,6 +125,12 @@ def test_modes_need_angle_classes_that_map():
     GraspDetector.from_config(_experiment(cfg), tta="hflip")  # 30 is even
     with pytest.raises(ValueError, match="one of"):
         GraspDetector(SpotDirectionModel(), input_size=64, tta="flip")
+    with pytest.raises(ValueError, match="square input, got 32x64"):
+        averaged_network(SpotDirectionModel(), "d4")(torch.rand(1, 3, 32, 64))
+    assert (
+        averaged_network(SpotDirectionModel(), "hflip")(torch.rand(1, 3, 32, 64)).width.shape[-1]
+        == 64
+    )
 
 
 def test_parser_choices_agree_with_the_modes():

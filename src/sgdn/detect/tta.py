@@ -107,6 +107,11 @@ def averaged_network(network: Callable[[torch.Tensor], Any], mode: str) -> Calla
         return network
 
     def averaged(batch: torch.Tensor) -> Any:
+        if batch.shape[-1] != batch.shape[-2] and mode in ("rot4", "d4"):
+            raise ValueError(
+                f"--tta {mode} turns the input by quarter turns: it needs a square input, "
+                f"got {batch.shape[-2]}x{batch.shape[-1]}"
+            )
         size, total = batch.shape[0], None
         together = max(1, PASS_IMAGES // max(size, 1))
         for start in range(0, len(copies), together):
