@@ -45,6 +45,7 @@ from sgdn.data import open_dataset
 from sgdn.data.splits import held_out_ids
 from sgdn.detect.detector import GraspDetector, eval_scale
 from sgdn.detect.evaluate import evaluate_detector
+from sgdn.detect.tta import mean_outputs
 from sgdn.io import atomic_write_json
 from sgdn.metric import MetricSettings
 
@@ -56,10 +57,7 @@ def mean_network(detectors: list[GraspDetector]):
     networks = [d.network for d in detectors]
 
     def network(batch: torch.Tensor):
-        outputs = [net(batch) for net in networks]
-        return type(outputs[0])(
-            *(torch.stack(fields).mean(0) for fields in zip(*outputs, strict=True))
-        )
+        return mean_outputs(net(batch) for net in networks)
 
     return network
 

@@ -23,7 +23,7 @@ mirror: 8 passes). Every mode costs its passes in network time.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import torch
@@ -98,10 +98,23 @@ third longer than four of 8, while four copies of one image took 16 % less toget
 apart."""
 
 
+def mean_outputs(outputs: Iterable[Any]) -> Any:
+    """The field-by-field mean of several ``GraspOutputs`` (of copies, or of models), in fp32
+    whatever precision they ran in; summed as they come, so an iterator holds one beside the
+    sum."""
+    total, count = None, 0
+    for output in outputs:
+        fields = [f.float() for f in output]
+        total = fields if total is None else [t + f for t, f in zip(total, fields, strict=True)]
+        count, kind = count + 1, type(output)
+    if total is None:
+        raise ValueError("no outputs to average")
+    return kind(*(t / count for t in total))
+
+
 def averaged_network(network: Callable[[torch.Tensor], Any], mode: str) -> Callable:
     """``network`` (batch -> ``GraspOutputs``) averaged over the copies of ``mode`` (passes of
-    :data:`PASS_IMAGES` images), logits summed in the input's frame in fp32, whatever precision
-    the network ran in."""
+    :data:`PASS_IMAGES` images; :func:`mean_outputs` in the input's frame)."""
     copies = tta_copies(mode)
     if len(copies) == 1:
         return network
@@ -112,18 +125,18 @@ def averaged_network(network: Callable[[torch.Tensor], Any], mode: str) -> Calla
                 f"--tta {mode} turns the input by quarter turns: it needs a square input, "
                 f"got {batch.shape[-2]}x{batch.shape[-1]}"
             )
-        size, total = batch.shape[0], None
+        size = batch.shape[0]
         together = max(1, PASS_IMAGES // max(size, 1))
-        for start in range(0, len(copies), together):
-            group = copies[start : start + together]
-            outputs = network(torch.cat([transform_input(batch, c) for c in group]))
-            check_angle_bins(mode, outputs.angle.shape[1])
-            for i, copy in enumerate(group):
-                part = type(outputs)(*(t[i * size : (i + 1) * size] for t in outputs))
-                fields = [f.float() for f in outputs_back(part, copy)]
-                total = (
-                    fields if total is None else [t + f for t, f in zip(total, fields, strict=True)]
-                )
-        return type(outputs)(*(t / len(copies) for t in total))
+
+        def copies_back():
+            for start in range(0, len(copies), together):
+                group = copies[start : start + together]
+                outputs = network(torch.cat([transform_input(batch, c) for c in group]))
+                check_angle_bins(mode, outputs.angle.shape[1])
+                for i, copy in enumerate(group):
+                    part = type(outputs)(*(t[i * size : (i + 1) * size] for t in outputs))
+                    yield outputs_back(part, copy)
+
+        return mean_outputs(copies_back())
 
     return averaged
