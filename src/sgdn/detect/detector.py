@@ -37,7 +37,7 @@ from sgdn.detect.opening import (
     clear_object,
     fingers_clear,
 )
-from sgdn.detect.tta import averaged_network, check_angle_bins, tta_copies
+from sgdn.detect.tta import averaged_network, check_angle_bins
 from sgdn.geometry import TriangleGrasp
 from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
@@ -207,10 +207,10 @@ class GraspDetector:
             raise ValueError(f"clearance_px must be >= 0 pixels, got {clearance_px!r}")
         if not 0 <= direction_floor < 1:
             raise ValueError(f"direction_floor must be in [0, 1), got {direction_floor!r}")
-        tta_copies(tta)  # refuses an unknown mode
+        self._averaged = averaged_network(self._forward, tta)  # refuses an unknown mode
         if config is not None:
             check_angle_bins(tta, config.model.num_angle_bins)
-        self.tta = tta
+        self._tta = tta
         self.direction_floor = float(direction_floor)
         self.opening = opening
         self.candidates = candidates
@@ -259,6 +259,11 @@ class GraspDetector:
                 "checkpoint"
             )
         return dtype
+
+    @property
+    def tta(self) -> str:
+        """The test-time copies averaged (:data:`sgdn.detect.tta.TTA_MODES`), fixed at build."""
+        return self._tta
 
     @property
     def precision(self) -> str:
@@ -402,7 +407,7 @@ class GraspDetector:
     def network(self, batch: torch.Tensor) -> Any:
         """The model's ``GraspOutputs`` for an input batch (autocast for bf16 / fp16), averaged
         over the turned and mirrored copies of :attr:`tta` (:mod:`sgdn.detect.tta`)."""
-        return averaged_network(self._forward, self.tta)(batch)
+        return self._averaged(batch)
 
     def _forward(self, batch: torch.Tensor) -> Any:
         if self.channels_last:
