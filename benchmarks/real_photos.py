@@ -147,6 +147,11 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "init, batch order, augmentation), for the spread between two runs of one recipe",
         ["data.train_repeats=[2,1]", "train.seed=1"],
     ),
+    "base, seed 1": (
+        "the config with another training seed (train.seed=1), for the spread of the 10-minute "
+        "recipe's score between two runs",
+        ["train.seed=1"],
+    ),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],
