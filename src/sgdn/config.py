@@ -265,6 +265,10 @@ class DataConfig:
     # the opening thick instead; None: every image alike
     region_sparse_opening_fraction: float | None = None
     region_sparse_below: int = 20
+    # On those sparse images, the rest of each rectangle out to this fraction of the opening
+    # along the closing direction is left out of the confidence loss in training (neither grasp
+    # nor background: sgdn.data.labels "Unknown pixels"); None: background
+    region_sparse_unknown_fraction: float | None = None
     # Training images decoded and resized once to the training scale, kept in this folder
     # (keyed by file and scale); None: decode every sample
     cache_dir: str | None = None
@@ -283,6 +287,11 @@ class DataConfig:
         _check(
             sparse is None or (_finite(sparse) and 0 < sparse <= 1),
             f"data.region_sparse_opening_fraction must be in (0, 1] or null, got {sparse}",
+        )
+        unknown = self.region_sparse_unknown_fraction
+        _check(
+            unknown is None or (_finite(unknown) and 0 < unknown <= 1),
+            f"data.region_sparse_unknown_fraction must be in (0, 1] or null, got {unknown}",
         )
         _check(
             self.region_sparse_below >= 1,
