@@ -147,6 +147,15 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "init, batch order, augmentation), for the spread between two runs of one recipe",
         ["data.train_repeats=[2,1]", "train.seed=1"],
     ),
+    "unknown 1.0": (
+        "the rest of each rectangle of a sparsely labelled photo (out to its whole opening) left "
+        "out of the confidence loss (data.region_sparse_unknown_fraction=1.0)",
+        ["data.region_sparse_unknown_fraction=1.0"],
+    ),
+    "unknown 1.0, seed 1": (
+        "as 'unknown 1.0', training seed 1",
+        ["data.region_sparse_unknown_fraction=1.0", "train.seed=1"],
+    ),
     "cornell x2, unknown 1.0": (
         "joint data only: Cornell photos twice an epoch, and the rest of each rectangle of a "
         "sparsely labelled photo (out to its whole opening) left out of the confidence loss "
