@@ -167,6 +167,7 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "recipe's score between two runs",
         ["train.seed=1"],
     ),
+    "base, seed 2": ("the config with training seed 2 (train.seed=2)", ["train.seed=2"]),
     "no pretraining": (
         "random backbone init, every stage trains",
         ["model.pretrained=null", "model.frozen_stages=0"],
