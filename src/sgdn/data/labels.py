@@ -79,9 +79,13 @@ class RegionRule:
             sparse_below=data.region_sparse_below,
         )
 
+    def is_sparse(self, count: int) -> bool:
+        """Whether an image of ``count`` rectangles is sparsely labelled (module docstring)."""
+        return count < self.sparse_below
+
     def for_count(self, count: int) -> RegionRule:
         """The rule for an image of ``count`` rectangles (sparse labels: module docstring)."""
-        if self.sparse_opening_fraction is None or count >= self.sparse_below:
+        if self.sparse_opening_fraction is None or not self.is_sparse(count):
             return self
         return replace(self, opening_fraction=self.sparse_opening_fraction)
 
@@ -413,7 +417,7 @@ def unknown_band(
     ``region.sparse_below`` rectangles); None without ``fraction``, rectangles, or on a densely
     labelled image (module docstring, "Unknown pixels")."""
     rects = np.asarray(rectangles, dtype=np.float64).reshape(-1, 5)
-    if fraction is None or len(rects) == 0 or len(rects) >= region.sparse_below:
+    if fraction is None or len(rects) == 0 or not region.is_sparse(len(rects)):
         return None
     band = replace(region, opening_fraction=float(fraction))
     mask = np.zeros(shape, bool)
