@@ -35,7 +35,13 @@ PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
 ``train.min_opening_px``), ``--tta MODE`` passes ``sgdn eval --tta MODE`` (default none: one
 pass). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a rescoring keeps the earlier
 ones. ``--fold-ids 0,1`` trains and scores only those folds of the
-K (a partial row, pooled over them and marked so in the table).
+K (a partial row, pooled over them and marked so in the table). ``--train-seed N`` trains
+every recipe with ``train.seed=N`` (head init, batch order, augmentation), its runs named
+``...-seedN`` and its rows kept apart: one seed moves a fold's score by several images, so a
+lever is compared with its control over several seeds.
+
+    for seed in 0 1 2; do python benchmarks/real_photos.py --out runs/s --folds 4 --parallel 2 \
+        --epochs 30 --only "base;synthetic 30" --train-seed $seed; done
 """
 
 from __future__ import annotations
@@ -99,6 +105,10 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
     "synthetic 60": (
         "plus 60 domain-randomised synthetic scenes in training",
         ["data.extra_train=synth:60:1:480:tabletop"],
+    ),
+    "synthetic 30": (
+        "plus 30 domain-randomised synthetic scenes in training",
+        ["data.extra_train=synth:30:1:480:tabletop"],
     ),
     "batch 8": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
     "angle weight 4": ("angle loss weight 4", ["loss.angle_weight=4"]),
@@ -208,6 +218,9 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     spec, data_overrides = DATA[data]
     _, overrides = RECIPES[recipe]
     slug = recipe.replace(", ", "-").replace(" ", "-") + f"-{data}"
+    if args.train_seed:  # seed 0 keeps the directories of the runs made before the flag
+        slug += f"-seed{args.train_seed}"
+        overrides = [*overrides, f"train.seed={args.train_seed}"]
     fold_overrides = []
     if fold is not None:
         slug += f"-fold{fold}of{args.folds}"
@@ -262,7 +275,7 @@ def one_row(recipe: str, data: str, args) -> dict:
     row = {
         "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
         "min_opening": args.min_opening, "tta": args.tta, "epochs": args.epochs,
-        "fold_ids": args.fold_ids,
+        "fold_ids": args.fold_ids, "train_seed": args.train_seed,
     }  # fmt: skip
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
@@ -301,7 +314,7 @@ def table(rows: list[dict]) -> str:
         if row.get("fold_ids"):
             data += f" (only folds {','.join(map(str, row['fold_ids']))})"
         lines.append(
-            f"| {row['recipe']}{_decoding(row)} | {RECIPES[row['recipe']][0]} | {data} "
+            f"| {row['recipe']}{_seed(row)}{_decoding(row)} | {RECIPES[row['recipe']][0]} | {data} "
             f"| {cells[0]} | {cells[1]} |"
         )
     folds = {row.get("folds") for row in rows} - {None}
@@ -340,7 +353,12 @@ def _key(row: dict) -> tuple:
     """A row's identity: recipe, data, folds (all, or the ones run) and its decoding."""
     folds = row.get("folds"), tuple(row.get("fold_ids") or ())
     decoding = row.get("sigma"), row.get("min_opening"), row.get("tta", "none")
-    return row["recipe"], row["data"], *folds, *decoding
+    return row["recipe"], row["data"], row.get("train_seed", 0), *folds, *decoding
+
+
+def _seed(row: dict) -> str:
+    """``", train seed 2"`` for a row run with ``--train-seed 2`` (empty for seed 0)."""
+    return f", train seed {row['train_seed']}" if row.get("train_seed") else ""
 
 
 def _decoding(row: dict) -> str:
@@ -380,6 +398,10 @@ def main() -> int:
     parser.add_argument(
         "--fold-ids", default=None, type=_fold_ids, help="only these folds, e.g. 0,1"
     )
+    parser.add_argument(
+        "--train-seed", type=int, default=0, metavar="N",
+        help="train.seed=N for every recipe (runs and rows named ...-seedN; 0: as before)",
+    )  # fmt: skip
     args = parser.parse_args()
     if args.fold_ids and not (args.folds and all(0 <= i < args.folds for i in args.fold_ids)):
         parser.error(f"--fold-ids {args.fold_ids} needs --folds K with every id in 0..K-1")
