@@ -125,7 +125,10 @@ class TrainConfig:
     device: str = "auto"  # "auto" (cuda if available), "cpu", "cuda", "cuda:1", ...
     amp: str = "auto"  # "auto" (bf16 on a supporting GPU), "bf16" or "off"; CPU is always off
     channels_last: bool = True  # memory format on GPU only
-    max_minutes: float | None = None  # wall-clock budget: stop after the epoch that passes it
+    # Wall-clock budget: training stops once it is spent (then validates and saves), and a
+    # learning-rate milestone m is passed at m / epochs of it if its epoch has not come yet, so
+    # a run cut by the budget still ends on the last rate (sgdn.train.schedule)
+    max_minutes: float | None = None
     # torch's intra-op threads per process (None: torch's default, one per core). On a CPU
     # shared with other work, 1 avoids threads waiting on each other (several times faster)
     num_threads: int | None = None

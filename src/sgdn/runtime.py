@@ -165,10 +165,15 @@ def all_reduce_mean(values: torch.Tensor, runtime: Runtime) -> torch.Tensor:
     return values
 
 
+def max_over_ranks(value: float, runtime: Runtime) -> float:
+    """The largest of every rank's ``value`` (the value itself in one process)."""
+    if not runtime.distributed:
+        return float(value)
+    tensor = torch.tensor([float(value)], dtype=torch.float64, device=runtime.device)
+    dist.all_reduce(tensor, op=dist.ReduceOp.MAX)
+    return float(tensor.item())
+
+
 def any_rank(flag: bool, runtime: Runtime) -> bool:
     """True when ``flag`` is true on any rank (so every rank takes the same branch)."""
-    if not runtime.distributed:
-        return bool(flag)
-    value = torch.tensor([float(flag)], device=runtime.device)
-    dist.all_reduce(value, op=dist.ReduceOp.MAX)
-    return bool(value.item() > 0)
+    return max_over_ranks(float(flag), runtime) > 0

@@ -1,6 +1,7 @@
 """Training SGDN: the loop (:mod:`sgdn.train.trainer`: :func:`fit`, :func:`train_one_epoch`,
 :func:`evaluate`), its data (:mod:`sgdn.train.loaders`), its run directory
-(:mod:`sgdn.train.run_dir`) and a throughput benchmark (:mod:`sgdn.train.benchmark`).
+(:mod:`sgdn.train.run_dir`), its learning-rate schedule and time budget
+(:mod:`sgdn.train.schedule`) and a throughput benchmark (:mod:`sgdn.train.benchmark`).
 Checkpoints are :mod:`sgdn.checkpoint`, shared with inference."""
 
 from sgdn.checkpoint import load_checkpoint, load_model, save_checkpoint

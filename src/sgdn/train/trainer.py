@@ -38,7 +38,7 @@ from sgdn.metric import MetricSettings, evaluate_predictions
 from sgdn.model import build_model
 from sgdn.model.losses import LOSS_TERMS, SGDNLoss, check_finite
 from sgdn.pretrained import weights_file
-from sgdn.runtime import Runtime, all_reduce_mean, any_rank, make_runtime
+from sgdn.runtime import Runtime, all_reduce_mean, any_rank, make_runtime, max_over_ranks
 from sgdn.train.averaging import WeightAverage, averaged_or_trained
 from sgdn.train.loaders import (
     epoch_seed,
@@ -49,6 +49,7 @@ from sgdn.train.loaders import (
     train_loader,
 )
 from sgdn.train.run_dir import RunDirectory
+from sgdn.train.schedule import MilestoneLR, TimeBudget
 
 TERMS = LOSS_TERMS
 
@@ -65,12 +66,15 @@ def train_one_epoch(
     runtime: Runtime,
     epoch: int,
     max_steps: int | None = None,
-    deadline: float | None = None,
+    budget: TimeBudget | None = None,
     progress: bool = False,
     average: WeightAverage | None = None,
+    scheduler: MilestoneLR | None = None,
 ) -> dict[str, Any]:
     """One pass over ``loader``; returns mean loss terms, samples/s, data-wait share, indices.
-    ``average`` (``train.ema_decay``) takes in the weights after every step.
+    ``average`` (``train.ema_decay``) takes in the weights after every step. With a ``budget``
+    (``train.max_minutes``) the pass stops once it is spent, and ``scheduler`` passes the
+    learning-rate milestones due by time after every step (:mod:`sgdn.train.schedule`).
 
     Stops with ``FloatingPointError`` naming the term when a loss is not finite (checked on
     the values averaged over all ranks, so every rank stops together).
@@ -104,8 +108,7 @@ def train_one_epoch(
         elapsed = time.perf_counter() - start
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(loss=f"{sums[3] / steps:.4f}", samples_s=f"{samples / elapsed:.1f}")
-        late = deadline is not None and time.time() > deadline
-        if (max_steps and steps >= max_steps) or any_rank(late, runtime):
+        if (max_steps and steps >= max_steps) or _spent(budget, scheduler, runtime):
             break
         fetched = time.perf_counter()
     seconds = time.perf_counter() - start
@@ -176,6 +179,17 @@ def resolve_gripper_base(cfg: ExperimentConfig, dataset) -> ExperimentConfig:
     return dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, gripper_base_px=float(base)))
 
 
+def _spent(budget: TimeBudget | None, scheduler: MilestoneLR | None, runtime: Runtime) -> bool:
+    """After a step: pass the milestones due by time, and whether the budget is spent (every
+    rank reads the largest budget used, so all decay and stop together)."""
+    if budget is None:
+        return False
+    used = max_over_ranks(budget.used(), runtime)
+    if scheduler is not None:
+        scheduler.pass_by_time(used)
+    return used > 1
+
+
 def _progress(loader, epoch: int, enabled: bool):
     if not enabled:
         return loader
@@ -205,10 +219,9 @@ def _summary_line(row: dict, epochs: int, budget: str = "") -> str:
 # The whole run
 
 
-def _scheduler(optimizer, cfg: ExperimentConfig):
-    return torch.optim.lr_scheduler.MultiStepLR(
-        optimizer, list(cfg.train.lr_milestones), gamma=cfg.train.lr_gamma
-    )
+def _scheduler(optimizer, cfg: ExperimentConfig) -> MilestoneLR:
+    train = cfg.train
+    return MilestoneLR(optimizer, train.lr_milestones, train.lr_gamma, train.epochs)
 
 
 def _sources(cfg, dataset, train_dataset, val_dataset):
@@ -314,7 +327,7 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
             f"{len(val_set)} validation images; gripper base {cfg.data.gripper_base_px:g} px; "
             f"run directory {run.path}"
         )
-    deadline = started + 60 * cfg.train.max_minutes if cfg.train.max_minutes else None
+    budget = TimeBudget.minutes(cfg.train.max_minutes, started)
     decoder = GraspDecoder.from_config(cfg)
     stopped, seen = "epochs", []
     loader = train_loader(train_set, runtime, cfg)
@@ -326,12 +339,12 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         row.update(
             train_one_epoch(
                 trained, loss_fn, loader, optimizer, runtime, epoch,
-                cfg.train.max_steps_per_epoch, deadline, progress, average,
+                cfg.train.max_steps_per_epoch, budget, progress, average, scheduler,
             )
         )  # fmt: skip
         seen.append(row.pop("seen_indices"))
         scheduler.step()
-        out_of_time = any_rank(deadline is not None and time.time() > deadline, runtime)
+        out_of_time = budget is not None and any_rank(budget.used() > 1, runtime)
         last = epoch + 1 == cfg.train.epochs or out_of_time
         if runtime.is_main and ((epoch + 1) % cfg.train.val_every == 0 or last):
             scored = averaged_or_trained(model, average)
@@ -340,10 +353,10 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
             check_finite(val_terms, f"in validation after epoch {epoch + 1}")
         if runtime.is_main:
             run.write_epoch(row, model, optimizer, scheduler, cfg, average)
-            budget = ""
-            if deadline is not None:
-                budget = f"{(time.time() - started) / 60:.1f}/{cfg.train.max_minutes:g} min"
-            log(_summary_line(row, cfg.train.epochs, budget))
+            spent = ""
+            if budget is not None:
+                spent = f"{(time.time() - started) / 60:.1f}/{cfg.train.max_minutes:g} min"
+            log(_summary_line(row, cfg.train.epochs, spent))
         if runtime.distributed:
             dist.barrier()
         if out_of_time:
