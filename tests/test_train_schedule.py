@@ -49,6 +49,10 @@ def test_milestones_pass_by_time_and_the_rate_never_rises():
         schedule.optimizer.step()
         schedule.step()
     assert schedule.passed() == 2 and _lr(schedule) == pytest.approx(0.09)
+    assert schedule.describe(10) == (
+        "time budget 10 min; learning rate x 0.3 after epochs 20, 26 or 6.7, 8.7 min, "
+        "whichever comes first"
+    )
 
 
 def test_state_round_trip_and_an_earlier_multisteplr_state():
@@ -75,7 +79,9 @@ def test_time_budget_fraction():
 def test_fit_cut_by_its_budget_ends_on_the_last_rate(tmp_path):
     data = dict(train_dataset=FakeScenes(4, seed=1), val_dataset=FakeScenes(2, seed=2))
     cfg = tiny_config(epochs=30, lr_milestones="[20,26]", lr_gamma=0.3, max_minutes=1e-6)
-    summary = fit(cfg, tmp_path / "cut", progress=False, log=lambda s: None, **data)
+    lines: list[str] = []
+    summary = fit(cfg, tmp_path / "cut", progress=False, log=lines.append, **data)
+    assert lines[1].startswith("time budget 1e-06 min; learning rate x 0.3 after epochs 20, 26")
     assert summary["stopped"] == "max_minutes" and summary["epochs_completed"] == 1
     state = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")
     assert state["optimizer"]["param_groups"][0]["lr"] == pytest.approx(1e-3 * 0.09)

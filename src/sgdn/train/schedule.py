@@ -67,6 +67,17 @@ class MilestoneLR(torch.optim.lr_scheduler.LRScheduler):
     def get_lr(self) -> list[float]:
         return [base * self.gamma ** self.passed() for base in self.base_lrs]
 
+    def describe(self, minutes: float) -> str:
+        """The schedule in words, for the log: epochs and the matching minutes of the budget."""
+        if not self.epoch_milestones:
+            return f"time budget {minutes:g} min; constant learning rate"
+        epochs = ", ".join(map(str, self.epoch_milestones))
+        times = ", ".join(f"{minutes * f:.1f}" for f in self.budget_fractions)
+        return (
+            f"time budget {minutes:g} min; learning rate x {self.gamma:g} after epochs {epochs} "
+            f"or {times} min, whichever comes first"
+        )
+
     def pass_by_time(self, used: float) -> bool:
         """Pass the milestones due at ``used`` (fraction of the time budget spent); True when
         the rate changed. Never raises the rate again."""

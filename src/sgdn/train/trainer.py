@@ -327,6 +327,8 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
             f"{len(val_set)} validation images; gripper base {cfg.data.gripper_base_px:g} px; "
             f"run directory {run.path}"
         )
+        if cfg.train.max_minutes:
+            log(scheduler.describe(cfg.train.max_minutes))
     budget = TimeBudget.minutes(cfg.train.max_minutes, started)
     decoder = GraspDecoder.from_config(cfg)
     stopped, seen = "epochs", []
