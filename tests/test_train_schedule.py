@@ -88,6 +88,14 @@ def test_fit_cut_by_its_budget_ends_on_the_last_rate(tmp_path):
     assert state["scheduler"]["passed_by_time"] == 2
 
 
+def test_budget_schedule_false_keeps_milestones_by_epoch(tmp_path):
+    data = dict(train_dataset=FakeScenes(4, seed=1), val_dataset=FakeScenes(2, seed=2))
+    cfg = tiny_config(epochs=30, lr_milestones="[20,26]", max_minutes=1e-6, budget_schedule=False)
+    fit(cfg, tmp_path / "cut", progress=False, log=lambda s: None, **data)
+    state = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")
+    assert state["optimizer"]["param_groups"][0]["lr"] == pytest.approx(1e-3)
+
+
 def test_fit_inside_its_budget_is_the_run_without_one(tmp_path):
     data = dict(train_dataset=FakeScenes(4, seed=1), val_dataset=FakeScenes(2, seed=2))
     plain = tiny_config(lr_milestones="[1]", lr_gamma=0.5, val_every=5)

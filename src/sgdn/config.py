@@ -129,6 +129,9 @@ class TrainConfig:
     # learning-rate milestone m is passed at m / epochs of it if its epoch has not come yet, so
     # a run cut by the budget still ends on the last rate (sgdn.train.schedule)
     max_minutes: float | None = None
+    # false: the milestones are passed by epoch only, for a budget that cuts train.epochs as
+    # an upper bound (the demo trains "1000 epochs" for its minutes with the config's milestones)
+    budget_schedule: bool = True
     # torch's intra-op threads per process (None: torch's default, one per core). On a CPU
     # shared with other work, 1 avoids threads waiting on each other (several times faster)
     num_threads: int | None = None

@@ -7,6 +7,8 @@ budget, and a milestone ``m`` of ``train.epochs`` is passed as well once the run
 time (more data than the recipe was made for, a slower machine) still decays its rate in the
 schedule's proportions and ends on the last rate, instead of being cut while the rate is still
 the first one; a run that fits its budget decays at its epochs exactly as without one.
+``train.budget_schedule=false`` passes them by epoch only (``train.epochs`` then an upper bound
+that the budget cuts, as the demo uses it).
 
 Checked after every step, so a budget of a few epochs decays inside them. Under ``torchrun``
 the ranks agree on the budget used (the largest of their clocks), so they decay together.

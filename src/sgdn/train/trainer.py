@@ -327,7 +327,7 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
             f"{len(val_set)} validation images; gripper base {cfg.data.gripper_base_px:g} px; "
             f"run directory {run.path}"
         )
-        if cfg.train.max_minutes:
+        if cfg.train.max_minutes and cfg.train.budget_schedule:
             log(scheduler.describe(cfg.train.max_minutes))
     budget = TimeBudget.minutes(cfg.train.max_minutes, started)
     decoder = GraspDecoder.from_config(cfg)
@@ -341,7 +341,8 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         row.update(
             train_one_epoch(
                 trained, loss_fn, loader, optimizer, runtime, epoch,
-                cfg.train.max_steps_per_epoch, budget, progress, average, scheduler,
+                cfg.train.max_steps_per_epoch, budget, progress, average,
+                scheduler if cfg.train.budget_schedule else None,
             )
         )  # fmt: skip
         seen.append(row.pop("seen_indices"))
