@@ -110,6 +110,12 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         "plus 30 domain-randomised synthetic scenes in training",
         ["data.extra_train=synth:30:1:480:tabletop"],
     ),
+    "budget 3 min": (
+        "a 3-minute time budget (train.max_minutes=3): about a third of the 30 epochs here, two "
+        "folds side by side, so the run is cut by the budget (the learning rate then decays by "
+        "time, train.budget_schedule)",
+        ["train.max_minutes=3"],
+    ),
     "batch 8": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
     "angle weight 4": ("angle loss weight 4", ["loss.angle_weight=4"]),
     "cornell x2": (
