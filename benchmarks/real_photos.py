@@ -111,10 +111,14 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         ["data.extra_train=synth:30:1:480:tabletop"],
     ),
     "budget 3 min": (
-        "a 3-minute time budget (train.max_minutes=3): about a third of the 30 epochs here, two "
-        "folds side by side, so the run is cut by the budget (the learning rate then decays by "
-        "time, train.budget_schedule)",
+        "a 3-minute time budget (train.max_minutes=3): 11-15 of the 30 epochs here, two folds "
+        "side by side, so the run is cut at its first learning rate",
         ["train.max_minutes=3"],
+    ),
+    "budget 3 min, by time": (
+        "the 3-minute budget, its learning-rate milestones passed by time too "
+        "(train.budget_schedule=true: x 0.3 at 2.0 and 2.6 minutes)",
+        ["train.max_minutes=3", "train.budget_schedule=true"],
     ),
     "batch 8": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
     "angle weight 4": ("angle loss weight 4", ["loss.angle_weight=4"]),

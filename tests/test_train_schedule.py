@@ -78,7 +78,9 @@ def test_time_budget_fraction():
 
 def test_fit_cut_by_its_budget_ends_on_the_last_rate(tmp_path):
     data = dict(train_dataset=FakeScenes(4, seed=1), val_dataset=FakeScenes(2, seed=2))
-    cfg = tiny_config(epochs=30, lr_milestones="[20,26]", lr_gamma=0.3, max_minutes=1e-6)
+    cfg = tiny_config(
+        epochs=30, lr_milestones="[20,26]", lr_gamma=0.3, max_minutes=1e-6, budget_schedule=True
+    )
     lines: list[str] = []
     summary = fit(cfg, tmp_path / "cut", progress=False, log=lines.append, **data)
     assert lines[1].startswith("time budget 1e-06 min; learning rate x 0.3 after epochs 20, 26")
@@ -88,9 +90,10 @@ def test_fit_cut_by_its_budget_ends_on_the_last_rate(tmp_path):
     assert state["scheduler"]["passed_by_time"] == 2
 
 
-def test_budget_schedule_false_keeps_milestones_by_epoch(tmp_path):
+def test_by_default_a_budget_keeps_the_milestones_by_epoch(tmp_path):
     data = dict(train_dataset=FakeScenes(4, seed=1), val_dataset=FakeScenes(2, seed=2))
-    cfg = tiny_config(epochs=30, lr_milestones="[20,26]", max_minutes=1e-6, budget_schedule=False)
+    cfg = tiny_config(epochs=30, lr_milestones="[20,26]", max_minutes=1e-6)
+    assert not cfg.train.budget_schedule
     fit(cfg, tmp_path / "cut", progress=False, log=lambda s: None, **data)
     state = load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")
     assert state["optimizer"]["param_groups"][0]["lr"] == pytest.approx(1e-3)
@@ -99,7 +102,9 @@ def test_budget_schedule_false_keeps_milestones_by_epoch(tmp_path):
 def test_fit_inside_its_budget_is_the_run_without_one(tmp_path):
     data = dict(train_dataset=FakeScenes(4, seed=1), val_dataset=FakeScenes(2, seed=2))
     plain = tiny_config(lr_milestones="[1]", lr_gamma=0.5, val_every=5)
-    budgeted = tiny_config(lr_milestones="[1]", lr_gamma=0.5, val_every=5, max_minutes=60)
+    budgeted = tiny_config(
+        lr_milestones="[1]", lr_gamma=0.5, val_every=5, max_minutes=60, budget_schedule=True
+    )
     one = fit(plain, tmp_path / "one", progress=False, log=lambda s: None, **data)
     two = fit(budgeted, tmp_path / "two", progress=False, log=lambda s: None, **data)
     assert two["stopped"] == "epochs"

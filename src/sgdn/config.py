@@ -125,13 +125,12 @@ class TrainConfig:
     device: str = "auto"  # "auto" (cuda if available), "cpu", "cuda", "cuda:1", ...
     amp: str = "auto"  # "auto" (bf16 on a supporting GPU), "bf16" or "off"; CPU is always off
     channels_last: bool = True  # memory format on GPU only
-    # Wall-clock budget: training stops once it is spent (then validates and saves), and a
-    # learning-rate milestone m is passed at m / epochs of it if its epoch has not come yet, so
-    # a run cut by the budget still ends on the last rate (sgdn.train.schedule)
+    # Wall-clock budget: training stops once it is spent (mid-epoch), then validates and saves
     max_minutes: float | None = None
-    # false: the milestones are passed by epoch only, for a budget that cuts train.epochs as
-    # an upper bound (the demo trains "1000 epochs" for its minutes with the config's milestones)
-    budget_schedule: bool = True
+    # true: learning-rate milestone m is also passed at m / epochs of train.max_minutes if its
+    # epoch has not come yet (sgdn.train.schedule). Off: on the Cornell folds a run cut at half
+    # its epochs scored lower with the decays than at its first rate (README "Training")
+    budget_schedule: bool = False
     # torch's intra-op threads per process (None: torch's default, one per core). On a CPU
     # shared with other work, 1 avoids threads waiting on each other (several times faster)
     num_threads: int | None = None

@@ -33,8 +33,7 @@ DEMO_OVERRIDES = (
     "data.augment.center=image",
     "data.augment.zoom_range=[1.0,1.0]",
     "data.eval_crop=center",
-    "train.epochs=1000",  # an upper bound: the time budget ends the run ...
-    "train.budget_schedule=false",  # ... and the config's milestones come by epoch
+    "train.epochs=1000",
     "train.val_every=2",
     "loss.positive_weight=4.0",
     # one-way grasps (objects against walls): tell theta from theta + pi (README "Training")

@@ -2,13 +2,14 @@
 
 ``train.lr_milestones`` are epochs: at each the rate is multiplied by ``train.lr_gamma`` (the
 paper halves it at 200/500/800/1000). With ``train.max_minutes`` the run also has a wall-clock
-budget, and a milestone ``m`` of ``train.epochs`` is passed as well once the run has used
-``m / epochs`` of that budget, whichever comes first. So a run that cannot finish its epochs in
-time (more data than the recipe was made for, a slower machine) still decays its rate in the
-schedule's proportions and ends on the last rate, instead of being cut while the rate is still
-the first one; a run that fits its budget decays at its epochs exactly as without one.
-``train.budget_schedule=false`` passes them by epoch only (``train.epochs`` then an upper bound
-that the budget cuts, as the demo uses it).
+budget; with ``train.budget_schedule`` (off by default) a milestone ``m`` of ``train.epochs`` is
+passed as well once the run has used ``m / epochs`` of that budget, whichever comes first. So a
+run that cannot finish its epochs in time still decays its rate in the schedule's proportions
+and ends on the last rate, instead of being cut while the rate is still the first one; a run
+that fits its budget decays at its epochs exactly as without one. Off by default because on the
+Cornell samples a run cut at half its epochs scored lower that way than at its first rate
+(README "Training"); without it, ``train.epochs`` may be an upper bound that the budget cuts
+(the demo trains "1000 epochs" for its minutes, decaying at its config's epochs).
 
 Checked after every step, so a budget of a few epochs decays inside them. Under ``torchrun``
 the ranks agree on the budget used (the largest of their clocks), so they decay together.
