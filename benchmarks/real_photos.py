@@ -111,7 +111,7 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
         ["data.extra_train=synth:30:1:480:tabletop"],
     ),
     "budget 3 min": (
-        "a 3-minute time budget (train.max_minutes=3): 11-15 of the 30 epochs here, two folds "
+        "a 3-minute time budget (train.max_minutes=3): 11-15 of the 30 epochs here with two runs "
         "side by side, so the run is cut at its first learning rate",
         ["train.max_minutes=3"],
     ),
