@@ -360,7 +360,7 @@ def _cell(score: dict) -> str:
 
 
 def _key(row: dict) -> tuple:
-    """A row's identity: recipe, data, folds (all, or the ones run) and its decoding."""
+    """A row's identity: recipe, data, training seed, folds (all, or the ones run), decoding."""
     folds = row.get("folds"), tuple(row.get("fold_ids") or ())
     decoding = row.get("sigma"), row.get("min_opening"), row.get("tta", "none")
     return row["recipe"], row["data"], row.get("train_seed", 0), *folds, *decoding
