@@ -38,7 +38,14 @@ ones. ``--fold-ids 0,1`` trains and scores only those folds of the
 K (a partial row, pooled over them and marked so in the table). ``--train-seed N`` trains
 every recipe with ``train.seed=N`` (head init, batch order, augmentation), its runs named
 ``...-seedN`` and its rows kept apart: one seed moves a fold's score by several images, so a
-lever is compared with its control over several seeds.
+lever is compared with its control over several seeds. ``--init-weights CKPT|NAME`` starts
+every recipe from a grasp model (``model.init_weights``: a checkpoint, or a shipped model's
+name), its runs named ``...-from-X`` (X: the checkpoint's run directory, or the name); for an
+honest score that model must never have seen the held-out objects, e.g. one trained without
+any photo of the scored sample set:
+
+    python benchmarks/real_photos.py --out runs/init --folds 4 --parallel 2 --epochs 30 \
+        --data cornell --only base --init-weights runs/pre/no-cornell/checkpoints/last.pt
 
     for seed in 0 1 2; do python benchmarks/real_photos.py --out runs/s --folds 4 --parallel 2 \
         --epochs 30 --only "base;synthetic 30" --train-seed $seed; done
@@ -231,6 +238,9 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     if args.train_seed:  # seed 0 keeps the directories of the runs made before the flag
         slug += f"-seed{args.train_seed}"
         overrides = [*overrides, f"train.seed={args.train_seed}"]
+    if args.init_weights:  # every recipe starts from this grasp model's weights
+        slug += f"-from-{init_name(args.init_weights)}"
+        overrides = [*overrides, f"model.init_weights={args.init_weights}"]
     fold_overrides = []
     if fold is not None:
         slug += f"-fold{fold}of{args.folds}"
@@ -273,6 +283,15 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     return row
 
 
+def init_name(value: str) -> str:
+    """A short name for ``--init-weights``: a shipped model's name, or the run directory of a
+    checkpoint (``runs/pre/no-cornell/checkpoints/last.pt`` -> ``no-cornell``)."""
+    path = Path(value)
+    if path.suffix != ".pt":
+        return value
+    return path.parent.parent.name if path.parent.name == "checkpoints" else path.stem
+
+
 def epochs_done(checkpoint: Path) -> int:
     """The epochs a run's ``last.pt`` has completed (fewer than asked: it was interrupted)."""
     from sgdn.checkpoint import load_checkpoint
@@ -286,6 +305,7 @@ def one_row(recipe: str, data: str, args) -> dict:
         "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
         "min_opening": args.min_opening, "tta": args.tta, "epochs": args.epochs,
         "fold_ids": args.fold_ids, "train_seed": args.train_seed,
+        "init_weights": args.init_weights,
     }  # fmt: skip
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
@@ -360,15 +380,19 @@ def _cell(score: dict) -> str:
 
 
 def _key(row: dict) -> tuple:
-    """A row's identity: recipe, data, training seed, folds (all, or the ones run), decoding."""
+    """A row's identity: recipe, data, training seed, initial weights, folds (all, or the ones
+    run), decoding."""
     folds = row.get("folds"), tuple(row.get("fold_ids") or ())
     decoding = row.get("sigma"), row.get("min_opening"), row.get("tta", "none")
-    return row["recipe"], row["data"], row.get("train_seed", 0), *folds, *decoding
+    start = row.get("train_seed", 0), row.get("init_weights")
+    return row["recipe"], row["data"], *start, *folds, *decoding
 
 
 def _seed(row: dict) -> str:
-    """``", train seed 2"`` for a row run with ``--train-seed 2`` (empty for seed 0)."""
-    return f", train seed {row['train_seed']}" if row.get("train_seed") else ""
+    """``", train seed 2"`` for a row run with ``--train-seed 2`` (empty for seed 0), and
+    ``", from no-cornell"`` for one run with ``--init-weights``."""
+    text = f", train seed {row['train_seed']}" if row.get("train_seed") else ""
+    return text + (f", from {init_name(row['init_weights'])}" if row.get("init_weights") else "")
 
 
 def _decoding(row: dict) -> str:
@@ -411,6 +435,10 @@ def main() -> int:
     parser.add_argument(
         "--train-seed", type=int, default=0, metavar="N",
         help="train.seed=N for every recipe (runs and rows named ...-seedN; 0: as before)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--init-weights", default=None, metavar="CKPT|NAME",
+        help="model.init_weights for every recipe: a grasp model to start from (runs ...-from-X)",
     )  # fmt: skip
     args = parser.parse_args()
     if args.fold_ids and not (args.folds and all(0 <= i < args.folds for i in args.fold_ids)):
