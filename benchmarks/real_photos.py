@@ -288,7 +288,7 @@ def init_name(value: str) -> str:
     checkpoint (``runs/pre/no-cornell/checkpoints/last.pt`` -> ``no-cornell``)."""
     path = Path(value)
     if path.suffix != ".pt":
-        return value
+        return path.name  # a shipped model's name (or a file's, never a path: it names a run)
     return path.parent.parent.name if path.parent.name == "checkpoints" else path.stem
 
 
