@@ -344,7 +344,7 @@ def table(rows: list[dict]) -> str:
         if row.get("fold_ids"):
             data += f" (only folds {','.join(map(str, row['fold_ids']))})"
         lines.append(
-            f"| {row['recipe']}{_seed(row)}{_decoding(row)} | {RECIPES[row['recipe']][0]} | {data} "
+            f"| {row['recipe']}{_start(row)}{_decoding(row)} | {RECIPES[row['recipe']][0]} | {data} "
             f"| {cells[0]} | {cells[1]} |"
         )
     folds = {row.get("folds") for row in rows} - {None}
@@ -388,7 +388,7 @@ def _key(row: dict) -> tuple:
     return row["recipe"], row["data"], *start, *folds, *decoding
 
 
-def _seed(row: dict) -> str:
+def _start(row: dict) -> str:
     """``", train seed 2"`` for a row run with ``--train-seed 2`` (empty for seed 0), and
     ``", from no-cornell"`` for one run with ``--init-weights``."""
     text = f", train seed {row['train_seed']}" if row.get("train_seed") else ""
