@@ -42,10 +42,18 @@ lever is compared with its control over several seeds. ``--init-weights CKPT|NAM
 every recipe from a grasp model (``model.init_weights``: a checkpoint, or a shipped model's
 name), its runs named ``...-from-X`` (X: the checkpoint's run directory, or the name); for an
 honest score that model must never have seen the held-out objects, e.g. one trained without
-any photo of the scored sample set:
+any photo of the scored sample set, or (``{fold}`` in the path: fold i starts from that path
+with i in its place) per fold a model that never saw that fold's objects, e.g. the shipped
+recipe trained on everything but them (``--data cornell-joint``: only the Cornell objects are
+dealt into folds, the Jacquard and synthetic scenes train in every fold):
 
     python benchmarks/real_photos.py --out runs/init --folds 4 --parallel 2 --epochs 30 \
         --data cornell --only base --init-weights runs/pre/no-cornell/checkpoints/last.pt
+    python benchmarks/real_photos.py --out runs/st --folds 4 --parallel 2 --epochs 30 \
+        --data cornell-joint --only "scored x2"
+    python benchmarks/real_photos.py --out runs/st --folds 4 --parallel 2 --epochs 30 \
+        --data cornell --only base \
+        --init-weights "runs/st/scored-x2-cornell-joint-fold{fold}of4/checkpoints/last.pt"
 
     for seed in 0 1 2; do python benchmarks/real_photos.py --out runs/s --folds 4 --parallel 2 \
         --epochs 30 --only "base;synthetic 30" --train-seed $seed; done
@@ -81,6 +89,16 @@ DATA = {
         [
             "data.object_ids=benchmarks/cornell_samples_objects.txt",
             "data.extra_train=synth:60:1:480:tabletop",
+        ],
+    ),
+    # the shipped model's data with only the Cornell objects dealt into folds and scored: the
+    # Jacquard scenes and the synthetic ones train in every fold (a per-fold stand-in for
+    # tabletop-small that never saw the fold's Cornell objects)
+    "cornell-joint": (
+        f"cornell:{SHARED / 'cornell-samples'}",
+        [
+            "data.object_ids=benchmarks/cornell_samples_objects.txt",
+            f"data.extra_train=jacquard:{SHARED / 'jacquard-samples'}+synth:60:1:480:tabletop",
         ],
     ),
 }
@@ -132,6 +150,11 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
     "cornell x2": (
         "joint data only: every Cornell photo twice an epoch (data.train_repeats)",
         ["data.train_repeats=[2,1]"],
+    ),
+    "scored x2": (
+        "every image of --data twice an epoch (data.train_repeats=[2]; data.extra_train once): "
+        "the shipped recipe on --data cornell-joint",
+        ["data.train_repeats=[2]"],
     ),
     "ema 0.99": (
         "validate and save a moving average of the weights (train.ema_decay=0.99)",
@@ -238,9 +261,10 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     if args.train_seed:  # seed 0 keeps the directories of the runs made before the flag
         slug += f"-seed{args.train_seed}"
         overrides = [*overrides, f"train.seed={args.train_seed}"]
-    if args.init_weights:  # every recipe starts from this grasp model's weights
+    if args.init_weights:  # every recipe starts from this grasp model (its {fold}: the fold)
         slug += f"-from-{init_name(args.init_weights)}"
-        overrides = [*overrides, f"model.init_weights={args.init_weights}"]
+        start = args.init_weights.replace("{fold}", str(fold))
+        overrides = [*overrides, f"model.init_weights={start}"]
     fold_overrides = []
     if fold is not None:
         slug += f"-fold{fold}of{args.folds}"
@@ -285,8 +309,9 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
 
 def init_name(value: str) -> str:
     """A short name for ``--init-weights``: a shipped model's name, or the run directory of a
-    checkpoint (``runs/pre/no-cornell/checkpoints/last.pt`` -> ``no-cornell``)."""
-    path = Path(value)
+    checkpoint (``runs/pre/no-cornell/checkpoints/last.pt`` -> ``no-cornell``), its ``{fold}``
+    left out (``runs/st/x-fold{fold}of4/checkpoints/last.pt`` -> ``x-of4``)."""
+    path = Path(value.replace("-fold{fold}", "").replace("{fold}", ""))
     if path.suffix != ".pt":
         return path.name  # a shipped model's name (or a file's, never a path: it names a run)
     return path.parent.parent.name if path.parent.name == "checkpoints" else path.stem
@@ -416,7 +441,9 @@ def main() -> int:
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--only", default=";".join(RECIPES), help="recipes, separated by ;")
     parser.add_argument(
-        "--data", default="cornell", help="cornell, jacquard, joint, or several: cornell,joint"
+        "--data",
+        default="cornell",
+        help="cornell, jacquard, joint, cornell-joint, or several: cornell,joint",
     )
     parser.add_argument("--folds", type=int, default=None, help="K-fold object-wise CV")
     parser.add_argument("--parallel", type=int, default=1, help="folds trained side by side")
