@@ -22,7 +22,9 @@ the config's frozen stages and augmentation), not chosen on the scored photos.
 recipe anew on the samples the fold model trained on plus the labelled photos, the labelled
 photos twice an epoch (``data.train_repeats``; the samples' Cornell photos twice and Jacquard
 scenes once, as the shipped recipe; the 60 synthetic scenes once), scored on the same photos.
-Fixed beforehand too: the shipped recipe's 30 epochs, nothing tuned.
+Fixed beforehand too: the shipped recipe's 30 epochs from ImageNet alone
+(``model.init_weights=null``: the config's start, the shipped model, saw the held-out objects),
+nothing tuned.
 
 The images are linked (not copied) into ``OUT/data/foldF/{tune,test,train}``, in the layouts
 the datasets ship in. Writes ``OUT/results.json`` and prints a table; every command is
@@ -153,7 +155,7 @@ def train_mixed(samples: list[tuple[str, str]], own: list[tuple[str, str]], out:
     repeats = ",".join(str(REPEATS[kind]) for kind, _ in parts)
     command = [
         sys.executable, "-m", "sgdn", "train", "--config", CONFIG,
-        "--data", spec_of(parts), "--split", "none", SYNTHETIC,
+        "--data", spec_of(parts), "--split", "none", SYNTHETIC, "model.init_weights=null",
         f"data.train_repeats=[{repeats}]", "train.epochs=30", "train.val_every=30",
         "--out", str(out), "--no-progress", "--overwrite",
     ]  # fmt: skip

@@ -38,14 +38,17 @@ ones. ``--fold-ids 0,1`` trains and scores only those folds of the
 K (a partial row, pooled over them and marked so in the table). ``--train-seed N`` trains
 every recipe with ``train.seed=N`` (head init, batch order, augmentation), its runs named
 ``...-seedN`` and its rows kept apart: one seed moves a fold's score by several images, so a
-lever is compared with its control over several seeds. ``--init-weights CKPT|NAME`` starts
+lever is compared with its control over several seeds. Every recipe starts from ImageNet
+alone (``model.init_weights=null``), not from the config's ``tabletop-small``: that model saw
+every sample's object, held-out ones too. ``--init-weights CKPT|NAME`` starts
 every recipe from a grasp model (``model.init_weights``: a checkpoint, or a shipped model's
 name), its runs named ``...-from-X`` (X: the checkpoint's run directory, or the name); for an
 honest score that model must never have seen the held-out objects, e.g. one trained without
 any photo of the scored sample set, or (``{fold}`` in the path: fold i starts from that path
 with i in its place) per fold a model that never saw that fold's objects, e.g. the shipped
 recipe trained on everything but them (``--data cornell-joint``: only the Cornell objects are
-dealt into folds, the Jacquard and synthetic scenes train in every fold):
+dealt into folds, the Jacquard and synthetic scenes train in every fold; the last command
+estimates the config as it is, which starts from the shipped model):
 
     python benchmarks/real_photos.py --out runs/init --folds 4 --parallel 2 --epochs 30 \
         --data cornell --only base --init-weights runs/pre/no-cornell/checkpoints/last.pt
@@ -261,10 +264,13 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     if args.train_seed:  # seed 0 keeps the directories of the runs made before the flag
         slug += f"-seed{args.train_seed}"
         overrides = [*overrides, f"train.seed={args.train_seed}"]
-    if args.init_weights:  # every recipe starts from this grasp model (its {fold}: the fold)
+    # every recipe starts from this grasp model (its {fold}: the fold's), else from ImageNet
+    # alone: the config's start (the shipped model) saw every held-out object
+    start = "null"
+    if args.init_weights:
         slug += f"-from-{init_name(args.init_weights)}"
         start = args.init_weights.replace("{fold}", str(fold))
-        overrides = [*overrides, f"model.init_weights={start}"]
+    overrides = [f"model.init_weights={start}", *overrides]
     fold_overrides = []
     if fold is not None:
         slug += f"-fold{fold}of{args.folds}"

@@ -133,7 +133,9 @@ def test_serve_sim_and_label_take_a_shipped_model_name():
 
 
 def test_tabletop_small_was_trained_with_the_shipped_config():
-    """The card says: configs/tabletop_small.yaml as shipped in this version of sgdn."""
+    """The card says: configs/tabletop_small.yaml as shipped in this version of sgdn, started
+    from ImageNet alone (the config starts from the shipped model; the card's commands say
+    ``model.init_weights=null``)."""
     from dataclasses import asdict
 
     from sgdn.checkpoint import checkpoint_config, load_checkpoint
@@ -141,7 +143,12 @@ def test_tabletop_small_was_trained_with_the_shipped_config():
 
     shipped = checkpoint_config(load_checkpoint(pretrained.model_path("tabletop-small")))
     config = load_config(Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml")
-    assert asdict(shipped.model) == asdict(config.model)
+    assert config.model.init_weights == "tabletop-small"
+    assert shipped.model.init_weights is None
+    assert asdict(shipped.model) == {**asdict(config.model), "init_weights": None}
+    card = pretrained.card("tabletop-small")
+    reproduce = card.split("## Reproduce", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
+    assert "model.init_weights=null" in reproduce
     assert asdict(shipped.train)["epochs"] == config.train.epochs
     assert asdict(shipped.train)["lr_milestones"] == config.train.lr_milestones
     assert asdict(shipped.data.augment) == asdict(config.data.augment)
@@ -191,3 +198,17 @@ def test_a_run_fine_tunes_a_shipped_model_named_as_its_init_weights(tmp_path):
     unknown = load_config(config, [*settings, "model.init_weights=no-such-model"])
     with pytest.raises(FileNotFoundError, match="no-such-model: no such .*known models"):
         fit(unknown, tmp_path / "unknown", progress=False, log=lines.append, **data)
+
+
+def test_the_configs_start_refuses_another_network_and_says_how_to_do_without_it():
+    """configs/tabletop_small.yaml starts from tabletop-small: a run of another network (here
+    72 angle classes) is refused naming the tensor and ``model.init_weights=null``."""
+    from sgdn.checkpoint import load_init_weights
+    from sgdn.config import load_config
+    from sgdn.model import build_model
+
+    config = Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml"
+    cfg = load_config(config, ["model.pretrained=null", "model.num_angle_bins=72"])
+    shipped = pretrained.weights_file(cfg.model.init_weights)
+    with pytest.raises(ValueError, match=r"predictor\.angle.*model\.init_weights=null"):
+        load_init_weights(build_model(cfg.model), shipped, cfg.model)

@@ -180,7 +180,13 @@ def load_init_weights(model: nn.Module, path: str | Path, model_cfg) -> nn.Modul
     """Start ``model`` (built from ``model_cfg``) from the network weights of the checkpoint
     ``path`` (``model.init_weights``); the first tensor that does not fit is named."""
     state = load_checkpoint(path, map_location="cpu")
-    return _load_weights(model, state, model_cfg, f"model.init_weights {path}")
+    try:
+        return _load_weights(model, state, model_cfg, f"model.init_weights {path}")
+    except ValueError as error:  # e.g. a config's grasp-model start and another network
+        raise ValueError(
+            f"{error} (to build another network, start it without these weights: "
+            "model.init_weights=null)"
+        ) from None
 
 
 def _load_weights(model: nn.Module, state: dict, model_cfg, where: str) -> nn.Module:

@@ -41,9 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--init-weights", metavar="CKPT",
         help="start from this checkpoint's network (same architecture), e.g. synthetic "
-        "pretraining then real fine-tuning, or from a shipped model by name (tabletop-small, "
-        "with configs/tabletop_small.yaml) to fine-tune it on one's own photos "
-        "(model.init_weights)",
+        "pretraining then real fine-tuning, or from a shipped model by name (tabletop-small: "
+        "configs/tabletop_small.yaml starts from it) to fine-tune it on one's own photos "
+        "(model.init_weights; null: none)",
     )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument(

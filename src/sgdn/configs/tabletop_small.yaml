@@ -1,14 +1,17 @@
 # Real tabletop photos on a CPU: SGDN with the ImageNet EfficientNet-Lite0 backbone (offline
-# weights, fine-tuned), 160 px object-centred crops, images brought to
-# a 640 px longer side so Cornell (640 x 480) and Jacquard (1024 x 1024) objects look alike
-# (then 0.55 of that: a 290 px window), strong photometric and geometric augmentation, and
-# training images decoded once into a cache at the training scale. Trains in minutes on 2
-# cores; the recipe and its measured accuracy: README "Real photos".
+# weights, fine-tuned), the whole network started from the shipped grasp model tabletop-small
+# (itself trained with this recipe from ImageNet alone: model.init_weights=null), 160 px
+# object-centred crops, images brought to a 640 px longer side so Cornell (640 x 480) and
+# Jacquard (1024 x 1024) objects look alike (then 0.55 of that: a 290 px window), strong
+# photometric and geometric augmentation, and training images decoded once into a cache at
+# the training scale. Trains in minutes on 2 cores; the recipe and its measured accuracy:
+# README "Real photos".
 #   sgdn train --config configs/tabletop_small.yaml --data cornell:PATH train.max_minutes=10
 name: tabletop_small
 model:
   backbone: efficientnet_lite0
   pretrained: efficientnet-lite0
+  init_weights: tabletop-small  # start from the shipped grasp model (README); null: ImageNet alone
   frozen_stages: 4  # the stem and the first three stages keep ImageNet's weights and statistics (README)
   num_angle_bins: 36
   input_size: 160
