@@ -104,6 +104,12 @@ DATA = {
             f"data.extra_train=jacquard:{SHARED / 'jacquard-samples'}+synth:60:1:480:tabletop",
         ],
     ),
+    # the same with only the Jacquard objects in folds: the Cornell photos (once an epoch, as
+    # data.extra_train lists its scenes) and the synthetic scenes train in every fold
+    "jacquard-joint": (
+        f"jacquard:{SHARED / 'jacquard-samples'}",
+        [f"data.extra_train=cornell:{SHARED / 'cornell-samples'}+synth:60:1:480:tabletop"],
+    ),
 }
 
 # name -> (what changes, overrides of configs/tabletop_small.yaml)
@@ -449,7 +455,7 @@ def main() -> int:
     parser.add_argument(
         "--data",
         default="cornell",
-        help="cornell, jacquard, joint, cornell-joint, or several: cornell,joint",
+        help="cornell, jacquard, joint, cornell-joint, jacquard-joint, or several: cornell,joint",
     )
     parser.add_argument("--folds", type=int, default=None, help="K-fold object-wise CV")
     parser.add_argument("--parallel", type=int, default=1, help="folds trained side by side")
