@@ -180,30 +180,29 @@ def load_init_weights(model: nn.Module, path: str | Path, model_cfg) -> nn.Modul
     """Start ``model`` (built from ``model_cfg``) from the network weights of the checkpoint
     ``path`` (``model.init_weights``); the first tensor that does not fit is named."""
     state = load_checkpoint(path, map_location="cpu")
-    try:
-        return _load_weights(model, state, model_cfg, f"model.init_weights {path}")
-    except ValueError as error:  # e.g. a config's grasp-model start and another network
-        raise ValueError(
-            f"{error} (to build another network, start it without these weights: "
-            "model.init_weights=null)"
-        ) from None
+    # e.g. a config's grasp-model start (configs/tabletop_small.yaml) and another network
+    hint = " (to build another network, start it without these weights: model.init_weights=null)"
+    return _load_weights(model, state, model_cfg, f"model.init_weights {path}", hint)
 
 
-def _load_weights(model: nn.Module, state: dict, model_cfg, where: str) -> nn.Module:
+def _load_weights(
+    model: nn.Module, state: dict, model_cfg, where: str, misfit_hint: str = ""
+) -> nn.Module:
     """Load a checkpoint's state dict into ``model`` strictly, after checking that it is a
     state dict that fits ``model_cfg``'s network and holds finite values (errors name
-    ``where``)."""
+    ``where``; a misfit's end with ``misfit_hint``)."""
     weights = state["model"]
     if not isinstance(weights, dict):
         raise ValueError(f"{where}: the checkpoint's model is not a state dict")
-    _check_matches(model, weights, model_cfg, where)
+    _check_matches(model, weights, model_cfg, where, misfit_hint)
     check_finite_weights(weights, where)
     model.load_state_dict(weights)
     return model
 
 
-def _check_matches(model: nn.Module, weights: dict, model_cfg, path) -> None:
-    """Name the first tensor where the stored weights and the stored config disagree."""
+def _check_matches(model: nn.Module, weights: dict, model_cfg, path, hint: str = "") -> None:
+    """Name the first tensor where the stored weights and the stored config disagree (the
+    message ends with ``hint``)."""
     expected = model.state_dict()
     says = (
         f"the config (model.backbone={model_cfg.backbone}, "
@@ -215,6 +214,7 @@ def _check_matches(model: nn.Module, weights: dict, model_cfg, path) -> None:
         raise ValueError(
             f"{path}: the weights do not fit the network {says}: {len(missing)} tensor(s) "
             f"missing (e.g. {missing[:2]}), {len(unexpected)} unexpected (e.g. {unexpected[:2]})"
+            + hint
         )
     for name, tensor in expected.items():
         stored = weights[name]
@@ -222,4 +222,5 @@ def _check_matches(model: nn.Module, weights: dict, model_cfg, path) -> None:
             shape = tuple(stored.shape) if torch.is_tensor(stored) else type(stored).__name__
             raise ValueError(
                 f"{path}: tensor {name!r} is {shape} in the file but {says} {tuple(tensor.shape)}"
+                + hint
             )
