@@ -272,11 +272,11 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
         overrides = [*overrides, f"train.seed={args.train_seed}"]
     # every recipe starts from this grasp model (its {fold}: the fold's), else from ImageNet
     # alone: the config's start (the shipped model) saw every held-out object
-    start = "null"
+    init = "null"
     if args.init_weights:
         slug += f"-from-{init_name(args.init_weights)}"
-        start = args.init_weights.replace("{fold}", str(fold))
-    overrides = [f"model.init_weights={start}", *overrides]
+        init = args.init_weights.replace("{fold}", str(fold))
+    overrides = [f"model.init_weights={init}", *overrides]
     fold_overrides = []
     if fold is not None:
         slug += f"-fold{fold}of{args.folds}"
