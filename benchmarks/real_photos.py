@@ -38,7 +38,9 @@ ones. ``--fold-ids 0,1`` trains and scores only those folds of the
 K (a partial row, pooled over them and marked so in the table). ``--train-seed N`` trains
 every recipe with ``train.seed=N`` (head init, batch order, augmentation), its runs named
 ``...-seedN`` and its rows kept apart: one seed moves a fold's score by several images, so a
-lever is compared with its control over several seeds. Every recipe starts from ImageNet
+lever is compared with its control over several seeds. ``--split-seed N`` deals the objects
+into folds anew (``data.split_seed=N``; runs ``...-splitN``): how objects fall into folds moves
+a score as much as the training seed does. Every recipe starts from ImageNet
 alone (``model.init_weights=null``), not from the config's ``tabletop-small``: that model saw
 every sample's object, held-out ones too. ``--init-weights CKPT|NAME`` starts
 every recipe from a grasp model (``model.init_weights``: a checkpoint, or a shipped model's
@@ -270,6 +272,9 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     if args.train_seed:  # seed 0 keeps the directories of the runs made before the flag
         slug += f"-seed{args.train_seed}"
         overrides = [*overrides, f"train.seed={args.train_seed}"]
+    if args.split_seed:  # another deal of the objects into folds (or another held-out part)
+        slug += f"-split{args.split_seed}"
+        overrides = [*overrides, f"data.split_seed={args.split_seed}"]
     # every recipe starts from this grasp model (its {fold}: the fold's), else from ImageNet
     # alone: the config's start (the shipped model) saw every held-out object
     init = "null"
@@ -342,7 +347,7 @@ def one_row(recipe: str, data: str, args) -> dict:
         "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
         "min_opening": args.min_opening, "tta": args.tta, "epochs": args.epochs,
         "fold_ids": args.fold_ids, "train_seed": args.train_seed,
-        "init_weights": args.init_weights,
+        "split_seed": args.split_seed, "init_weights": args.init_weights,
     }  # fmt: skip
     if not args.folds:
         return row | train_and_score(recipe, data, args, None)
@@ -417,18 +422,20 @@ def _cell(score: dict) -> str:
 
 
 def _key(row: dict) -> tuple:
-    """A row's identity: recipe, data, training seed, initial weights, folds (all, or the ones
-    run), decoding."""
-    folds = row.get("folds"), tuple(row.get("fold_ids") or ())
+    """A row's identity: recipe, data, training seed, split seed, initial weights, folds (all, or
+    the ones run), decoding."""
+    folds = row.get("folds"), row.get("split_seed", 0), tuple(row.get("fold_ids") or ())
     decoding = row.get("sigma"), row.get("min_opening"), row.get("tta", "none")
     start = row.get("train_seed", 0), row.get("init_weights")
     return row["recipe"], row["data"], *start, *folds, *decoding
 
 
 def _start(row: dict) -> str:
-    """``", train seed 2"`` for a row run with ``--train-seed 2`` (empty for seed 0), and
-    ``", from no-cornell"`` for one run with ``--init-weights``."""
+    """``", train seed 2"`` for a row run with ``--train-seed 2`` (empty for seed 0), ``", split
+    seed 1"`` for one run with ``--split-seed 1``, and ``", from no-cornell"`` for one run with
+    ``--init-weights``."""
     text = f", train seed {row['train_seed']}" if row.get("train_seed") else ""
+    text += f", split seed {row['split_seed']}" if row.get("split_seed") else ""
     return text + (f", from {init_name(row['init_weights'])}" if row.get("init_weights") else "")
 
 
@@ -474,6 +481,10 @@ def main() -> int:
     parser.add_argument(
         "--train-seed", type=int, default=0, metavar="N",
         help="train.seed=N for every recipe (runs and rows named ...-seedN; 0: as before)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--split-seed", type=int, default=0, metavar="N",
+        help="data.split_seed=N: another deal of the objects into folds (runs ...-splitN)",
     )  # fmt: skip
     parser.add_argument(
         "--init-weights", default=None, metavar="CKPT|NAME",
