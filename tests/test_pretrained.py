@@ -212,3 +212,42 @@ def test_the_configs_start_refuses_another_network_and_says_how_to_do_without_it
     shipped = pretrained.weights_file(cfg.model.init_weights)
     with pytest.raises(ValueError, match=r"predictor\.angle.*model\.init_weights=null"):
         load_init_weights(build_model(cfg.model), shipped, cfg.model)
+
+
+def test_a_split_of_the_data_the_start_trained_on_is_named():
+    """The config starts from tabletop-small, trained on both sample folders: a run that splits
+    one of them (from any directory) validates on images its start has seen, and says so; its
+    own photos, or every image training (split none), or no start, raise nothing."""
+    from sgdn.checkpoint import trained_on, validation_seen_by_start
+    from sgdn.config import load_config
+
+    shipped = pretrained.model_path("tabletop-small")
+    assert "synth:60:1:480:tabletop" in trained_on(shipped)
+    config = Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml"
+    samples = "cornell:/elsewhere/cornell-samples/"
+    mine = "cornell:/data/my_photos"
+
+    def seen(spec: str, split: str) -> list[str]:
+        cfg = load_config(config, [f"data.spec={spec}", f"data.split={split}"])
+        return validation_seen_by_start(cfg, shipped)
+
+    assert seen(samples, "object-wise") == [samples]
+    assert seen(f"{mine}+{samples}", "image-wise") == [samples]
+    assert seen(mine, "object-wise") == []
+    assert seen(samples, "none") == []
+    assert seen("synth:60:1:480:tabletop", "object-wise") == ["synth:60:1:480:tabletop"]
+    assert seen("synth:60:2:480:tabletop", "object-wise") == []
+
+
+def test_a_start_that_held_the_data_out_is_not_named(tmp_path):
+    """A start trained on a split of the samples (a cross-validation fold's start) saw only its
+    own training part of them, which depends on the split: not named; its extra_train is."""
+    from sgdn.checkpoint import load_checkpoint, trained_on
+    from sgdn.io import atomic_torch_save
+
+    state = load_checkpoint(pretrained.model_path("tabletop-small"))
+    data = {**state["config"]["data"], "split": "object-wise", "extra_train": "synth:8:1"}
+    start = atomic_torch_save(
+        tmp_path / "fold.pt", {**state, "config": {**state["config"], "data": data}}
+    )
+    assert trained_on(start) == ["synth:8:1"]

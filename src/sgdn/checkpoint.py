@@ -176,6 +176,44 @@ def without_weight_sources(model_cfg):
     return dataclasses.replace(model_cfg, pretrained=None, backbone_weights=None, init_weights=None)
 
 
+def trained_on(path: str | Path) -> list[str]:
+    """The dataset specs the checkpoint ``path`` trained on every image of: each part of its
+    stored ``data.extra_train``, and of its ``data.spec`` when that was not split
+    (``data.split: none``), as written when it trained (paths relative to wherever that was).
+    A split spec's held-out part is not listed: which images that was depends on the split."""
+    from sgdn.data.spec import split_specs
+
+    data = checkpoint_config(load_checkpoint(path, map_location="cpu")).data
+    whole = [data.extra_train, data.spec if data.split == "none" else None]
+    return [part for spec in whole if spec for part in split_specs(spec)]
+
+
+def _dataset_key(part: str) -> tuple[str, str]:
+    """A dataset spec part as (format, what names its images): a folder by its name, as the
+    same folder is written by other relative paths from elsewhere; in-memory synthetic scenes
+    (``synth:N:SEED:...``) by their whole spec."""
+    from sgdn.data.spec import parse_spec
+
+    fmt, path = parse_spec(part)
+    if fmt == "synth" and not Path(path).is_dir():
+        return fmt, path
+    return fmt, Path(path.rstrip("/\\")).name
+
+
+def validation_seen_by_start(cfg: ExperimentConfig, path: str | Path) -> list[str]:
+    """The parts of ``cfg.data.spec`` that the run's start ``path`` (``model.init_weights``)
+    was trained on too, when the run holds some of them out (``data.split`` not ``none``):
+    its validation then scores images, and maybe objects, that its start has seen (e.g. a split
+    of the samples started from ``tabletop-small``, which trained on every one of them), so it
+    is no score on unseen objects. Matched by format and folder name."""
+    if cfg.data.split == "none" or not cfg.data.spec:
+        return []
+    from sgdn.data.spec import split_specs
+
+    seen = {_dataset_key(part) for part in trained_on(path)}
+    return [part for part in split_specs(cfg.data.spec) if _dataset_key(part) in seen]
+
+
 def load_init_weights(model: nn.Module, path: str | Path, model_cfg) -> nn.Module:
     """Start ``model`` (built from ``model_cfg``) from the network weights of the checkpoint
     ``path`` (``model.init_weights``); the first tensor that does not fit is named."""

@@ -30,7 +30,7 @@ import torch
 import torch.distributed as dist
 from torch import nn
 
-from sgdn.checkpoint import load_init_weights, without_weight_sources
+from sgdn.checkpoint import load_init_weights, validation_seen_by_start, without_weight_sources
 from sgdn.config import ExperimentConfig
 from sgdn.decoding import GraspDecoder
 from sgdn.geometry import DEFAULT_BASE_PX
@@ -312,6 +312,14 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         load_init_weights(model, source, cfg.model)
         named = "" if str(source) == cfg.model.init_weights else f" ({source})"
         log(f"network weights from {cfg.model.init_weights}{named}")
+        seen = validation_seen_by_start(cfg, source)
+        if seen:
+            log(
+                f"warning: the start {cfg.model.init_weights} trained on {' + '.join(seen)}, "
+                f"which this run splits ({cfg.data.split}): its validation scores images the "
+                "start has seen, not unseen objects (start elsewhere, e.g. "
+                "model.init_weights=null, for an honest held-out score)"
+            )
     trained = nn.parallel.DistributedDataParallel(model) if runtime.distributed else model
     if runtime.is_main:
         # one line an image (data.train_repeats lists some images several times)
