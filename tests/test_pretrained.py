@@ -251,3 +251,16 @@ def test_a_start_that_held_the_data_out_is_not_named(tmp_path):
         tmp_path / "fold.pt", {**state, "config": {**state["config"], "data": data}}
     )
     assert trained_on(start) == ["synth:8:1"]
+
+
+def test_a_start_whose_config_cannot_be_read_is_not_checked(tmp_path):
+    from sgdn.checkpoint import load_checkpoint, validation_seen_by_start
+    from sgdn.config import load_config
+    from sgdn.io import atomic_torch_save
+
+    state = load_checkpoint(pretrained.model_path("tabletop-small"))
+    odd = {**state["config"], "data": {**state["config"]["data"], "no_such_key": 1}}
+    start = atomic_torch_save(tmp_path / "old.pt", {**state, "config": odd})
+    config = Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml"
+    cfg = load_config(config, ["data.spec=cornell:x/cornell-samples", "data.split=object-wise"])
+    assert validation_seen_by_start(cfg, start) == []

@@ -210,7 +210,10 @@ def validation_seen_by_start(cfg: ExperimentConfig, path: str | Path) -> list[st
         return []
     from sgdn.data.spec import split_specs
 
-    seen = {_dataset_key(part) for part in trained_on(path)}
+    try:
+        seen = {_dataset_key(part) for part in trained_on(path)}
+    except (KeyError, TypeError, ValueError):  # a config this sgdn cannot read: not checked
+        return []
     return [part for part in split_specs(cfg.data.spec) if _dataset_key(part) in seen]
 
 
