@@ -32,8 +32,9 @@ runs N folds side by side (each training uses one torch thread).
 epochs, an interrupted run, is resumed first), e.g. with other decoding: ``--sigma S`` passes
 ``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``), ``--min-opening
 PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
-``train.min_opening_px``), ``--tta MODE`` passes ``sgdn eval --tta MODE`` (default none: one
-pass). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a rescoring keeps the earlier
+``train.min_opening_px``), ``--point-score P`` passes ``sgdn eval --point-score P`` (default:
+each checkpoint's ``train.point_score``), ``--tta MODE`` passes ``sgdn eval --tta MODE``
+(default none: one pass). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a rescoring keeps the earlier
 ones. ``--fold-ids 0,1`` trains and scores only those folds of the
 K (a partial row, pooled over them and marked so in the table). ``--train-seed N`` trains
 every recipe with ``train.seed=N`` (head init, batch order, augmentation), its runs named
@@ -307,6 +308,8 @@ def train_and_score(recipe: str, data: str, args, fold: int | None) -> dict:
     decoding = [] if args.sigma is None else ["--sigma", str(args.sigma)]
     if args.min_opening is not None:
         decoding += ["--min-opening", str(args.min_opening)]
+    if args.point_score is not None:
+        decoding += ["--point-score", args.point_score]
     if args.tta != "none":
         decoding += ["--tta", args.tta]
     for crop in ("object", "center"):
@@ -346,6 +349,7 @@ def one_row(recipe: str, data: str, args) -> dict:
     row = {
         "recipe": recipe, "data": data, "folds": args.folds, "sigma": args.sigma,
         "min_opening": args.min_opening, "tta": args.tta, "epochs": args.epochs,
+        "point_score": args.point_score,
         "fold_ids": args.fold_ids, "train_seed": args.train_seed,
         "split_seed": args.split_seed, "init_weights": args.init_weights,
     }  # fmt: skip
@@ -426,6 +430,7 @@ def _key(row: dict) -> tuple:
     the ones run), decoding."""
     folds = row.get("folds"), row.get("split_seed", 0), tuple(row.get("fold_ids") or ())
     decoding = row.get("sigma"), row.get("min_opening"), row.get("tta", "none")
+    decoding += (row.get("point_score"),)
     start = row.get("train_seed", 0), row.get("init_weights")
     return row["recipe"], row["data"], *start, *folds, *decoding
 
@@ -446,6 +451,8 @@ def _decoding(row: dict) -> str:
         parts.append(f"min opening {row['min_opening']:g} px")
     if row.get("tta", "none") != "none":
         parts.append(f"tta {row['tta']}")
+    if row.get("point_score") is not None:
+        parts.append(f"points by {row['point_score']}")
     return f" ({', '.join(parts)})" if parts else ""
 
 
@@ -474,6 +481,10 @@ def main() -> int:
     parser.add_argument(
         "--tta", choices=TTA_MODES, default="none", help="sgdn eval --tta (turned/mirrored copies)"
     )
+    parser.add_argument(
+        "--point-score", choices=["grasp", "grasp-x-direction"], default=None,
+        help="sgdn eval --point-score (default: each checkpoint's train.point_score)",
+    )  # fmt: skip
     parser.add_argument("--tag", default="", help="eval files eval-CROP-TAG.json")
     parser.add_argument(
         "--fold-ids", default=None, type=_fold_ids, help="only these folds, e.g. 0,1"

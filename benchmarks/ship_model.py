@@ -7,9 +7,10 @@ Writes ``src/sgdn/pretrained/NAME.pt`` (weights as float16, :func:`sgdn.pretrain
 export_pretrained`) and its entry in ``registry.json`` (file, bytes, sha256, summary). The model
 card ``src/sgdn/pretrained/NAME.md`` is written by hand: it holds the measured numbers.
 
-``--confidence-sigma S`` and ``--min-opening PX`` store another decoding in the shipped config
-(``train.confidence_sigma``: the smoothing of the grasp-probability map;
-``train.min_opening_px``: the narrowest opening); the weights are unchanged. The
+``--confidence-sigma S``, ``--min-opening PX`` and ``--point-score P`` store another decoding in
+the shipped config (``train.confidence_sigma``: the smoothing of the grasp-probability map;
+``train.min_opening_px``: the narrowest opening; ``train.point_score``: what grasp points are
+ranked by); the weights are unchanged. The
 checkpoint may be a shipped model file itself, to re-ship it so.
 """
 
@@ -29,6 +30,7 @@ def main() -> int:
     parser.add_argument("--summary", required=True)
     parser.add_argument("--confidence-sigma", type=float, default=None)
     parser.add_argument("--min-opening", type=float, default=None, metavar="PX")
+    parser.add_argument("--point-score", choices=["grasp", "grasp-x-direction"], default=None)
     args = parser.parse_args()
     from sgdn.pretrained import export_pretrained
 
@@ -36,6 +38,8 @@ def main() -> int:
     train = {} if args.confidence_sigma is None else {"confidence_sigma": args.confidence_sigma}
     if args.min_opening is not None:
         train["min_opening_px"] = args.min_opening
+    if args.point_score is not None:
+        train["point_score"] = args.point_score
     info = export_pretrained(args.checkpoint, FOLDER / file, train=train)
     registry_path = FOLDER / "registry.json"
     registry = json.loads(registry_path.read_text())

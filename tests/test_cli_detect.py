@@ -216,3 +216,22 @@ def test_eval_predict_and_bench_take_test_time_averaging(checkpoint, tmp_path):
              "--iterations", "1", "--image-size", "48x80", "--tta", "hflip", "--json", str(report)]  # fmt: skip
     assert main(bench) == 0
     assert {r["tta"] for r in json.loads(report.read_text())["results"]} == {"hflip"}
+
+
+def test_eval_and_predict_take_the_point_score(checkpoint, tmp_path):
+    data = f"cornell:{write_cornell(tmp_path / 'cornell')}"
+    out = tmp_path / "eval.json"
+    common = ["--data", data, "--split", "all", "--threshold", "0.0", "--json", str(out)]
+    assert main(["eval", "--checkpoint", str(checkpoint), *common]) == 0
+    assert json.loads(out.read_text())["point_score"] == "grasp"  # the checkpoint's, the paper's
+    assert main(["eval", "--checkpoint", str(checkpoint), *common, "--point-score",
+                 "grasp-x-direction"]) == 0  # fmt: skip
+    assert json.loads(out.read_text())["point_score"] == "grasp-x-direction"
+    image = write_image(tmp_path / "a.png")
+    scores = {}
+    for mode in ("grasp", "grasp-x-direction"):
+        folder = tmp_path / f"pred-{mode}"
+        run = ["predict", "--checkpoint", str(checkpoint), str(image), "--out", str(folder)]
+        assert main([*run, "--threshold", "0.0", "--point-score", mode]) == 0
+        scores[mode] = json.loads((folder / "a.json").read_text())["grasps"][0]["score"]
+    assert scores["grasp-x-direction"] < scores["grasp"]  # times a probability below 1

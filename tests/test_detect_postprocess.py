@@ -211,3 +211,51 @@ def test_min_opening_comes_from_the_config():
     assert GraspDetector.from_config(cfg, min_opening_px=5.0).decoder.min_opening_px == 5.0
     with pytest.raises(ValueError, match="train.min_opening_px must be >= 0"):
         load_config(None, ["train.min_opening_px=-3"])
+
+
+def test_point_score_ranks_a_sure_direction_over_an_unsure_one():
+    from sgdn.decoding import GraspDecoder, point_score_map
+
+    out = blank(height=32, width=40)
+    put(out, 0, 5, 6, 0.9, theta=0.0, width_px=30.0)
+    out.angle[0, angle_to_bin(0.0, K), 5, 6] = 0.0  # its best direction: sigmoid(0) = 0.5
+    put(out, 0, 20, 30, 0.8, theta=math.radians(90), width_px=50.0)  # sigmoid(3) ~ 0.953
+    plain = decode_best(out, 0.5)[0]
+    assert (plain.col, plain.row) == (6, 5) and plain.grasp.score == pytest.approx(0.9, abs=1e-5)
+    sure = decode_best(out, 0.5, point_score="grasp-x-direction")[0]
+    assert (sure.col, sure.row) == (30, 20)
+    assert sure.grasp.score == pytest.approx(0.8 / (1 + math.exp(-3.0)), abs=1e-5)
+    assert sure.grasp.theta == pytest.approx(math.radians(90))
+    scores = point_score_map(out, point_score="grasp-x-direction")
+    assert scores[0, 5, 6].item() == pytest.approx(0.45, abs=1e-5)  # 0.9 x 0.5
+    # the threshold applies to the product: 0.45 and 0.76 both fall under 0.8
+    assert decode_best(out, 0.8, point_score="grasp-x-direction") == [None]
+    peaks = peak_decodings(out, top_k=2, threshold=0.3, point_score="grasp-x-direction")[0]
+    assert [(d.col, d.row) for d in peaks] == [(30, 20), (6, 5)]
+    decoder = GraspDecoder(confidence_threshold=0.5, point_score="grasp-x-direction")
+    assert decoder.decode(out)[0][0].grasp == sure.grasp
+    assert decoder.decode(out, top_k=2)[0][0].grasp == sure.grasp
+    with pytest.raises(ValueError, match="point score must be one of"):
+        GraspDecoder(point_score="direction")
+    with pytest.raises(ValueError, match="point score must be one of"):
+        point_score_map(out, point_score="direction")
+
+
+def test_point_score_comes_from_the_config_and_the_parser_agrees():
+    import argparse
+
+    from sgdn.commands._options import add_point_score_argument
+    from sgdn.config import load_config
+    from sgdn.decoding import POINT_SCORES, GraspDecoder
+    from sgdn.detect.detector import GraspDetector
+
+    assert GraspDecoder.from_config(load_config(None)).point_score == "grasp"  # the paper's
+    cfg = load_config(None, ["train.point_score=grasp-x-direction", "model.backbone=resnet18"])
+    assert GraspDecoder.from_config(cfg).point_score == "grasp-x-direction"
+    assert GraspDetector.from_config(cfg, point_score="grasp").decoder.point_score == "grasp"
+    with pytest.raises(ValueError, match="train.point_score must be"):
+        load_config(None, ["train.point_score=best"])
+    parser = argparse.ArgumentParser()
+    add_point_score_argument(parser)
+    (action,) = [a for a in parser._actions if a.dest == "point_score"]
+    assert tuple(action.choices) == POINT_SCORES and action.default is None

@@ -118,6 +118,10 @@ class TrainConfig:
     # openings as they are (paper). The gripper opens wider than what it grasps, while a width
     # head trained on a few dozen photos can read a few pixels on a thin object
     min_opening_px: float = 0.0
+    # What grasp points are ranked by in validation and detection (sgdn.decoding.POINT_SCORES):
+    # "grasp" the grasp probability (paper); "grasp-x-direction" that times the probability of
+    # the point's most probable angle class (a point whose direction is sure wins)
+    point_score: str = "grasp"
     # Validate and save an exponential moving average of the weights, updated after every
     # step with this decay (sgdn.train.averaging); 0: the last weights (paper)
     ema_decay: float = 0.0
@@ -147,6 +151,10 @@ class TrainConfig:
         _check(
             _finite(floor) and floor >= 0,
             f"train.min_opening_px must be >= 0 pixels, got {floor}",
+        )
+        _check(
+            self.point_score in ("grasp", "grasp-x-direction"),
+            f"train.point_score must be 'grasp' or 'grasp-x-direction', got {self.point_score!r}",
         )
         _check(
             _finite(self.ema_decay) and 0 <= self.ema_decay < 1,

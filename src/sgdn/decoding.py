@@ -15,11 +15,15 @@ images of ``H x W`` network-input pixels:
 
 The functions below give grasps in **network-input pixel coordinates**: ``x`` = column,
 ``y`` = row (pixel centres at integer coordinates), ``theta`` radians counter-clockwise on
-screen towards the single-finger apex, ``width`` in pixels, ``score`` = the grasp probability
-at the point. With ``sigma > 0`` the grasp-probability map is first smoothed by a Gaussian of
-``sigma`` network-input pixels (:func:`smoothed_probability`): points and scores are then those
-of the smoothed map, so a point is picked for a neighbourhood of confident pixels rather than
-for one stray pixel (on held-out real objects a better grasp point: README "Real photos").
+screen towards the single-finger apex, ``width`` in pixels, ``score`` = the point's score on
+the map points are picked from (:func:`point_score_map`): the grasp probability at the point
+(``point_score="grasp"``, the paper's), or that times the probability of the point's most
+probable angle class (``"grasp-x-direction"``: of two equally confident points, the one whose
+direction the network is sure of). With ``sigma > 0`` the grasp-probability map is first
+smoothed by a Gaussian of ``sigma`` network-input pixels (:func:`smoothed_probability`): points
+and scores are then those of the smoothed map, so a point is picked for a neighbourhood of
+confident pixels rather than for one stray pixel (on held-out real objects a better grasp
+point: README "Real photos").
 :class:`GraspDecoder` maps them back to the original image through the inverse of the crop's
 affine (:func:`sgdn.data.affine.map_grasp`) and gives them the gripper's base
 ``d`` in original-image pixels: the one value a model was validated with
@@ -46,6 +50,9 @@ from sgdn.geometry import DEFAULT_BASE_PX, TriangleGrasp
 
 ANGLE_THRESHOLD = 0.5
 """A class counts as one of the point's valid directions when its probability exceeds this."""
+
+POINT_SCORES = ("grasp", "grasp-x-direction")
+"""What grasp points are ranked by (:func:`point_score_map`)."""
 
 
 @dataclass(frozen=True)
@@ -119,6 +126,24 @@ def smoothed_probability(confidence_logits: torch.Tensor, sigma: float = 0.0) ->
     x = F.pad(prob[:, None], (radius, radius, radius, radius), mode="replicate")
     x = F.conv2d(x, kernel.view(1, 1, 1, -1))
     return F.conv2d(x, kernel.view(1, 1, -1, 1))[:, 0]
+
+
+def point_score_map(outputs: Any, sigma: float = 0.0, point_score: str = "grasp") -> torch.Tensor:
+    """The map ``[B, H, W]`` grasp points are picked from and scored by, on the device.
+
+    ``"grasp"``: the grasp probability smoothed by ``sigma`` pixels
+    (:func:`smoothed_probability`); ``"grasp-x-direction"``: that times, at each pixel, the
+    probability of its most probable angle class (a direction's sigmoid), so a point whose
+    direction the network is unsure of ranks below an equally confident one whose direction it
+    is sure of (on held-out real objects a better grasp point: README "Real photos").
+    """
+    if point_score not in POINT_SCORES:
+        raise ValueError(f"point score must be one of {POINT_SCORES}, got {point_score!r}")
+    confidence, angle, _ = _check_outputs(outputs)
+    prob = smoothed_probability(confidence, sigma)
+    if point_score == "grasp-x-direction":
+        prob = prob * torch.sigmoid(angle.float()).amax(dim=1)
+    return prob
 
 
 def _gather_points(
@@ -196,17 +221,19 @@ def decode_best(
     confidence_threshold: float = 0.5,
     base: float = DEFAULT_BASE_PX,
     sigma: float = 0.0,
+    point_score: str = "grasp",
 ) -> list[GraspDecoding | None]:
     """The best grasp per image (paper section V-B), with every likely direction at its point.
 
-    Candidates are pixels whose grasp probability (smoothed by ``sigma`` pixels, module
-    docstring) exceeds ``confidence_threshold``; the most confident one is the grasp point
-    (ties: the first in row-major order); its angle is the most probable class there, its width
-    the decoded width. An image without candidate gives ``None``: an explicit "no grasp", never
-    an exception and never a made-up grasp.
+    Candidates are pixels whose score (:func:`point_score_map`: the grasp probability smoothed
+    by ``sigma`` pixels, times the best direction's probability with ``"grasp-x-direction"``)
+    exceeds ``confidence_threshold``; the highest one is the grasp point (ties: the first in
+    row-major order); its angle is the most probable class there, its width the decoded width.
+    An image without candidate gives ``None``: an explicit "no grasp", never an exception and
+    never a made-up grasp.
     """
     confidence, _, _ = _check_outputs(outputs)
-    prob = smoothed_probability(confidence, sigma).flatten(1)
+    prob = point_score_map(outputs, sigma, point_score).flatten(1)
     score, index = prob.max(dim=1)
     decoded = _decodings(
         score[:, None], index[:, None], outputs, confidence_threshold, base, confidence.shape[3]
@@ -225,7 +252,12 @@ def best_grasps(
 
 
 def peak_points(
-    outputs: Any, top_k: int, min_distance: int = 5, threshold: float = 0.5, sigma: float = 0.0
+    outputs: Any,
+    top_k: int,
+    min_distance: int = 5,
+    threshold: float = 0.5,
+    sigma: float = 0.0,
+    point_score: str = "grasp",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Peak scores and flat pixel indices ``[B, min(top_k, H*W)]`` on the device, by
     descending score; slots without a peak have score -1 (see :func:`peak_decodings`)."""
@@ -233,8 +265,7 @@ def peak_points(
         raise ValueError(f"top_k must be >= 1, got {top_k}")
     if min_distance < 0:
         raise ValueError(f"min_distance must be >= 0 pixels, got {min_distance}")
-    confidence, _, _ = _check_outputs(outputs)
-    prob = smoothed_probability(confidence, sigma)
+    prob = point_score_map(outputs, sigma, point_score)
     window = 2 * int(min_distance) + 1
     pooled = F.max_pool2d(prob[:, None], window, stride=1, padding=int(min_distance))[:, 0]
     peaks = (prob == pooled) & (prob > threshold)
@@ -249,16 +280,18 @@ def peak_decodings(
     threshold: float = 0.5,
     base: float = DEFAULT_BASE_PX,
     sigma: float = 0.0,
+    point_score: str = "grasp",
 ) -> list[list[GraspDecoding]]:
-    """Up to ``top_k`` grasps per image at local maxima of the grasp probability (smoothed by
-    ``sigma`` pixels, module docstring).
+    """Up to ``top_k`` grasps per image at local maxima of the point score
+    (:func:`point_score_map`: the grasp probability smoothed by ``sigma`` pixels, module
+    docstring, times the best direction's probability with ``"grasp-x-direction"``).
 
-    A pixel is a peak when its probability exceeds ``threshold`` and equals the maximum of its
+    A pixel is a peak when its score exceeds ``threshold`` and equals the maximum of its
     ``(2 * min_distance + 1)`` square window (max-pool peak picking, on the device); peaks are
     returned by descending score. Plateaus of exactly equal values may give several adjacent
     peaks. Images without a peak give an empty list.
     """
-    score, index = peak_points(outputs, top_k, min_distance, threshold, sigma)
+    score, index = peak_points(outputs, top_k, min_distance, threshold, sigma, point_score)
     width = outputs.confidence.shape[3]
     return _decodings(score, index, outputs, threshold, base, width)
 
@@ -303,6 +336,9 @@ class GraspDecoder:
       pixels before points are picked (0: off; module docstring);
     * ``min_opening_px``: every grasp's width (opening) is at least this many network-input
       pixels, applied when a grasp is mapped back (0: the width head's as it is).
+    * ``point_score``: what points are ranked by (:data:`POINT_SCORES`, :func:`point_score_map`):
+      ``"grasp"`` the grasp probability (the paper's), ``"grasp-x-direction"`` that times the
+      best direction's probability; the threshold applies to this score.
 
     Build it with :meth:`from_config` so that validation, ``sgdn eval``, ``sgdn predict``, the
     demo and the benchmarks decode a model the same way.
@@ -313,11 +349,13 @@ class GraspDecoder:
     base_px: float = DEFAULT_BASE_PX
     sigma: float = 0.0
     min_opening_px: float = 0.0
+    point_score: str = "grasp"
 
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> GraspDecoder:
         """The decoder of an experiment: ``train.confidence_threshold``,
-        ``train.confidence_sigma``, ``train.min_opening_px`` and ``data.gripper_base_px``
+        ``train.confidence_sigma``, ``train.min_opening_px``, ``train.point_score`` and
+        ``data.gripper_base_px``
         (``None`` in configs written before it was resolved at the start of training: the
         paper's 40 px), unless given in ``overrides``."""
         base = cfg.data.gripper_base_px
@@ -326,6 +364,7 @@ class GraspDecoder:
             "sigma": float(cfg.train.confidence_sigma),
             "base_px": DEFAULT_BASE_PX if base is None else float(base),
             "min_opening_px": float(cfg.train.min_opening_px),
+            "point_score": cfg.train.point_score,
         }
         settings.update(overrides)
         return cls(**settings)
@@ -339,6 +378,8 @@ class GraspDecoder:
             raise ValueError(f"smoothing sigma must be >= 0 pixels, got {self.sigma}")
         if not (math.isfinite(self.min_opening_px) and self.min_opening_px >= 0):
             raise ValueError(f"minimum opening must be >= 0 pixels, got {self.min_opening_px}")
+        if self.point_score not in POINT_SCORES:
+            raise ValueError(f"point score must be one of {POINT_SCORES}, got {self.point_score!r}")
         if self.min_distance < 0 or not self.base_px > 0:
             raise ValueError(
                 f"need min_distance >= 0 and base_px > 0, got {self.min_distance}, {self.base_px}"
@@ -349,11 +390,13 @@ class GraspDecoder:
         pixels, best first; an empty list is "no grasp"."""
         if top_k < 1:
             raise ValueError(f"top_k must be >= 1, got {top_k}")
-        threshold, sigma = self.confidence_threshold, self.sigma
+        threshold, sigma, ranked = self.confidence_threshold, self.sigma, self.point_score
         if top_k == 1:
-            best = decode_best(outputs, threshold, sigma=sigma)
+            best = decode_best(outputs, threshold, sigma=sigma, point_score=ranked)
             return [[d] if d is not None else [] for d in best]
-        return peak_decodings(outputs, top_k, self.min_distance, threshold, sigma=sigma)
+        return peak_decodings(
+            outputs, top_k, self.min_distance, threshold, sigma=sigma, point_score=ranked
+        )
 
     def to_original(
         self, decoding: GraspDecoding, affine: np.ndarray

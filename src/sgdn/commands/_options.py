@@ -98,6 +98,18 @@ def add_min_opening_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def add_point_score_argument(parser: argparse.ArgumentParser) -> None:
+    """``--point-score``: what grasp points are ranked by (the values of
+    :data:`sgdn.decoding.POINT_SCORES`, not imported: parsers stay light; a test checks they
+    agree; default: the model's ``train.point_score``)."""
+    parser.add_argument(
+        "--point-score", choices=["grasp", "grasp-x-direction"], default=None,
+        help="rank grasp points by the grasp probability (grasp) or by it times the most "
+        "probable direction's probability (grasp-x-direction); default: the model's "
+        "train.point_score",
+    )  # fmt: skip
+
+
 def add_candidate_arguments(
     parser: argparse.ArgumentParser, candidates: int = 1, clearance: bool = True
 ) -> None:
@@ -152,6 +164,8 @@ def detector_from_args(args: argparse.Namespace, **overrides):
         overrides.setdefault("min_opening_px", args.min_opening)
     if getattr(args, "tta", None) is not None:
         overrides.setdefault("tta", args.tta)
+    if getattr(args, "point_score", None) is not None:
+        overrides.setdefault("point_score", args.point_score)
     for key, value in candidate_settings(args).items():
         overrides.setdefault(key, value)
     return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **overrides)

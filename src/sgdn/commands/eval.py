@@ -17,6 +17,7 @@ from sgdn.commands._options import (
     add_min_opening_argument,
     add_model_arguments,
     add_opening_argument,
+    add_point_score_argument,
     add_tta_argument,
     detector_from_args,
     metric_settings_from_args,
@@ -56,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_opening_argument(parser)
     add_min_opening_argument(parser)
     add_tta_argument(parser)
+    add_point_score_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -90,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         opening=detector.opening,
         sigma=detector.decoder.sigma,
         min_opening_px=detector.decoder.min_opening_px,
+        point_score=detector.decoder.point_score,
         tta=detector.tta,
         num_dropped_predictions=0,
         num_dropped_ground_truth=dataset.num_dropped_rectangles,

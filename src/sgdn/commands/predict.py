@@ -18,6 +18,7 @@ from sgdn.commands._options import (
     add_min_opening_argument,
     add_model_arguments,
     add_opening_argument,
+    add_point_score_argument,
     add_tta_argument,
     detector_from_args,
 )
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_opening_argument(parser)
     add_min_opening_argument(parser)
     add_tta_argument(parser)
+    add_point_score_argument(parser)
     add_candidate_arguments(parser)
     parser.add_argument(
         "--gripper-base-m", type=float, default=None,

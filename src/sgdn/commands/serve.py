@@ -9,6 +9,7 @@ from sgdn.commands._options import (
     add_dtype_argument,
     add_model_arguments,
     add_opening_argument,
+    add_point_score_argument,
     add_tta_argument,
     checkpoint_path,
 )
@@ -53,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_opening_argument(parser)
     add_candidate_arguments(parser)
     add_tta_argument(parser)
+    add_point_score_argument(parser)
     parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
     )
@@ -83,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,
         http=args.http, loop=args.loop, opening=args.opening, candidates=args.candidates,
         clearance_px=args.clearance_px, direction_floor=args.direction_floor, tta=args.tta,
+        point_score=args.point_score,
     )  # fmt: skip
     serve(settings)
     return 0

@@ -283,7 +283,7 @@ class GraspDetector:
         :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
         them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
         ``candidates``, ``clearance_px``, ``direction_floor``, ``tta``, ``confidence_threshold``,
-        ``min_distance``, ``base_px``, ``sigma``, ``min_opening_px``.
+        ``min_distance``, ``base_px``, ``sigma``, ``min_opening_px``, ``point_score``.
         """
         decoder_keys = (
             "confidence_threshold",
@@ -291,6 +291,7 @@ class GraspDetector:
             "base_px",
             "sigma",
             "min_opening_px",
+            "point_score",
         )
         decoder = GraspDecoder.from_config(
             cfg, **{k: overrides.pop(k) for k in decoder_keys if k in overrides}

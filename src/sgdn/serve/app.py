@@ -105,6 +105,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "dtype": detector.dtype,
         "opening": detector.opening,
         "min_opening_px": detector.decoder.min_opening_px,
+        "point_score": detector.decoder.point_score,
         "candidates": detector.candidates,
         "clearance_px": detector.clearance_px,
         "direction_floor": detector.direction_floor,

@@ -33,6 +33,7 @@ class ServerSettings:
     clearance_px: float = 0.0  # the gripper's pre-grasp margin a side, pixels
     direction_floor: float | None = None  # checked directions' least probability (None: 0.05)
     tta: str = "none"  # test-time averaging: sgdn.detect.tta.TTA_MODES
+    point_score: str | None = None  # grasp points ranked by (None: the model's train.point_score)
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     http: str = "auto"  # uvicorn's HTTP parser: auto (httptools when installed), httptools, h11
     loop: str = "auto"  # uvicorn's event loop: auto (uvloop when installed), uvloop, asyncio
@@ -120,6 +121,7 @@ def load_detector(settings: ServerSettings):
         compile=settings.compile, opening=settings.opening, candidates=settings.candidates,
         clearance_px=settings.clearance_px, tta=settings.tta,
         **({} if floor is None else {"direction_floor": floor}),
+        **({} if settings.point_score is None else {"point_score": settings.point_score}),
     )  # fmt: skip
     size = detector.input_size
     blank = np.zeros((size, size, 3), np.uint8)
