@@ -141,8 +141,8 @@ def point_score_map(outputs: Any, sigma: float = 0.0, point_score: str = "grasp"
         raise ValueError(f"point score must be one of {POINT_SCORES}, got {point_score!r}")
     confidence, angle, _ = _check_outputs(outputs)
     prob = smoothed_probability(confidence, sigma)
-    if point_score == "grasp-x-direction":
-        prob = prob * torch.sigmoid(angle.float()).amax(dim=1)
+    if point_score == "grasp-x-direction":  # sigmoid is monotonic: the max logit's sigmoid
+        prob = prob * torch.sigmoid(angle.amax(dim=1).float())
     return prob
 
 
