@@ -99,3 +99,12 @@ def test_unquoted_word_boolean_in_yaml_says_to_quote(tmp_path):
     path.write_text("train:\n  amp: off\n")
     with pytest.raises(ValueError, match="quote"):
         load_config(path)
+
+
+def test_a_key_written_twice_is_refused_with_its_lines(tmp_path):
+    path = tmp_path / "twice.yaml"
+    path.write_text("train:\n  lr: 1.0e-3\n  epochs: 3\n  lr: 2.0e-3\n")
+    with pytest.raises(ValueError, match=r"twice.yaml: .*'lr' appears twice \(lines 2 and 4\)"):
+        load_config(path)
+    path.write_text("train:\n  lr: 2.0e-3\n  epochs: 3\n")
+    assert load_config(path).train.lr == 2.0e-3

@@ -452,6 +452,25 @@ def _parse_override_value(text: str) -> Any:
     return value
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a mapping naming one key twice (YAML keeps the last one
+    without a word, so an edited config could silently lose a setting)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None,
+                    f"key {key!r} appears twice (lines {seen[key] + 1} and "
+                    f"{key_node.start_mark.line + 1})",
+                    key_node.start_mark,
+                )  # fmt: skip
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_config(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> ExperimentConfig:
     """Read an experiment YAML file (``None``: the defaults) and apply ``overrides``."""
     data: dict = {}
@@ -461,7 +480,7 @@ def load_config(path: str | Path | None, overrides: typing.Sequence[str] = ()) -
             raise FileNotFoundError(f"config file {path} does not exist")
         with open(path, encoding="utf-8") as handle:
             try:
-                data = yaml.safe_load(handle) or {}
+                data = yaml.load(handle, Loader=_UniqueKeyLoader) or {}
             except yaml.YAMLError as error:
                 raise ValueError(f"{path}: not valid YAML: {error}") from error
         if not isinstance(data, dict):
