@@ -235,3 +235,10 @@ def test_eval_and_predict_take_the_point_score(checkpoint, tmp_path):
         assert main([*run, "--threshold", "0.0", "--point-score", mode]) == 0
         scores[mode] = json.loads((folder / "a.json").read_text())["grasps"][0]["score"]
     assert scores["grasp-x-direction"] < scores["grasp"]  # times a probability below 1
+    report = tmp_path / "bench.json"
+    bench = ["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "1", "--warmup", "0",
+             "--iterations", "1", "--image-size", "48x80", "--point-score", "grasp-x-direction",
+             "--json", str(report)]  # fmt: skip
+    assert main(bench) == 0
+    results = json.loads(report.read_text())["results"]
+    assert {r["point_score"] for r in results} == {"grasp-x-direction"}

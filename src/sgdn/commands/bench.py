@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sgdn.commands._options import add_float_heads_argument, add_tta_argument
+from sgdn.commands._options import (
+    add_float_heads_argument,
+    add_point_score_argument,
+    add_tta_argument,
+)
 
 NAME = "bench"
 HELP = "Benchmark a checkpoint or a config: latency, images/s (network and end to end), memory."
@@ -35,6 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="torch.compile the network (the first call's time is reported separately)",
     )  # fmt: skip
     add_tta_argument(parser)
+    add_point_score_argument(parser)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--image-size", default="480x640", help="end-to-end image HxW")
@@ -70,10 +75,12 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     # --config: its random weights, saved once, so every precision runs the same weights
     checkpoint = args.checkpoint or _random_checkpoint(args, Path(tmp) / "random.pt")
 
+    ranked = {} if args.point_score is None else {"point_score": args.point_score}
+
     def build(dtype):
         return GraspDetector.from_checkpoint(
             checkpoint, device=args.device, dtype=dtype, channels_last=args.channels_last,
-            compile=args.compile, tta=args.tta,
+            compile=args.compile, tta=args.tta, **ranked,
         )  # fmt: skip
 
     if args.dtype != "all":
@@ -107,7 +114,8 @@ def _int8_detector(args: argparse.Namespace, checkpoint, tmp: str):
         checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration,
         float_heads=args.float_heads,
     )  # fmt: skip
-    return GraspDetector.from_checkpoint(path, tta=args.tta)
+    ranked = {} if args.point_score is None else {"point_score": args.point_score}
+    return GraspDetector.from_checkpoint(path, tta=args.tta, **ranked)
 
 
 def _random_checkpoint(args: argparse.Namespace, path):
@@ -161,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
                     "dtype": detector.dtype,
                     "backend": detector.backend,
                     "tta": detector.tta,
+                    "point_score": detector.decoder.point_score,
                     **extra,
                 }
                 for row in rows

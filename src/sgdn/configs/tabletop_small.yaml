@@ -35,6 +35,7 @@ train:
   confidence_threshold: 0.05  # report the best pixel unless it is clearly not a grasp
   confidence_sigma: 3.0  # pick the best neighbourhood, not the best pixel (README "Real photos")
   min_opening_px: 20  # network-input pixels: 36 px of a Cornell photo (README "Real photos")
+  point_score: grasp-x-direction  # points ranked by grasp x direction probability (README)
   num_workers: 2
   num_threads: 1  # a shared 2-core CPU: one torch thread per process is several times faster
   device: cpu
