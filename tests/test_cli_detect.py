@@ -204,18 +204,29 @@ def test_eval_predict_and_bench_take_test_time_averaging(checkpoint, tmp_path):
     averaged = json.loads(out.read_text())
     assert averaged["tta"] == "rot4" and averaged["num_images"] == plain["num_images"] == 4
     image = write_image(tmp_path / "a.png")
-    grasps = {}
-    for mode in ("none", "d4"):
-        folder = tmp_path / f"pred-{mode}"
-        run = ["predict", "--checkpoint", str(checkpoint), str(image), "--out", str(folder)]
-        assert main([*run, "--threshold", "0.0", "--tta", mode]) == 0
-        grasps[mode] = json.loads((folder / "a.json").read_text())["grasps"][0]
+    grasps = {
+        mode: _best_grasp(checkpoint, image, tmp_path, "--tta", mode) for mode in ("none", "d4")
+    }
     assert grasps["none"] != grasps["d4"]  # a random network: its copies disagree
+    results = _bench_results(checkpoint, tmp_path, "--tta", "hflip")
+    assert {r["tta"] for r in results} == {"hflip"}
+
+
+def _best_grasp(checkpoint, image, tmp_path, flag, value) -> dict:
+    """The best grasp (PRED.json keys) ``sgdn predict FLAG VALUE`` gives for ``image``."""
+    folder = tmp_path / f"pred-{value}"
+    run = ["predict", "--checkpoint", str(checkpoint), str(image), "--out", str(folder)]
+    assert main([*run, "--threshold", "0.0", flag, value]) == 0
+    return json.loads((folder / "a.json").read_text())["grasps"][0]
+
+
+def _bench_results(checkpoint, tmp_path, *flags) -> list[dict]:
+    """The result rows of one tiny ``sgdn bench`` call with ``flags``."""
     report = tmp_path / "bench.json"
     bench = ["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "1", "--warmup", "0",
-             "--iterations", "1", "--image-size", "48x80", "--tta", "hflip", "--json", str(report)]  # fmt: skip
+             "--iterations", "1", "--image-size", "48x80", *flags, "--json", str(report)]  # fmt: skip
     assert main(bench) == 0
-    assert {r["tta"] for r in json.loads(report.read_text())["results"]} == {"hflip"}
+    return json.loads(report.read_text())["results"]
 
 
 def test_eval_and_predict_take_the_point_score(checkpoint, tmp_path):
@@ -228,17 +239,10 @@ def test_eval_and_predict_take_the_point_score(checkpoint, tmp_path):
                  "grasp-x-direction"]) == 0  # fmt: skip
     assert json.loads(out.read_text())["point_score"] == "grasp-x-direction"
     image = write_image(tmp_path / "a.png")
-    scores = {}
-    for mode in ("grasp", "grasp-x-direction"):
-        folder = tmp_path / f"pred-{mode}"
-        run = ["predict", "--checkpoint", str(checkpoint), str(image), "--out", str(folder)]
-        assert main([*run, "--threshold", "0.0", "--point-score", mode]) == 0
-        scores[mode] = json.loads((folder / "a.json").read_text())["grasps"][0]["score"]
+    scores = {
+        mode: _best_grasp(checkpoint, image, tmp_path, "--point-score", mode)["score"]
+        for mode in ("grasp", "grasp-x-direction")
+    }
     assert scores["grasp-x-direction"] < scores["grasp"]  # times a probability below 1
-    report = tmp_path / "bench.json"
-    bench = ["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "1", "--warmup", "0",
-             "--iterations", "1", "--image-size", "48x80", "--point-score", "grasp-x-direction",
-             "--json", str(report)]  # fmt: skip
-    assert main(bench) == 0
-    results = json.loads(report.read_text())["results"]
+    results = _bench_results(checkpoint, tmp_path, "--point-score", "grasp-x-direction")
     assert {r["point_score"] for r in results} == {"grasp-x-direction"}
