@@ -86,6 +86,7 @@ def test_health_model_and_openapi(server):
     )
     assert model["num_angle_bins"] == 12 and model["input_size"] == 64
     assert model["min_opening_px"] == 0.0  # the checkpoint's train.min_opening_px
+    assert model["point_score"] == "grasp"  # the checkpoint's train.point_score
     # sgdn serve's idle OpenMP threads sleep unless the environment chose otherwise
     assert model["omp_wait_policy"] == os.environ.get("OMP_WAIT_POLICY", "PASSIVE")
     # no --threads: measured at start-up on a CPU of several cores, the fewest within 5 %
