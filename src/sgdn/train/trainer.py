@@ -304,17 +304,18 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
     scheduler = _scheduler(optimizer, cfg)
     start_epoch = 0
     average = WeightAverage(model, cfg.train.ema_decay) if cfg.train.ema_decay else None
+    say = log if runtime.is_main else (lambda _line: None)  # once, not once a process
     if resume:
         start_epoch = run.restore(model, optimizer, scheduler, cfg, average)
-        log(f"resuming {run.path} after epoch {start_epoch}")
+        say(f"resuming {run.path} after epoch {start_epoch}")
     elif cfg.model.init_weights:
         source = weights_file(cfg.model.init_weights)
         load_init_weights(model, source, cfg.model)
         named = "" if str(source) == cfg.model.init_weights else f" ({source})"
-        log(f"network weights from {cfg.model.init_weights}{named}")
-        seen = validation_seen_by_start(cfg, source)
+        say(f"network weights from {cfg.model.init_weights}{named}")
+        seen = validation_seen_by_start(cfg, source) if runtime.is_main else []
         if seen:
-            log(
+            say(
                 f"warning: the start {cfg.model.init_weights} trained on {' + '.join(seen)}, "
                 f"which this run splits ({cfg.data.split}): its validation scores images the "
                 "start has seen, not unseen objects (start elsewhere, e.g. "
