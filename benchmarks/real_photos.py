@@ -76,6 +76,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from sgdn.config import POINT_SCORES
 from sgdn.detect.tta import TTA_MODES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -482,7 +483,7 @@ def main() -> int:
         "--tta", choices=TTA_MODES, default="none", help="sgdn eval --tta (turned/mirrored copies)"
     )
     parser.add_argument(
-        "--point-score", choices=["grasp", "grasp-x-direction"], default=None,
+        "--point-score", choices=POINT_SCORES, default=None,
         help="sgdn eval --point-score (default: each checkpoint's train.point_score)",
     )  # fmt: skip
     parser.add_argument("--tag", default="", help="eval files eval-CROP-TAG.json")

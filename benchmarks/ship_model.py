@@ -20,6 +20,8 @@ import argparse
 import json
 from pathlib import Path
 
+from sgdn.config import POINT_SCORES
+
 FOLDER = Path(__file__).resolve().parents[1] / "src" / "sgdn" / "pretrained"
 
 
@@ -30,7 +32,7 @@ def main() -> int:
     parser.add_argument("--summary", required=True)
     parser.add_argument("--confidence-sigma", type=float, default=None)
     parser.add_argument("--min-opening", type=float, default=None, metavar="PX")
-    parser.add_argument("--point-score", choices=["grasp", "grasp-x-direction"], default=None)
+    parser.add_argument("--point-score", choices=POINT_SCORES, default=None)
     args = parser.parse_args()
     from sgdn.pretrained import export_pretrained
 

@@ -21,6 +21,10 @@ from typing import Any
 
 import yaml
 
+POINT_SCORES = ("grasp", "grasp-x-direction")
+"""What grasp points are ranked by (``train.point_score``; :func:`sgdn.decoding.point_score_map`).
+Here, not in :mod:`sgdn.decoding`, so that configs and command-line parsers need no torch."""
+
 
 def _check(ok: bool, message: str) -> None:
     """Raise ``ValueError(message)`` unless ``ok`` (every range check of the configs)."""
@@ -118,7 +122,7 @@ class TrainConfig:
     # openings as they are (paper). The gripper opens wider than what it grasps, while a width
     # head trained on a few dozen photos can read a few pixels on a thin object
     min_opening_px: float = 0.0
-    # What grasp points are ranked by in validation and detection (sgdn.decoding.POINT_SCORES):
+    # What grasp points are ranked by in validation and detection (POINT_SCORES):
     # "grasp" the grasp probability (paper); "grasp-x-direction" that times the probability of
     # the point's most probable angle class (a point whose direction is sure wins)
     point_score: str = "grasp"
@@ -153,7 +157,7 @@ class TrainConfig:
             f"train.min_opening_px must be >= 0 pixels, got {floor}",
         )
         _check(
-            self.point_score in ("grasp", "grasp-x-direction"),
+            self.point_score in POINT_SCORES,
             f"train.point_score must be 'grasp' or 'grasp-x-direction', got {self.point_score!r}",
         )
         _check(

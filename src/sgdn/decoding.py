@@ -44,15 +44,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from sgdn.config import POINT_SCORES
 from sgdn.data.affine import invert_affine, map_grasp
 from sgdn.encoding import bin_to_angle, decode_width
 from sgdn.geometry import DEFAULT_BASE_PX, TriangleGrasp
 
 ANGLE_THRESHOLD = 0.5
 """A class counts as one of the point's valid directions when its probability exceeds this."""
-
-POINT_SCORES = ("grasp", "grasp-x-direction")
-"""What grasp points are ranked by (:func:`point_score_map`)."""
 
 
 @dataclass(frozen=True)

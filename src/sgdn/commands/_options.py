@@ -99,11 +99,12 @@ def add_min_opening_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def add_point_score_argument(parser: argparse.ArgumentParser) -> None:
-    """``--point-score``: what grasp points are ranked by (the values of
-    :data:`sgdn.decoding.POINT_SCORES`, not imported: parsers stay light; a test checks they
-    agree; default: the model's ``train.point_score``)."""
+    """``--point-score``: what grasp points are ranked by (:data:`sgdn.config.POINT_SCORES`;
+    default: the model's ``train.point_score``)."""
+    from sgdn.config import POINT_SCORES
+
     parser.add_argument(
-        "--point-score", choices=["grasp", "grasp-x-direction"], default=None,
+        "--point-score", choices=POINT_SCORES, default=None,
         help="rank grasp points by the grasp probability (grasp) or by it times the most "
         "probable direction's probability (grasp-x-direction); default: the model's "
         "train.point_score",

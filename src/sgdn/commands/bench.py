@@ -75,12 +75,10 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     # --config: its random weights, saved once, so every precision runs the same weights
     checkpoint = args.checkpoint or _random_checkpoint(args, Path(tmp) / "random.pt")
 
-    ranked = {} if args.point_score is None else {"point_score": args.point_score}
-
     def build(dtype):
         return GraspDetector.from_checkpoint(
             checkpoint, device=args.device, dtype=dtype, channels_last=args.channels_last,
-            compile=args.compile, tta=args.tta, **ranked,
+            compile=args.compile, tta=args.tta, **_ranking(args),
         )  # fmt: skip
 
     if args.dtype != "all":
@@ -114,8 +112,12 @@ def _int8_detector(args: argparse.Namespace, checkpoint, tmp: str):
         checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration,
         float_heads=args.float_heads,
     )  # fmt: skip
-    ranked = {} if args.point_score is None else {"point_score": args.point_score}
-    return GraspDetector.from_checkpoint(path, tta=args.tta, **ranked)
+    return GraspDetector.from_checkpoint(path, tta=args.tta, **_ranking(args))
+
+
+def _ranking(args: argparse.Namespace) -> dict:
+    """``--point-score`` as a detector override (none: the checkpoint's own)."""
+    return {} if args.point_score is None else {"point_score": args.point_score}
 
 
 def _random_checkpoint(args: argparse.Namespace, path):
