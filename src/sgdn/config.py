@@ -419,9 +419,41 @@ def _from_dict(cls: type, data: dict, where: str) -> Any:
     return cls(**kwargs)
 
 
-def config_from_dict(data: dict) -> ExperimentConfig:
-    """Rebuild an :class:`ExperimentConfig` from :func:`config_to_dict` output (or YAML)."""
-    return _from_dict(ExperimentConfig, dict(data or {}), "")
+LEGACY_KEYS: dict[str, str | None] = {}
+"""Keys of earlier sgdn releases: ``"section.field"`` -> its new ``"section.field"`` (moved), or
+None (removed: docs/experiments.md says what it was and why it left). Checkpoints and shipped
+models written before a change keep loading: :func:`upgrade_config_dict` moves their values and
+drops removed keys. The one home of every rename."""
+
+
+def upgrade_config_dict(data: dict, strict: bool = False) -> dict:
+    """``data`` (a plain config dict) with :data:`LEGACY_KEYS` applied: a moved key's value goes
+    to its new place (unless that is set too), a removed key is dropped. ``strict`` (a config
+    file a user edits): a removed key is refused, naming docs/experiments.md, instead."""
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in (data or {}).items()}
+    for old, new in LEGACY_KEYS.items():
+        section, _, name = old.partition(".")
+        node = data.get(section)
+        if not isinstance(node, dict) or name not in node:
+            continue
+        value = node.pop(name)
+        if new is None:
+            _check(
+                not strict,
+                f"{old} was removed from sgdn (docs/experiments.md says why); delete it",
+            )
+            continue
+        new_section, _, new_name = new.partition(".")
+        target = data.setdefault(new_section, {})
+        if isinstance(target, dict):
+            target.setdefault(new_name, value)
+    return data
+
+
+def config_from_dict(data: dict, strict: bool = False) -> ExperimentConfig:
+    """Rebuild an :class:`ExperimentConfig` from :func:`config_to_dict` output (or YAML), after
+    :func:`upgrade_config_dict` (``strict`` as there)."""
+    return _from_dict(ExperimentConfig, upgrade_config_dict(dict(data or {}), strict), "")
 
 
 def apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
@@ -491,7 +523,7 @@ def load_config(path: str | Path | None, overrides: typing.Sequence[str] = ()) -
             raise ValueError(f"{path}: expected a mapping with model/loss/train/data sections")
     data = apply_overrides(data, overrides)
     try:
-        return config_from_dict(data)
+        return config_from_dict(data, strict=True)
     except (TypeError, ValueError) as error:
         where = f"{path}: " if path is not None else ""
         raise ValueError(f"{where}{error}") from error
