@@ -8,9 +8,9 @@ export_pretrained`) and its entry in ``registry.json`` (file, bytes, sha256, sum
 card ``src/sgdn/pretrained/NAME.md`` is written by hand: it holds the measured numbers.
 
 ``--confidence-sigma S``, ``--min-opening PX`` and ``--point-score P`` store another decoding in
-the shipped config (``train.confidence_sigma``: the smoothing of the grasp-probability map;
-``train.min_opening_px``: the narrowest opening; ``train.point_score``: what grasp points are
-ranked by); the weights are unchanged. The
+the shipped config's ``detect`` section (``detect.sigma``: the smoothing of the
+grasp-probability map; ``detect.min_opening_px``: the narrowest opening; ``detect.point_score``:
+what grasp points are ranked by); the weights are unchanged. The
 checkpoint may be a shipped model file itself, to re-ship it so.
 """
 
@@ -37,12 +37,12 @@ def main() -> int:
     from sgdn.pretrained import export_pretrained
 
     file = f"{args.name}.pt"
-    train = {} if args.confidence_sigma is None else {"confidence_sigma": args.confidence_sigma}
+    detect = {} if args.confidence_sigma is None else {"sigma": args.confidence_sigma}
     if args.min_opening is not None:
-        train["min_opening_px"] = args.min_opening
+        detect["min_opening_px"] = args.min_opening
     if args.point_score is not None:
-        train["point_score"] = args.point_score
-    info = export_pretrained(args.checkpoint, FOLDER / file, train=train)
+        detect["point_score"] = args.point_score
+    info = export_pretrained(args.checkpoint, FOLDER / file, detect=detect)
     registry_path = FOLDER / "registry.json"
     registry = json.loads(registry_path.read_text())
     registry[args.name] = {"file": file, **info, "summary": args.summary}

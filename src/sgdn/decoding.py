@@ -351,18 +351,18 @@ class GraspDecoder:
 
     @classmethod
     def from_config(cls, cfg: Any, **overrides: Any) -> GraspDecoder:
-        """The decoder of an experiment: ``train.confidence_threshold``,
-        ``train.confidence_sigma``, ``train.min_opening_px``, ``train.point_score`` and
-        ``data.gripper_base_px``
-        (``None`` in configs written before it was resolved at the start of training: the
-        paper's 40 px), unless given in ``overrides``."""
-        base = cfg.data.gripper_base_px
+        """The decoder of an experiment: ``detect.confidence_threshold``, ``detect.sigma``,
+        ``detect.min_distance``, ``detect.min_opening_px``, ``detect.point_score`` and
+        ``data.gripper_base_px`` (``None`` in configs written before it was resolved at the start
+        of training: the paper's 40 px), unless given in ``overrides``."""
+        detect, base = cfg.detect, cfg.data.gripper_base_px
         settings = {
-            "confidence_threshold": cfg.train.confidence_threshold,
-            "sigma": float(cfg.train.confidence_sigma),
+            "confidence_threshold": detect.confidence_threshold,
+            "min_distance": detect.min_distance,
+            "sigma": float(detect.sigma),
             "base_px": DEFAULT_BASE_PX if base is None else float(base),
-            "min_opening_px": float(cfg.train.min_opening_px),
-            "point_score": cfg.train.point_score,
+            "min_opening_px": float(detect.min_opening_px),
+            "point_score": detect.point_score,
         }
         settings.update(overrides)
         return cls(**settings)

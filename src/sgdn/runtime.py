@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
-from sgdn.config import TrainConfig
+from sgdn.config import DTYPES, TrainConfig
 
 PRECISIONS: dict[str, torch.dtype | None] = {
     "fp32": None,
@@ -30,8 +30,6 @@ PRECISIONS: dict[str, torch.dtype | None] = {
     "fp16": torch.float16,
 }
 """Inference precisions of a PyTorch model by name; ``None`` runs float32 without autocast."""
-DTYPES = ("auto", "fp32", "bf16", "fp16", "int8")
-"""What ``--dtype`` accepts; int8 runs a quantised ONNX model (``sgdn export --quantize int8``)."""
 BF16_FLAGS = ("amx_bf16", "avx512_bf16")  # CPU flags of native bf16 arithmetic
 INT8_FLAGS = ("amx_int8", "avx512_vnni", "avx_vnni")  # CPU flags of fast int8 dot products
 

@@ -1,8 +1,11 @@
-"""Flags shared by several commands (not a command): the rectangle metric's, the precision."""
+"""Flags shared by several commands (not a command): the rectangle metric's, the detection
+settings' (the same names on every command that detects), the model's source."""
 
 from __future__ import annotations
 
 import argparse
+
+from sgdn.config import DTYPES, OPENINGS, POINT_SCORES, TTA_MODES
 
 
 def add_metric_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,15 +46,6 @@ def metric_settings_from_args(args: argparse.Namespace):
     )
 
 
-def add_dtype_argument(parser: argparse.ArgumentParser, extra: tuple[str, ...] = ()) -> None:
-    """``--dtype``: the inference precision (:data:`sgdn.runtime.DTYPES`)."""
-    parser.add_argument(
-        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8", *extra], default="auto",
-        help="precision (auto: bf16 where the hardware computes it natively, else fp32; int8: "
-        "an int8 .onnx from sgdn export --quantize int8)",
-    )  # fmt: skip
-
-
 def add_float_heads_argument(parser: argparse.ArgumentParser) -> None:
     """``--float-heads``: what of the heads an int8 model keeps float (``sgdn export``, ``bench``;
     the values of :data:`sgdn.detect.export.FLOAT_HEADS`, not imported: parsers stay light)."""
@@ -63,84 +57,94 @@ def add_float_heads_argument(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def add_opening_argument(parser: argparse.ArgumentParser) -> None:
-    """``--opening``: where a grasp's width comes from (the values of
-    :data:`sgdn.detect.opening.OPENINGS` and its ``DEFAULT_OPENING``, not imported: parsers
-    stay light; a test checks they agree)."""
-    parser.add_argument(
-        "--opening", choices=["fingers", "depth", "network"], default="fingers",
-        help="grasp opening: the width head's, widened where the depth shows the object wider "
-        "along the closing line and then until no fingertip lands on it (fingers, the default; "
-        "no depth, no change), widened along the closing line only (depth), or the width "
-        "head's alone (network)",
-    )  # fmt: skip
+DETECT_FLAGS: dict[str, dict] = {
+    "confidence_threshold": {
+        "type": float, "metavar": "P", "aliases": ("--threshold",),
+        "help": "a grasp point's score must exceed P, else no grasp",
+    },
+    "sigma": {
+        "type": float, "metavar": "PX",
+        "help": "smooth the grasp-probability map by a Gaussian of PX network-input pixels "
+        "before picking grasps (0: off)",
+    },
+    "min_distance": {
+        "type": int, "metavar": "PX", "help": "multi-grasp peaks at least PX input pixels apart",
+    },
+    "min_opening_px": {
+        "type": float, "metavar": "PX", "aliases": ("--min-opening",),
+        "help": "open every grasp at least PX network-input pixels (0: the width head's)",
+    },
+    "point_score": {
+        "choices": POINT_SCORES,
+        "help": "rank grasp points by the grasp probability (grasp) or by it times the most "
+        "probable direction's probability (grasp-x-direction)",
+    },
+    "crop": {"choices": ("center", "object"), "help": "label-free crop of each image"},
+    "opening": {
+        "choices": OPENINGS,
+        "help": "grasp opening: the width head's, widened where the depth shows the object "
+        "wider along the closing line and then until no fingertip lands on it (fingers; no "
+        "depth, no change), along the closing line only (depth), or the width head's (network)",
+    },
+    "candidates": {
+        "type": int, "metavar": "N",
+        "help": "with depth: N grasp peaks, each in every direction the network gives more than "
+        "--direction-floor, those whose fingertips land on nothing above the table first (1: "
+        "the most confident point alone)",
+    },
+    "clearance_px": {
+        "type": float, "metavar": "C",
+        "help": "with --candidates: how much wider than the grasp the gripper opens, a side, "
+        "in pixels",
+    },
+    "direction_floor": {
+        "type": float, "metavar": "P",
+        "help": "with --candidates: a peak's directions are the classes more probable than P "
+        "(0.5: the likely ones alone)",
+    },
+    "tta": {
+        "choices": TTA_MODES,
+        "help": "average the network's maps over copies of each input: mirrored (hflip, 2 "
+        "passes), the four quarter turns (rot4, 4), both (d4, 8); none: one pass",
+    },
+    "dtype": {
+        "choices": DTYPES,
+        "help": "precision (auto: bf16 where the hardware computes it natively, else fp32; "
+        "int8: an int8 .onnx from sgdn export --quantize int8)",
+    },
+}  # fmt: skip
+"""The flag of every :class:`sgdn.config.DetectConfig` field: ``--`` and the name with dashes."""
 
 
-def add_tta_argument(parser: argparse.ArgumentParser) -> None:
-    """``--tta``: test-time averaging over turned and mirrored copies (the values of
-    :data:`sgdn.detect.tta.TTA_MODES`, not imported: parsers stay light; a test checks they
-    agree)."""
-    parser.add_argument(
-        "--tta", choices=["none", "hflip", "rot4", "d4"], default="none",
-        help="average the network's maps over copies of each input: mirrored (hflip, 2 "
-        "passes), the four quarter turns (rot4, 4 passes), both (d4, 8 passes); none: one pass, "
-        "the default",
-    )  # fmt: skip
-
-
-def add_min_opening_argument(parser: argparse.ArgumentParser) -> None:
-    """``--min-opening PX``: the narrowest opening a grasp is decoded with (``GraspDecoder.
-    min_opening_px``; default: the model's ``train.min_opening_px``)."""
-    parser.add_argument(
-        "--min-opening", type=float, default=None, metavar="PX",
-        help="open every grasp at least this many network-input pixels (default: the model's "
-        "train.min_opening_px; 0: the width head's openings as they are)",
-    )  # fmt: skip
-
-
-def add_point_score_argument(parser: argparse.ArgumentParser) -> None:
-    """``--point-score``: what grasp points are ranked by (:data:`sgdn.config.POINT_SCORES`;
-    default: the model's ``train.point_score``)."""
-    from sgdn.config import POINT_SCORES
-
-    parser.add_argument(
-        "--point-score", choices=POINT_SCORES, default=None,
-        help="rank grasp points by the grasp probability (grasp) or by it times the most "
-        "probable direction's probability (grasp-x-direction); default: the model's "
-        "train.point_score",
-    )  # fmt: skip
-
-
-def add_candidate_arguments(
-    parser: argparse.ArgumentParser, candidates: int = 1, clearance: bool = True
+def add_detect_arguments(
+    parser: argparse.ArgumentParser,
+    only: tuple[str, ...] | None = None,
+    defaults: dict | None = None,
+    extra_dtypes: tuple[str, ...] = (),
 ) -> None:
-    """``--candidates`` (default ``candidates``), ``--clearance-px`` (with ``clearance``; ``sgdn
-    sim`` takes it from its gripper), ``--direction-floor``: grasps whose fingertips are clear in
-    the depth image first (:class:`sgdn.detect.detector.GraspDetector`; its defaults not
-    imported: parsers stay light)."""
-    parser.add_argument(
-        "--candidates", type=int, default=candidates, metavar="N",
-        help="with depth: N grasp peaks, each in every direction the network gives more than "
-        "--direction-floor, those whose fingertips land on nothing above the table first "
-        f"({candidates}; 1: the most confident point alone)",
-    )  # fmt: skip
-    if clearance:
-        parser.add_argument(
-            "--clearance-px", type=float, default=0.0, metavar="C",
-            help="with --candidates: how much wider than the grasp the gripper opens, a side, "
-            "in pixels (0)",
-        )  # fmt: skip
-    parser.add_argument(
-        "--direction-floor", type=float, default=None, metavar="P",
-        help="with --candidates: a peak's directions are the classes more probable than P "
-        "(default: the detector's, 0.05; 0.5: the likely ones alone)",
-    )  # fmt: skip
+    """The detection flags (:data:`DETECT_FLAGS`; ``only``: some of them), each ``None`` by
+    default: the model's ``detect`` value (``defaults``: another default for some)."""
+    group = parser.add_argument_group(
+        "detection", "override the model's detect settings (default: the model's detect.NAME)"
+    )
+    defaults = defaults or {}
+    for name, spec in DETECT_FLAGS.items():
+        if only is not None and name not in only:
+            continue
+        spec = dict(spec)
+        flags = ("--" + name.replace("_", "-"), *spec.pop("aliases", ()))
+        if name == "dtype":
+            spec["choices"] = (*spec["choices"], *extra_dtypes)
+        default = defaults.get(name)
+        if default is not None:
+            spec["help"] += f" (default here: {default})"
+        group.add_argument(*flags, dest=name, default=default, **spec)
 
 
-def candidate_settings(args: argparse.Namespace) -> dict:
-    """The detector settings :func:`add_candidate_arguments` gave (none when not added)."""
-    chosen = {k: getattr(args, k, None) for k in ("candidates", "clearance_px", "direction_floor")}
-    return {k: v for k, v in chosen.items() if v is not None}
+def detect_overrides(args: argparse.Namespace) -> dict:
+    """The :class:`~sgdn.config.DetectConfig` fields the detection flags gave (not None)."""
+    chosen = {name: getattr(args, name, None) for name in DETECT_FLAGS}
+    return {name: value for name, value in chosen.items() if value is not None}
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -154,22 +158,14 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def detector_from_args(args: argparse.Namespace, **overrides):
+def detector_from_args(args: argparse.Namespace, **options):
     """The :class:`~sgdn.detect.detector.GraspDetector` that ``--checkpoint`` / ``--model``
-    name, on ``args.device``."""
+    name, on ``args.device``, with the detection flags' overrides (``options`` as
+    :meth:`~sgdn.detect.detector.GraspDetector.from_config`'s win over them)."""
     from sgdn.detect.detector import GraspDetector
 
-    if getattr(args, "opening", None) is not None:
-        overrides.setdefault("opening", args.opening)
-    if getattr(args, "min_opening", None) is not None:
-        overrides.setdefault("min_opening_px", args.min_opening)
-    if getattr(args, "tta", None) is not None:
-        overrides.setdefault("tta", args.tta)
-    if getattr(args, "point_score", None) is not None:
-        overrides.setdefault("point_score", args.point_score)
-    for key, value in candidate_settings(args).items():
-        overrides.setdefault(key, value)
-    return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **overrides)
+    options = {**detect_overrides(args), **options}
+    return GraspDetector.from_checkpoint(checkpoint_path(args), device=args.device, **options)
 
 
 def model_source(args: argparse.Namespace) -> str:

@@ -5,11 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sgdn.commands._options import (
-    add_float_heads_argument,
-    add_point_score_argument,
-    add_tta_argument,
-)
+from sgdn.commands._options import add_detect_arguments, add_float_heads_argument, detect_overrides
 
 NAME = "bench"
 HELP = "Benchmark a checkpoint or a config: latency, images/s (network and end to end), memory."
@@ -22,11 +18,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 (default cpu)")
     parser.add_argument("--batch-sizes", default="1,8,32", help="comma separated (default 1,8,32)")
     parser.add_argument(
-        "--dtype", choices=["auto", "fp32", "bf16", "fp16", "int8", "all"], default="auto",
-        help="precision (auto: bf16 where native, else fp32); all: every one this device "
-        "supports, side by side (int8 needs --calibration, or an int8 .onnx checkpoint)",
-    )  # fmt: skip
-    parser.add_argument(
         "--calibration", metavar="SPEC", help="dataset whose images calibrate an int8 model"
     )
     add_float_heads_argument(parser)
@@ -38,8 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--compile", action="store_true",
         help="torch.compile the network (the first call's time is reported separately)",
     )  # fmt: skip
-    add_tta_argument(parser)
-    add_point_score_argument(parser)
+    # --dtype all: every precision this device supports, side by side (int8 needs
+    # --calibration, or an int8 .onnx checkpoint)
+    add_detect_arguments(parser, extra_dtypes=("all",))
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--image-size", default="480x640", help="end-to-end image HxW")
@@ -76,9 +68,10 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     checkpoint = args.checkpoint or _random_checkpoint(args, Path(tmp) / "random.pt")
 
     def build(dtype):
+        precision = {} if dtype is None else {"dtype": dtype}
         return GraspDetector.from_checkpoint(
-            checkpoint, device=args.device, dtype=dtype, channels_last=args.channels_last,
-            compile=args.compile, tta=args.tta, **_ranking(args),
+            checkpoint, device=args.device, channels_last=args.channels_last,
+            compile=args.compile, **_settings(args), **precision,
         )  # fmt: skip
 
     if args.dtype != "all":
@@ -112,12 +105,12 @@ def _int8_detector(args: argparse.Namespace, checkpoint, tmp: str):
         checkpoint, "onnx", path, check=False, quantize="int8", calibration=calibration,
         float_heads=args.float_heads,
     )  # fmt: skip
-    return GraspDetector.from_checkpoint(path, tta=args.tta, **_ranking(args))
+    return GraspDetector.from_checkpoint(path, **_settings(args))
 
 
-def _ranking(args: argparse.Namespace) -> dict:
-    """``--point-score`` as a detector override (none: the checkpoint's own)."""
-    return {} if args.point_score is None else {"point_score": args.point_score}
+def _settings(args: argparse.Namespace) -> dict:
+    """The detection flags as detector overrides, but the precision (one per detector)."""
+    return {k: v for k, v in detect_overrides(args).items() if k != "dtype"}
 
 
 def _random_checkpoint(args: argparse.Namespace, path):
@@ -156,8 +149,9 @@ def run(args: argparse.Namespace) -> int:
         detectors = make_detectors(args, tmp)
         env = environment(next(iter(detectors.values())))
         print(describe_environment(env))
-        if args.tta != "none":
-            print(f"test-time averaging: {args.tta} (every image's copies in the network's time)")
+        tta = next(iter(detectors.values())).tta
+        if tta != "none":
+            print(f"test-time averaging: {tta} (every image's copies in the network's time)")
         results = []
         for detector in detectors.values():
             rows = benchmark(

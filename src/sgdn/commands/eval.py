@@ -12,13 +12,9 @@ import argparse
 import sys
 
 from sgdn.commands._options import (
-    add_dtype_argument,
+    add_detect_arguments,
     add_metric_arguments,
-    add_min_opening_argument,
     add_model_arguments,
-    add_opening_argument,
-    add_point_score_argument,
-    add_tta_argument,
     detector_from_args,
     metric_settings_from_args,
     model_source,
@@ -41,23 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", dest="json_out", help="write the result as JSON to this file")
     parser.add_argument("--failures", help="folder for the images scored wrong, drawn")
     parser.add_argument("--predictions-out", help="write the predictions as PRED.json")
-    parser.add_argument("--threshold", type=float, default=None, help="grasp probability")
-    parser.add_argument(
-        "--sigma", type=float, default=None,
-        help="smooth the grasp-probability map by a Gaussian of this many network-input pixels "
-        "before picking grasps (default: the checkpoint's train.confidence_sigma; 0: off)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--crop", choices=["center", "object"], default=None,
-        help="label-free evaluation crop (default: the checkpoint's data.eval_crop)",
-    )  # fmt: skip
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
-    add_dtype_argument(parser)
-    add_opening_argument(parser)
-    add_min_opening_argument(parser)
-    add_tta_argument(parser)
-    add_point_score_argument(parser)
+    add_detect_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,14 +54,7 @@ def run(args: argparse.Namespace) -> int:
     for path in (args.json_out, args.predictions_out):
         if path:
             check_writable(path)  # before the work, not after it
-    kwargs = {"dtype": args.dtype}
-    if args.threshold is not None:
-        kwargs["confidence_threshold"] = args.threshold
-    if args.sigma is not None:
-        kwargs["sigma"] = args.sigma
-    if args.crop is not None:
-        kwargs["crop"] = args.crop
-    detector = detector_from_args(args, **kwargs)
+    detector = detector_from_args(args)
     dataset = open_dataset(args.data)
     ids = held_out_ids(dataset, detector.config.data, args.split)
     result, predictions = evaluate_detector(detector, dataset, ids, settings, args.batch_size)

@@ -12,16 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from sgdn.commands._options import (
-    add_candidate_arguments,
-    add_dtype_argument,
-    add_min_opening_argument,
-    add_model_arguments,
-    add_opening_argument,
-    add_point_score_argument,
-    add_tta_argument,
-    detector_from_args,
-)
+from sgdn.commands._options import add_detect_arguments, add_model_arguments, detector_from_args
 
 NAME = "predict"
 HELP = "Detect grasps in images; write per-image JSON (grasps, 7D poses) and overlay PNGs."
@@ -42,16 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--intrinsics", default=None, help="JSON/YAML with fx, fy, cx, cy")
     parser.add_argument("--top-k", type=int, default=1, help="grasps per image (default 1)")
-    parser.add_argument("--threshold", type=float, default=None, help="grasp probability")
     parser.add_argument("--top-down", action="store_true", help="approach along the table normal")
     parser.add_argument("--device", default="auto", help="cpu, cuda, cuda:1 or auto")
     parser.add_argument("--no-overlay", action="store_true", help="skip the PNG overlays")
-    add_dtype_argument(parser)
-    add_opening_argument(parser)
-    add_min_opening_argument(parser)
-    add_tta_argument(parser)
-    add_point_score_argument(parser)
-    add_candidate_arguments(parser)
+    add_detect_arguments(parser)
     parser.add_argument(
         "--gripper-base-m", type=float, default=None,
         help="the gripper's base d in metres: with depth, grasps take it instead of the "
@@ -81,9 +66,7 @@ def run(args: argparse.Namespace) -> int:
     camera = read_camera_file(args.intrinsics) if args.intrinsics else None
     if args.depth and camera is None:
         raise ValueError("--depth needs --intrinsics FILE to compute 7D poses")
-    kwargs = {"dtype": args.dtype}
-    if args.threshold is not None:
-        kwargs["confidence_threshold"] = args.threshold
+    kwargs = {}
     if args.gripper_base_m is not None:
         from sgdn.pose import GripperSize
 
@@ -101,9 +84,6 @@ def run(args: argparse.Namespace) -> int:
 def _video(args: argparse.Namespace, source) -> int:
     from sgdn.detect.video import predict_video
 
-    kwargs = {"dtype": args.dtype}
-    if args.threshold is not None:
-        kwargs["confidence_threshold"] = args.threshold
-    detector = detector_from_args(args, **kwargs)
+    detector = detector_from_args(args)
     predict_video(detector, source, args.out, args.top_k, args.max_frames)
     return 0

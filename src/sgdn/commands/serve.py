@@ -5,13 +5,10 @@ from __future__ import annotations
 import argparse
 
 from sgdn.commands._options import (
-    add_candidate_arguments,
-    add_dtype_argument,
+    add_detect_arguments,
     add_model_arguments,
-    add_opening_argument,
-    add_point_score_argument,
-    add_tta_argument,
     checkpoint_path,
+    detect_overrides,
 )
 
 NAME = "serve"
@@ -50,11 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="where request images are decoded: in a thread each as they arrive (pool, the "
         "default) or in the inference lane that detects them, before its batch (lane)",
     )  # fmt: skip
-    add_dtype_argument(parser)
-    add_opening_argument(parser)
-    add_candidate_arguments(parser)
-    add_tta_argument(parser)
-    add_point_score_argument(parser)
+    add_detect_arguments(parser)
     parser.add_argument(
         "--max-body-mb", type=float, default=20.0, help="largest request body in MB (20)"
     )
@@ -82,10 +75,8 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     settings = ServerSettings(
         checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
-        workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,
-        http=args.http, loop=args.loop, opening=args.opening, candidates=args.candidates,
-        clearance_px=args.clearance_px, direction_floor=args.direction_floor, tta=args.tta,
-        point_score=args.point_score,
+        workers=args.workers, compile=args.compile, service=service, http=args.http,
+        loop=args.loop, detect=detect_overrides(args),
     )  # fmt: skip
     serve(settings)
     return 0

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sgdn.commands._options import add_candidate_arguments, add_opening_argument, checkpoint_path
+from sgdn.commands._options import add_detect_arguments, checkpoint_path
 from sgdn.sim.settings import GRIPPER_KINDS, POLICIES, SCENE_KINDS
 
 NAME = "sim"
@@ -33,8 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (1)")
     parser.add_argument("--json", default=None, metavar="OUT", help="write the report here")
     parser.add_argument("--video", default=None, metavar="DIR", help="videos + contact sheet")
-    add_opening_argument(parser)  # model policies only, as the two below
-    add_candidate_arguments(parser, candidates=10, clearance=False)  # the gripper's margin
+    # model policies only; the clearance is the simulated gripper's margin, not a flag here
+    add_detect_arguments(
+        parser, only=("opening", "candidates", "direction_floor"), defaults={"candidates": 10}
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -31,9 +31,10 @@ train:
 data:
   split: image-wise
   test_fraction: 0.25
-  eval_crop: center
   augment:
     crop_size: 64
     rotate: true
     zoom_range: [0.9, 1.1]
     center: label
+detect:
+  crop: center

@@ -32,10 +32,6 @@ train:
   lr_milestones: [20, 26]
   lr_gamma: 0.3
   val_every: 5
-  confidence_threshold: 0.05  # report the best pixel unless it is clearly not a grasp
-  confidence_sigma: 3.0  # pick the best neighbourhood, not the best pixel (README "Real photos")
-  min_opening_px: 20  # network-input pixels: 36 px of a Cornell photo (README "Real photos")
-  point_score: grasp-x-direction  # points ranked by grasp x direction probability (README)
   num_workers: 2
   num_threads: 1  # a shared 2-core CPU: one torch thread per process is several times faster
   device: cpu
@@ -43,7 +39,6 @@ train:
 data:
   split: none  # every image trains (little data); measure with --split object-wise
   test_fraction: 0.25
-  eval_crop: object
   region_sparse_opening_fraction: 0.3  # images with a few hand-labelled rectangles (README)
   cache_dir: ~/.cache/sgdn/resized
   augment:
@@ -57,3 +52,9 @@ data:
     color_jitter: 0.3
     blur: 1.0
     noise: 6.0
+detect:
+  confidence_threshold: 0.05  # report the best pixel unless it is clearly not a grasp
+  sigma: 3.0  # pick the best neighbourhood, not the best pixel (README "Real photos")
+  min_opening_px: 20  # network-input pixels: 36 px of a Cornell photo (README "Real photos")
+  point_score: grasp-x-direction  # points ranked by grasp x direction probability (README)
+  crop: object  # centred on what the image shows

@@ -1,23 +1,32 @@
 """The Python API: images in, triangle grasps (and 7D poses) in original pixels out.
 
->>> detector = GraspDetector.from_checkpoint("demo_out/checkpoint.pt")  # doctest: +SKIP
+>>> detector = GraspDetector.from_pretrained("tabletop-small", sigma=2.0)  # doctest: +SKIP
 >>> result = detector.detect("scene.png", top_k=5)  # doctest: +SKIP
 >>> result.best  # TriangleGrasp in the image's own pixels, or None  # doctest: +SKIP
 
 Images are ``uint8 [H, W, 3]`` RGB numpy arrays or paths of image files (read with OpenCV and
-converted from BGR). Each image is cropped and resized to the network input with the
-evaluation transform (a label-free crop, :func:`sgdn.data.crops.eval_affine`), decoded by
-a :class:`sgdn.decoding.GraspDecoder` and mapped back with the inverse affine, so every grasp is
-in the original image's pixel coordinates (``x`` = column, ``y`` = row, ``theta`` radians
-counter-clockwise on screen towards the single finger, ``width`` pixels, ``base`` = the
-gripper's ``d`` in original pixels, the value the model was validated with).
+converted from BGR). Every setting comes from the model's config: its ``detect`` section
+(:class:`sgdn.config.DetectConfig`) and what the network needs (``model.input_size``,
+``data.augment.scale`` / ``long_side``, ``data.gripper_base_px``). A :class:`GraspDetector`
+runs the stages in order:
+
+1. pre-process (:mod:`sgdn.detect.preprocess`): the label-free evaluation crop and resize;
+2. network (:mod:`sgdn.detect.network`): precision, memory format, compile, test-time copies;
+3. decode (:class:`sgdn.decoding.GraspDecoder`): grasp points in network-input pixels;
+4. post-process (:mod:`sgdn.detect.postprocess`): back to the original image, openings,
+   candidates whose fingertips are clear first;
+5. pose (:mod:`sgdn.detect.poses`): 7D poses where depth and intrinsics are given.
+
+Every grasp is in the original image's pixel coordinates (``x`` = column, ``y`` = row,
+``theta`` radians counter-clockwise on screen towards the single finger, ``width`` pixels,
+``base`` = the gripper's ``d`` in original pixels, the value the model was validated with).
 """
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -25,310 +34,111 @@ import numpy as np
 import torch
 
 from sgdn.checkpoint import load_model
-from sgdn.data.crops import TableForeground, eval_affine, table_foreground
-from sgdn.data.warp import warp_image
+from sgdn.config import DETECT_FIELDS, DetectConfig, ExperimentConfig, override_detect
 from sgdn.decoding import GraspDecoder, GraspDecoding, decode_maps
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
+from sgdn.detect.network import NetworkStage
 from sgdn.detect.onnx_runtime import CONFIG_KEY, OnnxNetwork
-from sgdn.detect.opening import (
-    DEFAULT_OPENING,
-    OPENINGS,
-    clear_fingers,
-    clear_object,
-    fingers_clear,
+from sgdn.detect.poses import add_poses
+from sgdn.detect.postprocess import decoded_count, postprocess
+from sgdn.detect.preprocess import (
+    InputCrop,
+    depth_list,
+    eval_scale,
+    network_inputs,
+    request_foreground,
 )
-from sgdn.detect.tta import averaged_network, check_angle_bins
-from sgdn.geometry import TriangleGrasp
-from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
-from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
+from sgdn.detect.results import Detection, DetectRequest
+from sgdn.detect.tta import check_angle_bins
+from sgdn.pose import GripperSize
+from sgdn.runtime import resolve_device
 
-# --- results --------------------------------------------------------------------------------
+__all__ = ["DIRECTION_FLOOR", "Detection", "DetectRequest", "GraspDetector", "eval_scale"]
 
-
-@dataclass
-class Detection:
-    """Detections of one image, in its original pixel coordinates.
-
-    * ``grasps``: best first (one for ``top_k=1``, up to ``top_k`` peaks otherwise); empty when
-      no pixel exceeds the confidence threshold ("no grasp");
-    * ``angles``: per grasp, every likely direction at its point (radians, best first);
-    * ``poses``: per grasp, its :class:`~sgdn.pose.GripperPose`, or None where it could not be
-      computed (``pose_errors`` says why); None when no depth/intrinsics were given;
-    * ``affine``: the 2x3 map from original to network-input pixels;
-    * ``maps``: when requested, ``{"confidence", "angle", "width"}`` float arrays at the
-      network input (grasp probability, most probable angle in radians, width in pixels).
-    """
-
-    grasps: list[TriangleGrasp]
-    angles: list[tuple[float, ...]]
-    image_size: tuple[int, int]  # (height, width)
-    affine: np.ndarray
-    poses: list[GripperPose | None] | None = None
-    pose_errors: list[str | None] | None = None
-    maps: dict[str, np.ndarray] | None = None
-
-    @property
-    def best(self) -> TriangleGrasp | None:
-        """The most confident grasp, or None when there is none."""
-        return self.grasps[0] if self.grasps else None
-
-    def as_dict(self) -> dict:
-        """JSON-friendly form (grasps as PRED.json records, poses as :meth:`GripperPose.as_dict`)."""
-        out: dict[str, Any] = {
-            "image_size": {"height": self.image_size[0], "width": self.image_size[1]},
-            "grasps": [g.as_dict() for g in self.grasps],
-            "angles": [list(a) for a in self.angles],
-            "affine": np.asarray(self.affine, np.float64).tolist(),
-        }
-        if self.poses is not None:
-            out["poses"] = [p.as_dict() if p is not None else None for p in self.poses]
-            out["pose_errors"] = self.pose_errors
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Detection:
-        """Inverse of :meth:`as_dict` (and of the service's answer, which has its keys)."""
-        size = data["image_size"]
-        grasps = [TriangleGrasp.from_dict(g) for g in data["grasps"]]
-        poses = None
-        if data.get("poses") is not None:
-            poses = [
-                None if p is None else GripperPose.from_dict(p, g)
-                for p, g in zip(data["poses"], grasps, strict=True)
-            ]
-        return cls(
-            grasps=grasps,
-            angles=[tuple(a) for a in data.get("angles", [[] for _ in grasps])],
-            image_size=(int(size["height"]), int(size["width"])),
-            affine=np.asarray(data["affine"], np.float64),
-            poses=poses,
-            pose_errors=data.get("pose_errors"),
-        )
-
-
-DIRECTION_FLOOR = 0.05
-"""The default :attr:`GraspDetector.direction_floor`: when candidates are checked, a peak's
-directions are the angle classes more probable than this (README "Simulated grasp trials",
-one-way scenes, a demo checkpoint: 67 % at 0.05 and at 0, 65 % at 0.2, 42 % at 0.5, the likely
-directions alone)."""
-
-
-def eval_scale(cfg: Any) -> float:
-    """The evaluation resize of an experiment, the one its validation used
-    (``data.augment.scale``: 1.0 for the paper's 320 px crops of Cornell)."""
-    return float(cfg.data.augment.scale)
-
-
-@dataclass
-class DetectRequest:
-    """One image to detect in, with its own settings (see :meth:`GraspDetector.detect`).
-
-    ``rgb`` is ``uint8 [H, W, 3]``; ``depth`` ``float [H, W]`` metres and ``intrinsics``
-    ``(fx, fy, cx, cy)`` give 7D poses; ``confidence_threshold`` None keeps the model's.
-    """
-
-    rgb: np.ndarray
-    depth: np.ndarray | None = None
-    intrinsics: Any = None
-    top_k: int = 1
-    confidence_threshold: float | None = None
-    camera_to_world: np.ndarray | None = None
-    top_down: bool = False
-    return_maps: bool = False
+DIRECTION_FLOOR = DetectConfig.direction_floor
+"""The default ``detect.direction_floor`` (:class:`sgdn.config.DetectConfig` says why)."""
+BUILD_OPTIONS = ("gripper", "compile", "channels_last")
+"""Keywords of :meth:`GraspDetector.from_config` beside the DetectConfig field names."""
 
 
 class GraspDetector:
     """A trained SGDN model wrapped for inference on images of any size.
 
-    ``model`` maps float ``[B, 3, S, S]`` RGB in ``[0, 1]`` to ``GraspOutputs``; ``input_size``
-    is ``S``; ``crop`` is the label-free evaluation crop (``"center"`` or ``"object"``) and
-    ``scale`` the resize applied before it (:func:`sgdn.data.crops.eval_affine`: an
-    ``S x S`` window of ``S / scale`` original pixels). ``decoder`` (a
-    :class:`~sgdn.decoding.GraspDecoder`: confidence threshold, peak distance, triangle base in
-    original pixels) turns the maps into grasps; ``confidence_threshold``, ``min_distance`` and
-    ``base_px`` build one when it is not given. ``dtype`` is the precision
-    (:data:`sgdn.runtime.DTYPES`; ``"auto"``: bf16 where the hardware computes it natively, else
-    fp32): on a CPU bf16 runs bf16 weights in channels-last, on a GPU autocast; an ONNX model
-    (:class:`~sgdn.detect.onnx_runtime.OnnxNetwork`) runs in the precision of its file (fp32 or int8).
-    ``channels_last`` sets the memory format (default: with bf16 weights). ``compile`` runs the
-    network through ``torch.compile`` (inductor): faster per call, but the first call compiles
-    for minutes on a CPU, so it pays off only in a long-running process (``sgdn serve
-    --compile``), never in a one-shot command. ``gripper``
+    ``model`` maps float ``[B, 3, S, S]`` RGB in ``[0, 1]`` to ``GraspOutputs``; ``config``
+    is the :class:`~sgdn.config.ExperimentConfig` it was trained with (``S`` =
+    ``model.input_size``; ``detect``: every inference setting). ``gripper``
     (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
-    base at their depth, and refuses poses that need more than its stroke (see there which
-    ``d`` wins). ``opening`` says where a grasp's width comes from: ``"fingers"`` (default) the
-    width head's, widened where an image's depth shows the object under the grasp to be wider
-    along the closing line and then until no fingertip lands on it
-    (:func:`sgdn.detect.opening.clear_fingers`; no depth, no change), ``"depth"`` the closing
-    line only (:func:`sgdn.detect.opening.clear_object`), ``"network"`` the width head's
-    alone. ``candidates`` > 1 (default 1: the paper's most confident point): for an image with
-    depth, that many grasp-probability peaks are decoded, each with every direction whose
-    angle class is more probable than ``direction_floor`` (:data:`DIRECTION_FLOOR`; at least
-    the most probable one; 0.5: the likely ones alone), and the grasps whose fingertips land
-    on nothing above the table (:func:`sgdn.detect.opening.fingers_clear`, the gripper opening
-    ``clearance_px`` wider a side than the grasp) come first, each group by confidence, then
-    by the direction's probability; ``top_k`` of them are kept, each with its point's likely
-    directions as ``angles``. A direction the network gives 5 % can be the one that fits: in
-    the one-way trials (a wall beside the object) the likely direction's fingertips land on
-    the wall in most scenes. ``tta`` (:data:`sgdn.detect.tta.TTA_MODES`, default ``"none"``)
-    averages the maps of turned and mirrored copies of each input: ``"rot4"`` costs four
-    network passes, ``"d4"`` eight (README "Real photos" has what they measured).
+    base at their depth, and refuses poses that need more than its stroke. ``compile`` and
+    ``channels_last``: see :mod:`sgdn.detect.network`.
 
-    Use :meth:`from_checkpoint` or :meth:`from_config` for a trained model: they take every
-    setting from the model's config, as its validation did.
+    Use :meth:`from_checkpoint`, :meth:`from_pretrained` or :meth:`from_config`: their
+    keywords override ``detect`` fields by name.
     """
 
     def __init__(
         self,
         model: torch.nn.Module,
-        input_size: int,
-        crop: str = "center",
-        scale: float = 1.0,
+        config: ExperimentConfig,
         device: str | torch.device = "cpu",
-        decoder: GraspDecoder | None = None,
-        long_side: int | None = None,
-        config: Any = None,
-        dtype: str = "auto",
-        channels_last: bool | None = None,
         gripper: GripperSize | None = None,
         compile: bool = False,
-        opening: str = DEFAULT_OPENING,
-        candidates: int = 1,
-        clearance_px: float = 0.0,
-        direction_floor: float = DIRECTION_FLOOR,
-        tta: str = "none",
-        **decoder_settings: Any,
+        channels_last: bool | None = None,
     ):
-        if opening not in OPENINGS:
-            raise ValueError(f"opening must be one of {OPENINGS}, got {opening!r}")
-        if not (isinstance(candidates, int) and candidates >= 1):
-            raise ValueError(f"candidates must be an integer >= 1, got {candidates!r}")
-        if not (math.isfinite(clearance_px) and clearance_px >= 0):
-            raise ValueError(f"clearance_px must be >= 0 pixels, got {clearance_px!r}")
-        if not 0 <= direction_floor < 1:
-            raise ValueError(f"direction_floor must be in [0, 1), got {direction_floor!r}")
-        self._averaged = averaged_network(self._forward, tta)  # refuses an unknown mode
-        if config is not None:
-            check_angle_bins(tta, config.model.num_angle_bins)
-        self._tta = tta
-        self.direction_floor = float(direction_floor)
-        self.opening = opening
-        self.candidates = candidates
-        self.clearance_px = float(clearance_px)
-        self.device = torch.device(device)
-        self.model = model.to(self.device).eval()
-        self.backend = "onnxruntime" if isinstance(model, OnnxNetwork) else "torch"
-        self.input_size = int(input_size)
-        self.crop = crop
-        self.scale = float(scale)
-        self.long_side = long_side
-        if decoder is not None and decoder_settings:
-            raise ValueError(f"pass a decoder or {sorted(decoder_settings)}, not both")
-        self.decoder = decoder or GraspDecoder(**decoder_settings)
+        settings = config.detect
+        check_angle_bins(settings.tta, config.model.num_angle_bins)
         self.config = config
-        self.dtype = self._check_dtype(dtype)
-        # bf16 on a CPU: bf16 weights and channels-last (oneDNN's fast path); on a GPU autocast
-        self._weights_dtype = None
-        if self.backend == "torch" and self.device.type == "cpu" and self.dtype != "fp32":
-            self._weights_dtype = PRECISIONS[self.dtype]
-            self.model = self.model.to(self._weights_dtype)
-        if channels_last is None:
-            channels_last = self._weights_dtype is not None
-        self.channels_last = bool(channels_last) and self.backend == "torch"
-        if self.channels_last:
-            self.model = self.model.to(memory_format=torch.channels_last)
+        self.device = torch.device(device)
+        self._network = NetworkStage(
+            model, self.device, settings.dtype, settings.tta, channels_last, compile
+        )
+        self.input_crop = InputCrop.from_config(config)
+        self.decoder = GraspDecoder.from_config(config)
         self.gripper = gripper
-        self.compiled = bool(compile) and self.backend == "torch"
-        if self.compiled:  # inductor: compiles on the first call (a minute or more on a CPU)
-            self.model = torch.compile(self.model)
 
-    def _check_dtype(self, dtype: str) -> str:
-        """The precision to run: ``dtype`` resolved (``"auto"``), checked against the backend."""
-        if self.backend == "onnxruntime":  # the file decides: fp32, or int8 when quantised
-            stored = self.model.dtype
-            if dtype not in ("auto", stored):
-                raise ValueError(
-                    f"{self.model.path} is a {stored} ONNX model; it cannot run {dtype}"
-                )
-            return stored
-        dtype = resolve_dtype(dtype, self.device)
-        if dtype == "int8":
-            raise ValueError(
-                "int8 runs a quantised ONNX model: sgdn export --checkpoint CKPT --format onnx "
-                "--quantize int8 --calibration SPEC --out model.onnx, then use model.onnx as the "
-                "checkpoint"
-            )
-        return dtype
-
-    @property
-    def tta(self) -> str:
-        """The test-time copies averaged (:data:`sgdn.detect.tta.TTA_MODES`), fixed at build."""
-        return self._tta
-
-    @property
-    def precision(self) -> str:
-        """The precision the network runs in (``fp32``, ``bf16``, ``fp16`` or ``int8``)."""
-        return self.dtype
+    # -- building ----------------------------------------------------------------------------
 
     @classmethod
     def from_config(
         cls,
-        cfg: Any,
+        cfg: ExperimentConfig,
         model: torch.nn.Module | None = None,
         device: str | torch.device = "cpu",
-        **overrides: Any,
+        **options: Any,
     ) -> GraspDetector:
-        """The detector of an experiment config: its model (random weights when ``model`` is
-        None), input size, evaluation crop and scale (``data.augment.scale``), and its
-        :meth:`GraspDecoder.from_config` (threshold, triangle base). ``overrides`` replace any of
-        them: ``crop``, ``scale``, ``dtype``, ``channels_last``, ``gripper``, ``opening``,
-        ``candidates``, ``clearance_px``, ``direction_floor``, ``tta``, ``confidence_threshold``,
-        ``min_distance``, ``base_px``, ``sigma``, ``min_opening_px``, ``point_score``.
-        """
-        decoder_keys = (
-            "confidence_threshold",
-            "min_distance",
-            "base_px",
-            "sigma",
-            "min_opening_px",
-            "point_score",
-        )
-        decoder = GraspDecoder.from_config(
-            cfg, **{k: overrides.pop(k) for k in decoder_keys if k in overrides}
-        )
+        """The detector of an experiment config and its model (random weights when ``model``
+        is None). ``options``: :class:`~sgdn.config.DetectConfig` field names (replacing the
+        config's ``detect`` values) and ``gripper``, ``compile``, ``channels_last``; any other
+        name is refused with the list of valid ones."""
+        build = {k: options.pop(k) for k in BUILD_OPTIONS if k in options}
+        if set(options) - set(DETECT_FIELDS):
+            unknown = sorted(set(options) - set(DETECT_FIELDS))
+            raise ValueError(
+                f"unknown detector option(s) {unknown}; valid: the DetectConfig fields "
+                f"{list(DETECT_FIELDS)} and {list(BUILD_OPTIONS)}"
+            )
+        cfg = replace(cfg, detect=override_detect(cfg.detect, options))
         if model is None:
-            from dataclasses import replace
-
             from sgdn.model import build_model
 
             model = build_model(replace(cfg.model, pretrained=None, backbone_weights=None))
-        settings = {
-            "crop": cfg.data.eval_crop,
-            "scale": eval_scale(cfg),
-            "long_side": cfg.data.augment.long_side,
-            **overrides,
-        }
-        return cls(
-            model, cfg.model.input_size, device=resolve_device(str(device)), decoder=decoder,
-            config=cfg, **settings,
-        )  # fmt: skip
+        return cls(model, cfg, resolve_device(str(device)), **build)
 
     @classmethod
     def from_checkpoint(
-        cls, path: str | Path, device: str | torch.device = "cpu", **overrides: Any
+        cls, path: str | Path, device: str | torch.device = "cpu", **options: Any
     ) -> GraspDetector:
         """Load a checkpoint written by ``sgdn train`` / ``sgdn demo`` (weights_only), or an ONNX
         file written by ``sgdn export`` (run by ONNX Runtime on the CPU, fp32 or int8), and
-        build :meth:`from_config` of its stored config (``overrides`` as there)."""
+        build :meth:`from_config` of its stored config (``options`` as there)."""
         if Path(path).suffix.lower() == ".onnx":
             cpu = torch.device("cpu") if str(device) == "auto" else resolve_device(str(device))
-            return cls._from_onnx(Path(path), cpu, overrides)
+            return cls._from_onnx(Path(path), cpu, options)
         device = resolve_device(str(device))
         model, cfg = load_model(path, device=device)
-        return cls.from_config(cfg, model, device=device, **overrides)
+        return cls.from_config(cfg, model, device=device, **options)
 
     @classmethod
-    def _from_onnx(cls, path: Path, device: torch.device, overrides: dict) -> GraspDetector:
+    def _from_onnx(cls, path: Path, device: torch.device, options: dict) -> GraspDetector:
         import json
 
         from sgdn.config import config_from_dict
@@ -343,38 +153,68 @@ class GraspDetector:
         if CONFIG_KEY not in network.metadata:
             raise ValueError(f"{path}: no sgdn config in its metadata (export it with sgdn export)")
         cfg = config_from_dict(json.loads(network.metadata[CONFIG_KEY]))
-        return cls.from_config(cfg, network, device=device, **overrides)
+        return cls.from_config(cfg, network, device=device, **options)
 
     @classmethod
     def from_pretrained(
-        cls, name: str, device: str | torch.device = "cpu", **overrides: Any
+        cls, name: str, device: str | torch.device = "cpu", **options: Any
     ) -> GraspDetector:
         """A model that ships with sgdn, by name (:func:`sgdn.pretrained.available`; its file
-        is checked against its sha256 first); ``overrides`` as in :meth:`from_config`.
+        is checked against its sha256 first); ``options`` as in :meth:`from_config`.
 
         >>> detector = GraspDetector.from_pretrained("tabletop-small")  # doctest: +SKIP
         """
         from sgdn.pretrained import model_path
 
-        return cls.from_checkpoint(model_path(name), device=device, **overrides)
+        return cls.from_checkpoint(model_path(name), device=device, **options)
+
+    def with_settings(self, **overrides: Any) -> GraspDetector:
+        """A copy sharing this network, with ``detect`` fields replaced (not ``tta`` nor
+        ``dtype``: they shape the network stage; build a new detector for those)."""
+        fixed = sorted({"tta", "dtype"} & set(overrides))
+        if fixed:
+            raise ValueError(f"{fixed} are fixed when the network is built: use from_checkpoint")
+        copy = object.__new__(type(self))
+        copy.__dict__.update(self.__dict__)
+        copy.config = replace(self.config, detect=override_detect(self.settings, overrides))
+        copy.input_crop = InputCrop.from_config(copy.config)
+        copy.decoder = GraspDecoder.from_config(copy.config)
+        return copy
+
+    # -- what other code reads ---------------------------------------------------------------
 
     @property
-    def confidence_threshold(self) -> float:
-        return self.decoder.confidence_threshold
+    def settings(self) -> DetectConfig:
+        """Every inference setting (the config's ``detect`` section, overrides applied)."""
+        return self.config.detect
 
-    @property
-    def min_distance(self) -> int:
-        return self.decoder.min_distance
+    def describe(self) -> dict:
+        """The detection settings as plain values (:class:`~sgdn.config.DetectConfig`'s fields,
+        the precision resolved), e.g. for reports and the service's ``GET /v1/model``."""
+        return {**dataclasses.asdict(self.settings), "dtype": self.dtype}
 
-    @property
-    def base_px(self) -> float:
-        """The triangle base ``d`` of every detected grasp, in original-image pixels."""
-        return self.decoder.base_px
-
-    @property
-    def num_angle_bins(self) -> int | None:
-        cfg = self.config
-        return cfg.model.num_angle_bins if cfg is not None else None
+    model = property(lambda self: self._network.model)
+    backend = property(lambda self: self._network.backend)
+    dtype = property(lambda self: self._network.dtype, doc="The precision the network runs.")
+    precision = dtype
+    tta = property(lambda self: self._network.tta)
+    channels_last = property(lambda self: self._network.channels_last)
+    compiled = property(lambda self: self._network.compiled)
+    input_size = property(lambda self: self.input_crop.size)
+    crop = property(lambda self: self.input_crop.crop)
+    scale = property(lambda self: self.input_crop.scale)
+    long_side = property(lambda self: self.input_crop.long_side)
+    opening = property(lambda self: self.settings.opening)
+    candidates = property(lambda self: self.settings.candidates)
+    clearance_px = property(lambda self: self.settings.clearance_px)
+    direction_floor = property(lambda self: self.settings.direction_floor)
+    confidence_threshold = property(lambda self: self.decoder.confidence_threshold)
+    min_distance = property(lambda self: self.decoder.min_distance)
+    base_px = property(
+        lambda self: self.decoder.base_px,
+        doc="The triangle base ``d`` of every detected grasp, in original-image pixels.",
+    )
+    num_angle_bins = property(lambda self: self.config.model.num_angle_bins)
 
     # -- stages ------------------------------------------------------------------------------
 
@@ -382,43 +222,17 @@ class GraspDetector:
         self,
         images: Sequence[np.ndarray],
         depths: Sequence[np.ndarray | None] | None = None,
-        foregrounds: Sequence[TableForeground | None] | None = None,
+        foregrounds: Sequence[Any] | None = None,
     ) -> tuple[torch.Tensor, list[np.ndarray]]:
-        """Crop/resize RGB uint8 images to a float batch ``[B, 3, S, S]`` in [0, 1] on the device,
-        and the affines (original -> input pixels). ``depths`` (metres, one per image or None)
-        help the ``"object"`` crop find the table plane; ``foregrounds`` are their
-        :func:`~sgdn.data.crops.table_foreground` where the caller has found them already."""
-        affines, warped = [], []
-        depths = [None] * len(images) if depths is None else list(depths)
-        foregrounds = [None] * len(images) if foregrounds is None else list(foregrounds)
-        for image, depth, found in zip(images, depths, foregrounds, strict=True):
-            affine = np.asarray(
-                eval_affine(
-                    image, self.input_size, self.crop, self.scale, depth=depth,
-                    long_side=self.long_side, foreground=found,
-                ),
-                np.float64,
-            )  # fmt: skip
-            affines.append(affine)
-            warped.append(warp_image(image, affine, self.input_size))
-        batch = torch.from_numpy(np.stack(warped)).to(self.device).permute(0, 3, 1, 2)
-        return batch.float().div_(255.0), affines
+        """Crop/resize RGB uint8 images to a float batch ``[B, 3, S, S]`` in [0, 1] on the
+        device, and the affines (original -> input pixels): :func:`~sgdn.detect.preprocess.
+        network_inputs`."""
+        return network_inputs(images, self.input_crop, self.device, depths, foregrounds)
 
-    @torch.inference_mode()
     def network(self, batch: torch.Tensor) -> Any:
-        """The model's ``GraspOutputs`` for an input batch (autocast for bf16 / fp16), averaged
-        over the turned and mirrored copies of :attr:`tta` (:mod:`sgdn.detect.tta`)."""
-        return self._averaged(batch)
-
-    def _forward(self, batch: torch.Tensor) -> Any:
-        if self.channels_last:
-            batch = batch.contiguous(memory_format=torch.channels_last)
-        if self._weights_dtype is not None:
-            return self.model(batch.to(self._weights_dtype))
-        if self.backend == "onnxruntime":
-            return self.model(batch)
-        with autocast(self.device, PRECISIONS[self.dtype]):
-            return self.model(batch)
+        """The model's ``GraspOutputs`` for an input batch (:class:`~sgdn.detect.network.
+        NetworkStage`: precision, test-time copies)."""
+        return self._network(batch)
 
     def decode(self, outputs: Any, top_k: int = 1) -> list[list[GraspDecoding]]:
         """Decodings per image in network-input pixels (best grasp, or up to ``top_k`` peaks)."""
@@ -458,7 +272,7 @@ class GraspDetector:
             return []
         if intrinsics is not None and depth is None:
             raise ValueError("7D poses need both depth and intrinsics (got only the intrinsics)")
-        depths = self._depth_list(depth, len(images), single)
+        depths = depth_list(depth, len(images), single)
         intr = parse_intrinsics(intrinsics) if intrinsics is not None else None
         requests = [
             DetectRequest(
@@ -475,126 +289,49 @@ class GraspDetector:
         service batches concurrent requests this way); images are ``uint8 [H, W, 3]`` RGB."""
         if not requests:
             return []
-        foregrounds = [self._foreground(r) for r in requests]  # the crop's, reused for openings
+        crop = self.input_crop.crop
+        foregrounds = [request_foreground(r, crop) for r in requests]  # reused for openings
         batch, affines = self.preprocess(
             [r.rgb for r in requests], [r.depth for r in requests], foregrounds
         )
         outputs = self.network(batch)
-        found: list[list[GraspDecoding]] = [[] for _ in requests]
-        groups: dict[tuple, list[int]] = {}  # one decode (one device transfer) per setting
-        for index, request in enumerate(requests):
-            groups.setdefault((self._decoded(request), request.confidence_threshold), []).append(
-                index
-            )
-        for (top_k, threshold), indices in groups.items():
-            decoder = self._decoder(threshold)
-            subset = outputs
-            if len(indices) < len(requests):  # a copy only when settings differ in the batch
-                picked = torch.tensor(indices, device=batch.device)
-                subset = type(outputs)(*(t.index_select(0, picked) for t in outputs))
-            for index, decodings in zip(indices, decoder.decode(subset, top_k), strict=True):
-                found[index] = decodings
+        found = self._decode_requests(requests, outputs)
         return [
             self._result(request, outputs, index, affines[index], found[index], foregrounds[index])
             for index, request in enumerate(requests)
         ]
 
-    def _foreground(self, request: DetectRequest) -> TableForeground | None:
-        """The table foreground of a request's depth, when the ``object`` crop needs it and the
-        depth has the image's size; openings cleared from depth reuse it. Otherwise None: the
-        openings then find it themselves, only where there are grasps to widen (found once in
-        :meth:`_result` when candidates are checked too)."""
-        depth = request.depth
-        if depth is None or self.crop != "object":
-            return None
-        if np.shape(depth)[:2] != request.rgb.shape[:2]:
-            return None
-        return table_foreground(depth)
+    def _decode_requests(self, requests, outputs) -> list[list[GraspDecoding]]:
+        """Each request's decodings: one decode (one device transfer) per distinct setting."""
+        found: list[list[GraspDecoding]] = [[] for _ in requests]
+        groups: dict[tuple, list[int]] = {}
+        for index, request in enumerate(requests):
+            key = (decoded_count(request, self.settings), request.confidence_threshold)
+            groups.setdefault(key, []).append(index)
+        for (top_k, threshold), indices in groups.items():
+            subset = outputs
+            if len(indices) < len(requests):  # a copy only when settings differ in the batch
+                picked = torch.tensor(indices, device=outputs.confidence.device)
+                subset = type(outputs)(*(t.index_select(0, picked) for t in outputs))
+            decodings = self._decoder(threshold).decode(subset, top_k)
+            for index, decoded in zip(indices, decodings, strict=True):
+                found[index] = decoded
+        return found
 
     def _decoder(self, threshold: float | None) -> GraspDecoder:
         if threshold is None:
             return self.decoder
         return replace(self.decoder, confidence_threshold=float(threshold))
 
-    def _decoded(self, request: DetectRequest) -> int:
-        """How many grasps to decode for ``request``: its ``top_k``, or :attr:`candidates`
-        peaks when there are more of them and a depth map to check them against."""
-        if self.candidates > request.top_k and request.depth is not None:
-            return self.candidates
-        return request.top_k
-
-    def _directions(self, decoding: GraspDecoding, affine) -> tuple[float, ...]:
-        """A candidate peak's directions to check (original image), most probable first: every
-        class above :attr:`direction_floor`, at least the most probable one."""
-        ranked = zip(decoding.ranked_angles, decoding.ranked_scores, strict=True)
-        kept = [a for a, p in ranked if p > self.direction_floor] or decoding.ranked_angles[:1]
-        return GraspDecoder.angles_in_original(decoding, kept, affine)
-
     def _result(self, request, outputs, index: int, affine, found, foreground=None) -> Detection:
         decoder = self._decoder(request.confidence_threshold)
-        mapped = [decoder.to_original(d, affine) for d in found]
-        grasps, angles = [grasp for grasp, _ in mapped], [a for _, a in mapped]
-        checked = self._decoded(request) > request.top_k  # candidates to check on the depth
-        if checked:  # every possible direction of every peak, most probable first
-            pairs = [
-                (replace(g, theta=t), a)
-                for d, (g, a) in zip(found, mapped, strict=True)
-                for t in (g.theta, *self._directions(d, affine)[1:])
-            ]
-            grasps, angles = [g for g, _ in pairs], [a for _, a in pairs]
-        shape = request.rgb.shape[:2]
-        if checked and foreground is None and np.shape(request.depth)[:2] == shape:
-            foreground = table_foreground(request.depth)  # once, for the openings and the check
-        if self.opening != "network":
-            clear = clear_object if self.opening == "depth" else clear_fingers
-            grasps = clear(grasps, request.depth, shape, foreground)
-        if checked:  # the clear ones first, each group by confidence
-            free = fingers_clear(grasps, request.depth, shape, foreground, self.clearance_px)
-            order = sorted(range(len(grasps)), key=lambda i: not free[i])[: request.top_k]
-            grasps, angles = [grasps[i] for i in order], [angles[i] for i in order]
-        result = Detection(grasps, angles, shape, affine)
+        result = postprocess(request, found, affine, decoder, self.settings, foreground)
         if request.intrinsics is not None and request.depth is not None:
             intrinsics = parse_intrinsics(request.intrinsics)
-            self._add_poses(
+            add_poses(
                 result, np.asarray(request.depth), intrinsics, request.camera_to_world,
-                request.top_down,
+                request.top_down, self.gripper,
             )  # fmt: skip
         if request.return_maps:
             result.maps = decode_maps(outputs, index)
         return result
-
-    # -- helpers -----------------------------------------------------------------------------
-
-    @staticmethod
-    def _depth_list(depth: Any, count: int, single: bool) -> list[np.ndarray | None]:
-        if depth is None:
-            return [None] * count
-        if single:
-            return [np.asarray(depth)]
-        if isinstance(depth, np.ndarray) and depth.ndim == 3:
-            depth = list(depth)
-        if not isinstance(depth, list | tuple) or len(depth) != count:
-            raise ValueError(f"a batch of {count} images needs a list of {count} depth maps")
-        return [None if d is None else np.asarray(d) for d in depth]
-
-    def _add_poses(self, result, depth, intrinsics, camera_to_world, top_down) -> None:
-        """7D poses of ``result``'s grasps; with :attr:`gripper` each grasp with a pose takes
-        the gripper's physical base."""
-        if depth.shape[:2] != tuple(result.image_size):
-            raise ValueError(
-                f"depth map shape {depth.shape} does not match the image {tuple(result.image_size)}"
-            )
-        poses, errors = [], []
-        for index, grasp in enumerate(result.grasps):
-            try:
-                pose = grasp_to_pose(
-                    grasp, depth, intrinsics, camera_to_world, top_down, gripper=self.gripper
-                )
-            except ValueError as error:  # per grasp: missing depth, opening beyond the stroke
-                poses.append(None)
-                errors.append(str(error))
-                continue
-            poses.append(pose)
-            errors.append(None)
-            result.grasps[index] = pose.grasp
-        result.poses, result.pose_errors = poses, errors

@@ -29,17 +29,17 @@ from dataclasses import replace
 
 import numpy as np
 
+from sgdn.config import OPENINGS, DetectConfig
 from sgdn.data.crops import TableForeground, table_foreground
 from sgdn.geometry import TriangleGrasp, direction, normal
 
-OPENINGS = ("depth", "fingers", "network")
-"""``"depth"``: the network's width, widened to clear the object along the closing line
-where depth shows it (:func:`clear_object`); ``"fingers"``: that, then widened until every
-fingertip lands off the object (:func:`clear_fingers`); ``"network"``: the width head's output
-alone (the paper)."""
+# The openings (sgdn.config.OPENINGS): "depth": the network's width, widened to clear the object
+# along the closing line where depth shows it (clear_object); "fingers": that, then widened until
+# every fingertip lands off the object (clear_fingers); "network": the width head's alone (paper)
+__all__ = ["DEFAULT_OPENING", "OPENINGS", "clear_fingers", "clear_object", "fingers_clear"]
 
-DEFAULT_OPENING = "fingers"
-"""The detector's, the commands' and the service's default (README "Detection from Python")."""
+DEFAULT_OPENING = DetectConfig.opening
+"""The default ``detect.opening`` of the detector, the commands and the service."""
 
 FINGER_FRACTION = 0.1
 """A fingertip's footprint radius as a fraction of the base ``d`` (the simulated gripper's

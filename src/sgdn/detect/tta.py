@@ -28,7 +28,7 @@ from typing import Any
 
 import torch
 
-TTA_MODES = ("none", "hflip", "rot4", "d4")
+from sgdn.config import TTA_MODES
 
 Copy = tuple[int, bool]  # (quarter turns counter-clockwise, mirrored first)
 

@@ -112,19 +112,20 @@ def card(name: str) -> str:
     return entry(name).card_path.read_text(encoding="utf-8")
 
 
-def export_pretrained(checkpoint: str | Path, out: str | Path, train: dict | None = None) -> dict:
+def export_pretrained(checkpoint: str | Path, out: str | Path, detect: dict | None = None) -> dict:
     """Write the weights and config of a training checkpoint as a shippable model file:
-    float tensors as float16, no optimizer, scheduler or RNG state. ``train`` replaces keys of
-    the stored config's ``train`` section (e.g. its decoding: ``confidence_sigma``,
+    float tensors as float16, no optimizer, scheduler or RNG state. ``detect`` replaces keys of
+    the stored config's ``detect`` section (:class:`sgdn.config.DetectConfig`: e.g. ``sigma``,
     ``min_opening_px``), checked as a config. Returns ``{"bytes", "sha256"}`` of the file (for
     :data:`REGISTRY`); refuses files over :data:`MAX_BYTES`."""
     from sgdn.checkpoint import load_checkpoint
-    from sgdn.config import config_from_dict
+    from sgdn.config import config_from_dict, upgrade_config_dict
     from sgdn.io import atomic_torch_save
 
     state = load_checkpoint(checkpoint)
-    if train:
-        config = {**state["config"], "train": {**state["config"]["train"], **train}}
+    if detect:
+        config = upgrade_config_dict(state["config"])
+        config["detect"] = {**config.get("detect", {}), **detect}
         config_from_dict(config)  # refuse unknown keys and bad values before writing
         state = {**state, "config": config}
     weights = {

@@ -91,11 +91,11 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
     from sgdn.config import config_to_dict
 
     cfg = detector.config
-    config = config_to_dict(cfg) if cfg is not None else {}
+    config = config_to_dict(cfg)
     digest = hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
     return {
-        "name": settings.model_name or (cfg.name if cfg is not None else "sgdn"),
-        "backbone": cfg.model.backbone if cfg is not None else None,
+        "name": settings.model_name or cfg.name,
+        "backbone": cfg.model.backbone,
         "num_angle_bins": detector.num_angle_bins,
         "input_size": detector.input_size,
         "gripper_base_px": detector.base_px,
@@ -110,6 +110,7 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "clearance_px": detector.clearance_px,
         "direction_floor": detector.direction_floor,
         "tta": detector.tta,
+        "detect": detector.describe(),  # every detection setting (sgdn.config.DetectConfig)
         "backend": detector.backend,
         "max_batch": settings.max_batch,
         "max_wait_ms": settings.max_wait_ms,

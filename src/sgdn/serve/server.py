@@ -26,14 +26,10 @@ class ServerSettings:
     port: int = 8000
     device: str = "cpu"
     workers: int = 1  # processes, each with its own copy of the model
-    dtype: str = "auto"  # precision (sgdn.runtime.DTYPES)
     compile: bool = False  # torch.compile, then a warm-up call before the port opens
-    opening: str = "fingers"  # grasp widths: sgdn.detect.opening.OPENINGS
-    candidates: int = 1  # peaks checked for clear fingertips where depth comes (1: none)
-    clearance_px: float = 0.0  # the gripper's pre-grasp margin a side, pixels
-    direction_floor: float | None = None  # checked directions' least probability (None: 0.05)
-    tta: str = "none"  # test-time averaging: sgdn.detect.tta.TTA_MODES
-    point_score: str | None = None  # grasp points ranked by (None: the model's train.point_score)
+    # detection settings replacing the model's (sgdn.config.DetectConfig field names: dtype,
+    # opening, candidates, tta, point_score, ...); empty: the model's detect section
+    detect: dict = field(default_factory=dict)
     graceful_seconds: float = 30.0  # at shutdown, how long requests in flight may take
     http: str = "auto"  # uvicorn's HTTP parser: auto (httptools when installed), httptools, h11
     loop: str = "auto"  # uvicorn's event loop: auto (uvloop when installed), uvloop, asyncio
@@ -115,14 +111,9 @@ def load_detector(settings: ServerSettings):
     from sgdn.detect.detector import GraspDetector
     from sgdn.serve.batcher import LONE_GAP_S, LaneChoice, choose_lanes, choose_threads
 
-    floor = settings.direction_floor
     detector = GraspDetector.from_checkpoint(
-        settings.checkpoint, device=settings.device, dtype=settings.dtype,
-        compile=settings.compile, opening=settings.opening, candidates=settings.candidates,
-        clearance_px=settings.clearance_px, tta=settings.tta,
-        **({} if floor is None else {"direction_floor": floor}),
-        **({} if settings.point_score is None else {"point_score": settings.point_score}),
-    )  # fmt: skip
+        settings.checkpoint, device=settings.device, compile=settings.compile, **settings.detect
+    )
     size = detector.input_size
     blank = np.zeros((size, size, 3), np.uint8)
     for batch in sorted({1, settings.service.max_batch} if settings.compile else {1}):

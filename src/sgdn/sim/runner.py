@@ -20,7 +20,6 @@ range(num)])`` with the checkpoint on shared storage; nothing here implements th
 
 from __future__ import annotations
 
-import copy
 import multiprocessing
 import time
 from collections.abc import Callable
@@ -244,9 +243,7 @@ def demo_metrics(detector, num: int = 30, seed: int = 0) -> dict:
     (a copy of ``detector`` sharing its network). Keys: ``sim_success_rate``, ``sim_ci95``,
     ``sim_num_trials``, ``sim_seconds``, ``sim_per_reason``."""
     settings = SimSettings()
-    checked = copy.copy(detector)
-    checked.candidates = CANDIDATES
-    checked.clearance_px = clearance_px(settings)
+    checked = detector.with_settings(candidates=CANDIDATES, clearance_px=clearance_px(settings))
     summary = run_trials(checked, num, seed=seed, settings=settings, workers=1)
     return {
         "sim_success_rate": summary["success_rate"],

@@ -54,7 +54,7 @@ def target_datasets(
         )
     region = RegionRule.from_config(data)
     eval_transform = build_eval_transform(
-        cfg.model.input_size, data.eval_crop, augment.scale, augment.long_side
+        cfg.model.input_size, cfg.detect.crop, augment.scale, augment.long_side
     )
     train_source, train_indices, augment = training_source(cfg, train_source, train_indices, region)
     train = GraspTargetDataset(

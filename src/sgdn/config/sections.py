@@ -1,39 +1,12 @@
-"""Typed experiment configuration: one dataclass per concern, YAML files that mirror them.
-
-An experiment file (``configs/*.yaml``) has the sections ``model``, ``loss``, ``train`` and
-``data`` whose keys are the fields of :class:`ModelConfig`, :class:`LossConfig`,
-:class:`TrainConfig` and :class:`DataConfig` (with ``data.augment``: :class:`AugmentConfig`); missing keys take the defaults below (the paper's
-choices where the paper gives one). Command-line overrides are ``section.field=value`` strings
-(``train.epochs=3``, ``model.aspp_rates=[6,12,18]``), values parsed as YAML.
-
-Checkpoints carry :func:`config_to_dict` of the experiment, so a model is always rebuilt from
-the exact configuration it was trained with (:func:`config_from_dict`).
-"""
+"""The sections of an experiment: the network, its loss, its training and its data
+(:class:`ExperimentConfig`; how it detects: :class:`sgdn.config.detect.DetectConfig`)."""
 
 from __future__ import annotations
 
-import dataclasses
-import math
-import typing
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
-import yaml
-
-POINT_SCORES = ("grasp", "grasp-x-direction")
-"""What grasp points are ranked by (``train.point_score``; :func:`sgdn.decoding.point_score_map`).
-Here, not in :mod:`sgdn.decoding`, so that configs and command-line parsers need no torch."""
-
-
-def _check(ok: bool, message: str) -> None:
-    """Raise ``ValueError(message)`` unless ``ok`` (every range check of the configs)."""
-    if not ok:
-        raise ValueError(message)
-
-
-def _finite(value: float) -> bool:
-    return isinstance(value, int | float) and math.isfinite(value)
+from sgdn.config._checks import _check, _finite
+from sgdn.config.detect import DetectConfig
 
 
 @dataclass
@@ -113,19 +86,6 @@ class TrainConfig:
     weight_decay: float = 0.0
     seed: int = 0
     val_every: int = 10  # epochs between validations (and always after the last epoch)
-    confidence_threshold: float = 0.5  # validation: best pixel must exceed this probability
-    # Gaussian sigma (network-input pixels) smoothing the grasp-probability map before grasp
-    # points are picked, in validation and detection (sgdn.decoding); 0: the raw map (paper)
-    confidence_sigma: float = 0.0
-    # The narrowest opening (triangle height) a grasp is decoded with, network-input pixels, in
-    # validation and detection (sgdn.decoding.GraspDecoder.min_opening_px); 0: the width head's
-    # openings as they are (paper). The gripper opens wider than what it grasps, while a width
-    # head trained on a few dozen photos can read a few pixels on a thin object
-    min_opening_px: float = 0.0
-    # What grasp points are ranked by in validation and detection (POINT_SCORES):
-    # "grasp" the grasp probability (paper); "grasp-x-direction" that times the probability of
-    # the point's most probable angle class (a point whose direction is sure wins)
-    point_score: str = "grasp"
     # Validate and save an exponential moving average of the weights, updated after every
     # step with this decay (sgdn.train.averaging); 0: the last weights (paper)
     ema_decay: float = 0.0
@@ -146,20 +106,6 @@ class TrainConfig:
     checkpoint_every: int = 1  # epochs between writes of last.pt
 
     def __post_init__(self) -> None:
-        sigma = self.confidence_sigma
-        _check(
-            _finite(sigma) and sigma >= 0,
-            f"train.confidence_sigma must be >= 0 pixels, got {sigma}",
-        )
-        floor = self.min_opening_px
-        _check(
-            _finite(floor) and floor >= 0,
-            f"train.min_opening_px must be >= 0 pixels, got {floor}",
-        )
-        _check(
-            self.point_score in POINT_SCORES,
-            f"train.point_score must be 'grasp' or 'grasp-x-direction', got {self.point_score!r}",
-        )
         _check(
             _finite(self.ema_decay) and 0 <= self.ema_decay < 1,
             f"train.ema_decay must be in [0, 1) (0: off), got {self.ema_decay}",
@@ -185,10 +131,6 @@ class TrainConfig:
         _check(
             threads is None or threads >= 1,
             f"train.num_threads must be >= 1 (or null: torch's default), got {threads}",
-        )
-        _check(
-            _finite(self.confidence_threshold) and 0 <= self.confidence_threshold < 1,
-            f"train.confidence_threshold must be in [0, 1), got {self.confidence_threshold}",
         )
         steps = self.max_steps_per_epoch
         _check(
@@ -258,7 +200,6 @@ class DataConfig:
     # Online augmentation (crop centred on the labels, rotation, zoom); its crop_size is the
     # network input side and must equal model.input_size.
     augment: AugmentConfig = field(default_factory=AugmentConfig)
-    eval_crop: str = "center"  # label-free crop of validation images: "center" or "object"
     # Triangle base d in original-image pixels for validation (the rectangle's jaw). None: the
     # dataset's own (synthetic scenes: 40 * image_size / 320) or the paper's 40 px.
     gripper_base_px: float | None = None
@@ -331,10 +272,6 @@ class DataConfig:
             folds is None or 0 <= self.fold < folds,
             f"data.fold must be in [0, data.num_folds={folds}), got {self.fold}",
         )
-        _check(
-            self.eval_crop in ("center", "object", "label"),
-            f"data.eval_crop must be 'center', 'object' or 'label', got {self.eval_crop!r}",
-        )
         base = self.gripper_base_px
         _check(
             base is None or (_finite(base) and base > 0),
@@ -344,191 +281,11 @@ class DataConfig:
 
 @dataclass
 class ExperimentConfig:
-    """One experiment: the network, its loss, its training and its data."""
+    """One experiment: the network, its loss, its training, its data and how it detects."""
 
     name: str = "sgdn"
     model: ModelConfig = field(default_factory=ModelConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     data: DataConfig = field(default_factory=DataConfig)
-
-
-def config_to_dict(cfg: Any) -> dict:
-    """A dataclass config as plain dicts/lists/scalars (YAML, JSON and ``weights_only`` safe)."""
-
-    def plain(value: Any) -> Any:
-        if dataclasses.is_dataclass(value) and not isinstance(value, type):
-            return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-        if isinstance(value, (tuple, list)):
-            return [plain(v) for v in value]
-        if isinstance(value, dict):
-            return {str(k): plain(v) for k, v in value.items()}
-        if isinstance(value, Path):
-            return str(value)
-        return value
-
-    return plain(cfg)
-
-
-def _coerce(value: Any, hint: Any, where: str) -> Any:
-    """Convert a plain value to the field's type (lists to tuples, nested dicts to dataclasses)."""
-    if dataclasses.is_dataclass(hint):
-        if not isinstance(value, dict):
-            raise ValueError(f"{where} must be a mapping of {hint.__name__} fields, got {value!r}")
-        return _from_dict(hint, value, where)
-    origin = typing.get_origin(hint)
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ValueError(f"{where} must be a list, got {value!r}")
-        args = typing.get_args(hint)
-        item = args[0] if args else Any
-        return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        if value is None:
-            return None
-        return _coerce(value, args[0], where) if len(args) == 1 else value
-    if hint is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if hint is float and isinstance(value, str):
-        # YAML 1.1 reads 1e-4 (no dot) as a string: accept it as the number it means
-        try:
-            return float(value)
-        except ValueError:
-            pass
-    if hint is str and isinstance(value, bool):
-        raise ValueError(
-            f"{where} must be str, got {value!r} (YAML reads off/on/no/yes as booleans: "
-            f'quote the value, e.g. "off")'
-        )
-    if hint in (int, float, str, bool) and not isinstance(value, hint):
-        raise ValueError(f"{where} must be {hint.__name__}, got {value!r}")
-    return value
-
-
-def _from_dict(cls: type, data: dict, where: str) -> Any:
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise ValueError(f"unknown key(s) {unknown} in {where or 'config'}; valid keys: {names}")
-    kwargs = {
-        key: _coerce(value, hints[key], f"{where}.{key}" if where else key)
-        for key, value in data.items()
-    }
-    return cls(**kwargs)
-
-
-LEGACY_KEYS: dict[str, str | None] = {}
-"""Keys of earlier sgdn releases: ``"section.field"`` -> its new ``"section.field"`` (moved), or
-None (removed: docs/experiments.md says what it was and why it left). Checkpoints and shipped
-models written before a change keep loading: :func:`upgrade_config_dict` moves their values and
-drops removed keys. The one home of every rename."""
-
-
-def upgrade_config_dict(data: dict, strict: bool = False) -> dict:
-    """``data`` (a plain config dict) with :data:`LEGACY_KEYS` applied: a moved key's value goes
-    to its new place (unless that is set too), a removed key is dropped. ``strict`` (a config
-    file a user edits): a removed key is refused, naming docs/experiments.md, instead."""
-    data = {k: dict(v) if isinstance(v, dict) else v for k, v in (data or {}).items()}
-    for old, new in LEGACY_KEYS.items():
-        section, _, name = old.partition(".")
-        node = data.get(section)
-        if not isinstance(node, dict) or name not in node:
-            continue
-        value = node.pop(name)
-        if new is None:
-            _check(
-                not strict,
-                f"{old} was removed from sgdn (docs/experiments.md says why); delete it",
-            )
-            continue
-        new_section, _, new_name = new.partition(".")
-        target = data.setdefault(new_section, {})
-        if isinstance(target, dict):
-            target.setdefault(new_name, value)
-    return data
-
-
-def config_from_dict(data: dict, strict: bool = False) -> ExperimentConfig:
-    """Rebuild an :class:`ExperimentConfig` from :func:`config_to_dict` output (or YAML), after
-    :func:`upgrade_config_dict` (``strict`` as there)."""
-    return _from_dict(ExperimentConfig, upgrade_config_dict(dict(data or {}), strict), "")
-
-
-def apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
-    """Apply ``section.field=value`` strings (value parsed as YAML) to a plain config dict."""
-    for override in overrides:
-        key, sep, text = override.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"override {override!r} must look like section.field=value")
-        parts = key.strip().split(".")
-        node = data
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ValueError(f"override {override!r}: {part!r} is not a section")
-        node[parts[-1]] = _parse_override_value(text)
-    return data
-
-
-def _parse_override_value(text: str) -> Any:
-    """An override's value as YAML, except that YAML 1.1's word booleans stay strings.
-
-    ``train.amp=off`` means the string ``"off"``; only ``true`` / ``false`` are booleans.
-    """
-    if not text.strip():
-        return None
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:  # not YAML (e.g. a lone comma): the text itself, the field decides
-        return text.strip()
-    if isinstance(value, bool) and text.strip().lower() not in ("true", "false"):
-        return text.strip()
-    return value
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses a mapping naming one key twice (YAML keeps the last one
-    without a word, so an edited config could silently lose a setting)."""
-
-    def construct_mapping(self, node, deep=False):
-        seen: dict = {}
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None,
-                    f"key {key!r} appears twice (lines {seen[key] + 1} and "
-                    f"{key_node.start_mark.line + 1})",
-                    key_node.start_mark,
-                )  # fmt: skip
-            seen[key] = key_node.start_mark.line
-        return super().construct_mapping(node, deep=deep)
-
-
-def load_config(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> ExperimentConfig:
-    """Read an experiment YAML file (``None``: the defaults) and apply ``overrides``."""
-    data: dict = {}
-    if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"config file {path} does not exist")
-        with open(path, encoding="utf-8") as handle:
-            try:
-                data = yaml.load(handle, Loader=_UniqueKeyLoader) or {}
-            except yaml.YAMLError as error:
-                raise ValueError(f"{path}: not valid YAML: {error}") from error
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: expected a mapping with model/loss/train/data sections")
-    data = apply_overrides(data, overrides)
-    try:
-        return config_from_dict(data, strict=True)
-    except (TypeError, ValueError) as error:
-        where = f"{path}: " if path is not None else ""
-        raise ValueError(f"{where}{error}") from error
-
-
-def dump_config(cfg: ExperimentConfig) -> str:
-    """The resolved configuration as YAML text (what a run directory stores)."""
-    return yaml.safe_dump(config_to_dict(cfg), sort_keys=False)
+    detect: DetectConfig = field(default_factory=DetectConfig)

@@ -1,0 +1,91 @@
+"""What the detector takes and gives: :class:`DetectRequest` (one image and its settings) and
+:class:`Detection` (its grasps, directions and poses in the image's own pixels)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sgdn.geometry import TriangleGrasp
+from sgdn.pose import GripperPose
+
+
+@dataclass
+class Detection:
+    """Detections of one image, in its original pixel coordinates.
+
+    * ``grasps``: best first (one for ``top_k=1``, up to ``top_k`` peaks otherwise); empty when
+      no pixel exceeds the confidence threshold ("no grasp");
+    * ``angles``: per grasp, every likely direction at its point (radians, best first);
+    * ``poses``: per grasp, its :class:`~sgdn.pose.GripperPose`, or None where it could not be
+      computed (``pose_errors`` says why); None when no depth/intrinsics were given;
+    * ``affine``: the 2x3 map from original to network-input pixels;
+    * ``maps``: when requested, ``{"confidence", "angle", "width"}`` float arrays at the
+      network input (grasp probability, most probable angle in radians, width in pixels).
+    """
+
+    grasps: list[TriangleGrasp]
+    angles: list[tuple[float, ...]]
+    image_size: tuple[int, int]  # (height, width)
+    affine: np.ndarray
+    poses: list[GripperPose | None] | None = None
+    pose_errors: list[str | None] | None = None
+    maps: dict[str, np.ndarray] | None = None
+
+    @property
+    def best(self) -> TriangleGrasp | None:
+        """The most confident grasp, or None when there is none."""
+        return self.grasps[0] if self.grasps else None
+
+    def as_dict(self) -> dict:
+        """JSON-friendly form (grasps as PRED.json records, poses as :meth:`GripperPose.as_dict`)."""
+        out: dict[str, Any] = {
+            "image_size": {"height": self.image_size[0], "width": self.image_size[1]},
+            "grasps": [g.as_dict() for g in self.grasps],
+            "angles": [list(a) for a in self.angles],
+            "affine": np.asarray(self.affine, np.float64).tolist(),
+        }
+        if self.poses is not None:
+            out["poses"] = [p.as_dict() if p is not None else None for p in self.poses]
+            out["pose_errors"] = self.pose_errors
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Detection:
+        """Inverse of :meth:`as_dict` (and of the service's answer, which has its keys)."""
+        size = data["image_size"]
+        grasps = [TriangleGrasp.from_dict(g) for g in data["grasps"]]
+        poses = None
+        if data.get("poses") is not None:
+            poses = [
+                None if p is None else GripperPose.from_dict(p, g)
+                for p, g in zip(data["poses"], grasps, strict=True)
+            ]
+        return cls(
+            grasps=grasps,
+            angles=[tuple(a) for a in data.get("angles", [[] for _ in grasps])],
+            image_size=(int(size["height"]), int(size["width"])),
+            affine=np.asarray(data["affine"], np.float64),
+            poses=poses,
+            pose_errors=data.get("pose_errors"),
+        )
+
+
+@dataclass
+class DetectRequest:
+    """One image to detect in, with its own settings (see :meth:`GraspDetector.detect`).
+
+    ``rgb`` is ``uint8 [H, W, 3]``; ``depth`` ``float [H, W]`` metres and ``intrinsics``
+    ``(fx, fy, cx, cy)`` give 7D poses; ``confidence_threshold`` None keeps the model's.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray | None = None
+    intrinsics: Any = None
+    top_k: int = 1
+    confidence_threshold: float | None = None
+    camera_to_world: np.ndarray | None = None
+    top_down: bool = False
+    return_maps: bool = False
