@@ -178,7 +178,7 @@ def test_predict_video_writes_an_annotated_mp4_and_a_json_line_per_frame(
 
 def test_predict_takes_a_minimum_opening(checkpoint, tmp_path):
     """``--min-opening PX`` opens every grasp at least PX network-input pixels (default: the
-    checkpoint's train.min_opening_px, 0 here); the tiny model's centre crop keeps the image's
+    checkpoint's detect.min_opening_px, 0 here); the tiny model's centre crop keeps the image's
     scale, so here they are original pixels too (the decoder's test maps other scales)."""
     image = write_image(tmp_path / "a.png")
     widths = {}

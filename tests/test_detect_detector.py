@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from sgdn.config import AugmentConfig, DataConfig, DetectConfig, ExperimentConfig, ModelConfig
 from sgdn.detect.detector import Detection, GraspDetector
 from sgdn.detect.drawing import overlay_panel, save_png
 from sgdn.detect.inputs import load_rgb
@@ -28,6 +29,17 @@ class BrightSpotModel(torch.nn.Module):
         return GraspOutputs(confidence, angle, torch.full((b, 1, h, w), 30 / 150))
 
 
+def make_detector(model, input_size=64, scale=1.0, base_px=None, gripper=None, **detect):
+    """A :class:`GraspDetector` of ``model`` whose config says only what these tests set:
+    the input size, the resize, the triangle base and ``detect`` fields."""
+    cfg = ExperimentConfig(
+        model=ModelConfig(num_angle_bins=K, input_size=input_size),
+        data=DataConfig(augment=AugmentConfig(scale=scale), gripper_base_px=base_px),
+        detect=DetectConfig(**detect),
+    )
+    return GraspDetector(model, cfg, gripper=gripper)
+
+
 def spot_image(height=96, width=128, x=70, y=50):
     """A dark image with a bright spot peaking at pixel (x, y) (x = column, y = row)."""
     rows, cols = np.mgrid[0:height, 0:width]
@@ -37,7 +49,7 @@ def spot_image(height=96, width=128, x=70, y=50):
 
 @pytest.mark.parametrize("scale", [1.0, 0.5])
 def test_detects_bright_spot_in_original_pixels(scale):
-    detector = GraspDetector(BrightSpotModel(), input_size=64, scale=scale)
+    detector = make_detector(BrightSpotModel(), scale=scale)
     result = detector.detect(spot_image())
     assert isinstance(result, Detection)
     best = result.best
@@ -55,7 +67,7 @@ def test_batch_paths_top_k_and_no_grasp(tmp_path):
     path = tmp_path / "spot.png"
     cv2.imwrite(str(path), spot_image()[:, :, ::-1])
     dark = np.full((80, 80, 3), 10, np.uint8)
-    detector = GraspDetector(BrightSpotModel(), input_size=64, scale=0.5)
+    detector = make_detector(BrightSpotModel(), scale=0.5)
     from_path, none = detector.detect([path, dark], top_k=3)
     assert abs(from_path.best.x - 70) <= 1.5
     assert len(from_path.grasps) >= 1 and none.grasps == [] and none.best is None
@@ -63,7 +75,7 @@ def test_batch_paths_top_k_and_no_grasp(tmp_path):
 
 
 def test_bad_inputs_say_what_was_expected(tmp_path):
-    detector = GraspDetector(BrightSpotModel(), input_size=64)
+    detector = make_detector(BrightSpotModel())
     with pytest.raises(TypeError, match="numpy uint8 array"):
         detector.detect(42)
     with pytest.raises(ValueError, match=r"\[H, W, 3\]"):
@@ -79,7 +91,7 @@ def test_bad_inputs_say_what_was_expected(tmp_path):
 
 
 def test_poses_and_overlay(tmp_path):
-    detector = GraspDetector(BrightSpotModel(), input_size=64)
+    detector = make_detector(BrightSpotModel())
     depth = np.full((96, 128), 0.8, np.float32)
     result = detector.detect(
         spot_image(), depth=depth, intrinsics=(500, 500, 64, 48), return_maps=True
@@ -97,23 +109,22 @@ def test_a_gripper_in_metres_sets_the_base_of_grasps_with_a_pose():
     from sgdn.pose import GripperSize
 
     depth = np.full((96, 128), 0.8, np.float32)  # 0.8 / 500 = 1.6 mm per pixel
-    sized = GraspDetector(BrightSpotModel(), input_size=64, gripper=GripperSize(0.032))
+    sized = make_detector(BrightSpotModel(), gripper=GripperSize(0.032))
     result = sized.detect(spot_image(), depth=depth, intrinsics=(500, 500, 64, 48))
     assert result.best.base == pytest.approx(20.0) and result.poses[0].base == 0.032
-    assert GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image()).best.base == 40
-    tight = GraspDetector(BrightSpotModel(), input_size=64, gripper=GripperSize(0.03, 0.01))
+    assert make_detector(BrightSpotModel()).detect(spot_image()).best.base == 40
+    tight = make_detector(BrightSpotModel(), gripper=GripperSize(0.03, 0.01))
     result = tight.detect(spot_image(), depth=depth, intrinsics=(500, 500, 64, 48))
     assert result.poses == [None] and "stroke" in result.pose_errors[0]
     assert result.best.base == 40.0  # no pose: the model's pixels stay
 
 
 def test_real_model_runs_end_to_end():
-    from sgdn.config import ModelConfig
     from sgdn.model import build_model
 
     torch.manual_seed(0)
     model = build_model(ModelConfig(backbone="resnet18", num_angle_bins=K, input_size=64))
-    detector = GraspDetector(model, input_size=64, confidence_threshold=0.0)
+    detector = make_detector(model, confidence_threshold=0.0)
     results = detector.detect(np.stack([spot_image(), spot_image(x=30)]), top_k=4)
     assert len(results) == 2
     for r in results:

@@ -9,9 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from tests.conftest import JACQUARD_SAMPLES
-from tests.test_detect_detector import BrightSpotModel, spot_image
+from tests.test_detect_detector import BrightSpotModel, make_detector, spot_image
 
-from sgdn.detect.detector import GraspDetector
 from sgdn.detect.opening import (
     DEFAULT_OPENING,
     OPENINGS,
@@ -148,19 +147,19 @@ def test_clear_fingers_moves_the_base_fingers_off_the_object():
 
 def test_detector_opening_setting():
     depth = box_on_table()  # the spot of spot_image() is at (70, 50), on the box
-    line = GraspDetector(BrightSpotModel(), input_size=64, opening="depth")
+    line = make_detector(BrightSpotModel(), opening="depth")
     widened = line.detect(spot_image(), depth=depth)
-    network = GraspDetector(BrightSpotModel(), input_size=64, opening="network")
+    network = make_detector(BrightSpotModel(), opening="network")
     assert network.detect(spot_image(), depth=depth).best.width == pytest.approx(30)
     assert widened.best.width == 40  # the box, 40 px along the model's 90 degrees
-    assert GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image()).best.width == (
+    assert make_detector(BrightSpotModel()).detect(spot_image()).best.width == (
         pytest.approx(30)
     )  # no depth, no change
-    found = GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image(), depth=depth).best
+    found = make_detector(BrightSpotModel()).detect(spot_image(), depth=depth).best
     assert found == clear_fingers(network.detect(spot_image()).grasps, depth)[0]
     assert found.width > 40  # the apex at 20 px from the centre sat on the box's edge
     with pytest.raises(ValueError, match="opening must be one of"):
-        GraspDetector(BrightSpotModel(), input_size=64, opening="wide")
+        make_detector(BrightSpotModel(), opening="wide")
 
 
 def test_eval_cli_takes_the_opening(tmp_path):
@@ -181,13 +180,17 @@ def test_eval_cli_takes_the_opening(tmp_path):
     assert sim.direction_floor is None  # the detector's default
     floor = build_parser().parse_args(["sim", "--checkpoint", "c.pt", "--direction-floor", "0.5"])
     assert floor.direction_floor == 0.5
-    # the parsers' copy of the choices and the default (not imported, to stay light) agree
+    # the parsers take the choices from sgdn.config; no flag: the model's detect.opening
     action = next(a for a in build_parser()._subparsers._group_actions[0].choices["eval"]._actions
                   if a.dest == "opening")  # fmt: skip
-    assert set(action.choices) == set(OPENINGS) and action.default == DEFAULT_OPENING
-    assert build_parser().parse_args(
-        ["predict", "--checkpoint", "c.pt", "--out", "p", "x.png"]
-    ).opening == ("fingers")
+    assert set(action.choices) == set(OPENINGS) and action.default is None
+    assert (
+        build_parser()
+        .parse_args(["predict", "--checkpoint", "c.pt", "--out", "p", "x.png"])
+        .opening
+        is None
+    )
+    assert make_detector(BrightSpotModel()).opening == DEFAULT_OPENING == "fingers"
 
 
 def test_predict_and_serve_take_the_candidate_settings(tmp_path):
@@ -206,7 +209,7 @@ def test_predict_and_serve_take_the_candidate_settings(tmp_path):
         build_parser().parse_args(["predict", "--checkpoint", checkpoint, "--out", "p", "x.png"])
     )
     assert (plain.candidates, plain.clearance_px) == (1, 0.0)  # the paper's point by default
-    assert plain.direction_floor == GraspDetector(BrightSpotModel(), 64).direction_floor
+    assert plain.direction_floor == make_detector(BrightSpotModel()).direction_floor
     serve = build_parser().parse_args(["serve", "--checkpoint", checkpoint, *given])
     assert (serve.candidates, serve.clearance_px, serve.direction_floor) == (5, 2.5, 0.3)
 
@@ -241,13 +244,13 @@ def test_the_table_is_found_once_per_image_for_crop_and_openings(monkeypatch):
     monkeypatch.setattr(
         crops, "_depth_mask", lambda *a, **k: calls.append(1) or found_once(*a, **k)
     )
-    detector = GraspDetector(BrightSpotModel(), input_size=64, crop="object")
+    detector = make_detector(BrightSpotModel(), crop="object")
     shared = detector.detect([spot_image(), spot_image()], depth=[depth, depth])
     assert len(calls) == 2  # one table fit per image, used by the object crop and the openings
-    GraspDetector(BrightSpotModel(), input_size=64, crop="center").detect(spot_image(), depth=depth)
+    make_detector(BrightSpotModel(), crop="center").detect(spot_image(), depth=depth)
     assert len(calls) == 3  # centre crop: the openings alone fit it, once
     crop = crops.eval_affine(spot_image(), 64, "object", depth=depth)
-    network = GraspDetector(BrightSpotModel(), input_size=64, crop="object", opening="network")
+    network = make_detector(BrightSpotModel(), crop="object", opening="network")
     alone = clear_fingers(network.detect(spot_image(), depth=depth).grasps, depth)  # found anew
     for detection in shared:
         assert np.allclose(detection.affine, crop)
@@ -294,23 +297,23 @@ def two_spots(height=96, width=128):
 
 def test_candidates_put_grasps_with_clear_fingertips_first():
     image = two_spots()
-    plain = GraspDetector(BrightSpotModel(), input_size=64, opening="network")
+    plain = make_detector(BrightSpotModel(), opening="network")
     first = plain.detect(image).best
     assert abs(first.x - 40) <= 1.5  # the most confident point
     depth = np.full(image.shape[:2], 0.8, np.float32)
     col, row = np.rint(fingertips(first, [first.width])[0, 0]).astype(int)  # its apex finger
     depth[row - 3 : row + 4, col - 3 : col + 4] = 0.75  # a block where it would land
     assert plain.detect(image, depth=depth).best == first  # candidates=1: the paper's rule
-    checked = GraspDetector(BrightSpotModel(), input_size=64, opening="network", candidates=5)
+    checked = make_detector(BrightSpotModel(), opening="network", candidates=5)
     best = checked.detect(image, depth=depth).best
     assert abs(best.x - 90) <= 1.5 and fingers_clear([best], depth).tolist() == [True]
     assert checked.detect(image).best == first  # no depth: nothing to check against
     both = checked.detect(image, depth=depth, top_k=2).grasps
     assert [round(g.x / 50) for g in both] == [2, 1]  # the clear one first, then the other
     with pytest.raises(ValueError, match="candidates must be"):
-        GraspDetector(BrightSpotModel(), input_size=64, candidates=0)
+        make_detector(BrightSpotModel(), candidates=0)
     with pytest.raises(ValueError, match="clearance_px must be"):
-        GraspDetector(BrightSpotModel(), input_size=64, clearance_px=-1.0)
+        make_detector(BrightSpotModel(), clearance_px=-1.0)
 
 
 class TwoWayModel(BrightSpotModel):
@@ -327,25 +330,23 @@ def test_candidates_check_the_less_likely_directions_too():
     the other way and the base fingers, d / 2 to either side, miss the block: that grasp is
     taken, with the point's likely direction still its ``angles``."""
     image = spot_image()
-    plain = GraspDetector(TwoWayModel(), input_size=64, opening="network")
+    plain = make_detector(TwoWayModel(), opening="network")
     first = plain.detect(image).best
     assert first.theta == pytest.approx(math.pi / 2)
     depth = np.full(image.shape[:2], 0.8, np.float32)
     col, row = np.rint(fingertips(first, [first.width])[0, 0]).astype(int)  # its apex finger
     depth[row - 3 : row + 4, col - 3 : col + 4] = 0.75
-    checked = GraspDetector(TwoWayModel(), input_size=64, opening="network", candidates=5)
+    checked = make_detector(TwoWayModel(), opening="network", candidates=5)
     result = checked.detect(image, depth=depth)
     assert result.best.theta == pytest.approx(3 * math.pi / 2)
     assert abs(result.best.x - first.x) <= 2 and result.best.y == first.y  # the spot (2 px wide)
     assert fingers_clear([result.best], depth).tolist() == [True]
     assert result.angles[0] == pytest.approx((math.pi / 2,))  # the likely directions
-    likely_only = GraspDetector(
-        TwoWayModel(), input_size=64, opening="network", candidates=5, direction_floor=0.5
-    )
+    likely_only = make_detector(TwoWayModel(), opening="network", candidates=5, direction_floor=0.5)
     assert likely_only.detect(image, depth=depth).best.theta == pytest.approx(math.pi / 2)
     for floor in (-0.1, 1.0):
         with pytest.raises(ValueError, match="direction_floor must be"):
-            GraspDetector(TwoWayModel(), input_size=64, direction_floor=floor)
+            make_detector(TwoWayModel(), direction_floor=floor)
 
 
 def test_candidates_fit_the_table_once(monkeypatch):
@@ -361,5 +362,5 @@ def test_candidates_fit_the_table_once(monkeypatch):
     image = two_spots()
     depth = np.full(image.shape[:2], 0.8, np.float32)
     depth[30:40, 30:40] = 0.75
-    GraspDetector(BrightSpotModel(), input_size=64, candidates=5).detect(image, depth=depth)
+    make_detector(BrightSpotModel(), candidates=5).detect(image, depth=depth)
     assert len(calls) == 1

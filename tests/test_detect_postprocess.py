@@ -170,13 +170,15 @@ def test_decoder_and_detector_take_sigma_from_the_config():
     from sgdn.decoding import GraspDecoder
     from sgdn.detect.detector import GraspDetector
 
-    cfg = load_config(None, ["train.confidence_sigma=1.5", "model.backbone=resnet18"])
+    cfg = load_config(None, ["detect.sigma=1.5", "model.backbone=resnet18"])
     assert GraspDecoder.from_config(cfg).sigma == 1.5
     assert GraspDecoder.from_config(load_config(None)).sigma == 0.0  # the paper: the raw map
     detector = GraspDetector.from_config(cfg, sigma=0.5)
     assert detector.decoder.sigma == 0.5
-    with pytest.raises(ValueError, match="train.confidence_sigma must be >= 0"):
-        load_config(None, ["train.confidence_sigma=-1"])
+    with pytest.raises(ValueError, match="detect.sigma must be >= 0"):
+        load_config(None, ["detect.sigma=-1"])
+    # a config of an earlier release (train.confidence_sigma) still says the same
+    assert load_config(None, ["train.confidence_sigma=1.5"]).detect.sigma == 1.5
 
 
 def test_min_opening_floors_widths_in_network_input_pixels():
@@ -205,12 +207,12 @@ def test_min_opening_comes_from_the_config():
     from sgdn.decoding import GraspDecoder
     from sgdn.detect.detector import GraspDetector
 
-    cfg = load_config(None, ["train.min_opening_px=20", "model.backbone=resnet18"])
+    cfg = load_config(None, ["detect.min_opening_px=20", "model.backbone=resnet18"])
     assert GraspDecoder.from_config(cfg).min_opening_px == 20.0
     assert GraspDecoder.from_config(load_config(None)).min_opening_px == 0.0  # the paper
     assert GraspDetector.from_config(cfg, min_opening_px=5.0).decoder.min_opening_px == 5.0
-    with pytest.raises(ValueError, match="train.min_opening_px must be >= 0"):
-        load_config(None, ["train.min_opening_px=-3"])
+    with pytest.raises(ValueError, match="detect.min_opening_px must be >= 0"):
+        load_config(None, ["detect.min_opening_px=-3"])
 
 
 def test_point_score_ranks_a_sure_direction_over_an_unsure_one():
@@ -244,18 +246,18 @@ def test_point_score_ranks_a_sure_direction_over_an_unsure_one():
 def test_point_score_comes_from_the_config_and_the_parser_agrees():
     import argparse
 
-    from sgdn.commands._options import add_point_score_argument
+    from sgdn.commands._options import add_detect_arguments
     from sgdn.config import load_config
     from sgdn.decoding import POINT_SCORES, GraspDecoder
     from sgdn.detect.detector import GraspDetector
 
     assert GraspDecoder.from_config(load_config(None)).point_score == "grasp"  # the paper's
-    cfg = load_config(None, ["train.point_score=grasp-x-direction", "model.backbone=resnet18"])
+    cfg = load_config(None, ["detect.point_score=grasp-x-direction", "model.backbone=resnet18"])
     assert GraspDecoder.from_config(cfg).point_score == "grasp-x-direction"
     assert GraspDetector.from_config(cfg, point_score="grasp").decoder.point_score == "grasp"
-    with pytest.raises(ValueError, match="train.point_score must be"):
-        load_config(None, ["train.point_score=best"])
+    with pytest.raises(ValueError, match="detect.point_score must be"):
+        load_config(None, ["detect.point_score=best"])
     parser = argparse.ArgumentParser()
-    add_point_score_argument(parser)
+    add_detect_arguments(parser)
     (action,) = [a for a in parser._actions if a.dest == "point_score"]
     assert tuple(action.choices) == POINT_SCORES and action.default is None

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from tests.test_detect_detector import make_detector
 
 from sgdn.config import ModelConfig
 from sgdn.detect.detector import GraspDetector
@@ -91,8 +92,8 @@ def test_input_copies_turn_like_numpy():
 
 @pytest.mark.parametrize("mode", TTA_MODES)
 def test_an_equivariant_model_is_unchanged_by_averaging(mode):
-    detector = GraspDetector(SpotDirectionModel(), input_size=64, tta=mode)
-    plain = GraspDetector(SpotDirectionModel(), input_size=64)
+    detector = make_detector(SpotDirectionModel(), tta=mode)
+    plain = make_detector(SpotDirectionModel())
     batch, _ = plain.preprocess([spot_image()])
     averaged, single = detector.network(batch), plain.network(batch)
     for a, s in zip(averaged, single, strict=True):
@@ -124,7 +125,7 @@ def test_modes_need_angle_classes_that_map():
         GraspDetector.from_config(_experiment(cfg), tta="rot4")
     GraspDetector.from_config(_experiment(cfg), tta="hflip")  # 30 is even
     with pytest.raises(ValueError, match="one of"):
-        GraspDetector(SpotDirectionModel(), input_size=64, tta="flip")
+        make_detector(SpotDirectionModel(), tta="flip")
     with pytest.raises(ValueError, match="square input, got 32x64"):
         averaged_network(SpotDirectionModel(), "d4")(torch.rand(1, 3, 32, 64))
     assert (
@@ -136,12 +137,12 @@ def test_modes_need_angle_classes_that_map():
 def test_parser_choices_agree_with_the_modes():
     import argparse
 
-    from sgdn.commands._options import add_tta_argument
+    from sgdn.commands._options import add_detect_arguments
 
     parser = argparse.ArgumentParser()
-    add_tta_argument(parser)
+    add_detect_arguments(parser)
     (action,) = [a for a in parser._actions if a.dest == "tta"]
-    assert tuple(action.choices) == TTA_MODES and action.default == "none"
+    assert tuple(action.choices) == TTA_MODES and action.default is None  # the model's
 
 
 def _experiment(model_cfg):

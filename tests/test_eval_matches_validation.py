@@ -23,7 +23,7 @@ from sgdn.cli import main
 SMALL = [
     "--config", "configs/cpu_small.yaml", "--no-progress",
     "train.epochs=1", "train.batch_size=4", "train.max_steps_per_epoch=2",
-    "train.confidence_threshold=0.0",  # every image gets a grasp, so the base decides
+    "detect.confidence_threshold=0.0",  # every image gets a grasp, so the base decides
 ]  # fmt: skip
 
 

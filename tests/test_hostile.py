@@ -209,7 +209,7 @@ def test_out_of_range_data_settings(tmp_path, capsys, args, expected):
     ("override", "expected"),
     [("train.max_steps_per_epoch=0", "max_steps_per_epoch must be >= 1"),
      ("train.lr=-1", "train.lr must be > 0"),
-     ("train.confidence_threshold=1.5", "confidence_threshold")],
+     ("detect.confidence_threshold=1.5", "detect.confidence_threshold must be")],
 )  # fmt: skip
 def test_out_of_range_training_settings(tmp_path, capsys, override, expected):
     err = error_of(

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tests.test_detect_detector import make_detector
 
 from sgdn.config import AugmentConfig
 from sgdn.data.affine import invert_affine, map_grasp, similarity_affine
@@ -38,7 +39,6 @@ from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.data.transforms import build_eval_transform, build_train_transform
 from sgdn.data.warp import apply_affine, warp_image
 from sgdn.decoding import best_grasps, peak_grasps
-from sgdn.detect.detector import GraspDetector
 from sgdn.encoding import angle_to_bin, encode_width, expand_angle_targets
 from sgdn.geometry import TriangleGrasp, angle_difference, direction
 from sgdn.metric import MetricSettings, evaluate_predictions, grasp_is_correct
@@ -399,7 +399,7 @@ def marker_scene(height=150, width=230, x=170.0, y=45.0, theta_deg=130.0, grasp_
 )
 def test_detector_maps_a_painted_grasp_back_to_original_pixels(crop, scale, top_k):
     image = marker_scene()
-    detector = GraspDetector(MarkerOracle(), input_size=96, crop=crop, scale=scale, base_px=20.0)
+    detector = make_detector(MarkerOracle(), 96, scale, base_px=20.0, crop=crop)
     result = detector.detect(image, top_k=top_k)
     best = result.best
     assert result.image_size == (150, 230)
@@ -455,9 +455,7 @@ def test_detector_with_an_oracle_model_scores_everything(synth_scenes, crop, sca
         view = transform(s)
         outputs = oracle_outputs(make_batch([view]))
         table[view.image.tobytes()] = outputs
-    detector = GraspDetector(
-        LookupOracle(table), input_size=size, crop=crop, scale=scale, base_px=SYNTH_BASE
-    )
+    detector = make_detector(LookupOracle(table), size, scale, base_px=SYNTH_BASE, crop=crop)
     results = detector.detect([s.image for s in scenes])
     predictions = {s.image_id: r.grasps for s, r in zip(scenes, results, strict=True)}
     for grasps in predictions.values():

@@ -53,13 +53,13 @@ def test_export_can_store_another_decoding_with_the_same_weights(tmp_path):
 
     source = _small_checkpoint(tmp_path / "small-fp32.pt")
     pretrained.export_pretrained(source, tmp_path / "a.pt")
-    pretrained.export_pretrained(tmp_path / "a.pt", tmp_path / "b.pt", {"confidence_sigma": 1.5})
+    pretrained.export_pretrained(tmp_path / "a.pt", tmp_path / "b.pt", {"sigma": 1.5})
     a, b = load_checkpoint(tmp_path / "a.pt"), load_checkpoint(tmp_path / "b.pt")
-    assert checkpoint_config(b).train.confidence_sigma == 1.5
+    assert checkpoint_config(b).detect.sigma == 1.5
     assert checkpoint_config(b).train.lr == checkpoint_config(a).train.lr
     assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
-    with pytest.raises(ValueError, match="confidence_sigma must be >= 0"):
-        pretrained.export_pretrained(source, tmp_path / "c.pt", {"confidence_sigma": -1})
+    with pytest.raises(ValueError, match="detect.sigma must be >= 0"):
+        pretrained.export_pretrained(source, tmp_path / "c.pt", {"sigma": -1})
     assert not (tmp_path / "c.pt").exists()
 
 
@@ -153,7 +153,8 @@ def test_tabletop_small_was_trained_with_the_shipped_config():
     assert asdict(shipped.train)["lr_milestones"] == config.train.lr_milestones
     assert asdict(shipped.data.augment) == asdict(config.data.augment)
     assert shipped.data.region_opening_fraction == config.data.region_opening_fraction
-    assert shipped.train.confidence_sigma == config.train.confidence_sigma
+    # the shipped file's train.* decoding keys (an earlier release) read as its detect section
+    assert asdict(shipped.detect) == asdict(config.detect)
 
 
 def test_the_card_names_the_data_weighting_the_model_was_trained_with():

@@ -85,8 +85,12 @@ def test_health_model_and_openapi(server):
         model
     )
     assert model["num_angle_bins"] == 12 and model["input_size"] == 64
-    assert model["min_opening_px"] == 0.0  # the checkpoint's train.min_opening_px
-    assert model["point_score"] == "grasp"  # the checkpoint's train.point_score
+    assert model["min_opening_px"] == 0.0  # the checkpoint's detect.min_opening_px
+    assert model["point_score"] == "grasp"  # the checkpoint's detect.point_score
+    from sgdn.config import DETECT_FIELDS
+
+    assert set(model["detect"]) == set(DETECT_FIELDS)  # every detection setting
+    assert (model["detect"]["sigma"], model["detect"]["crop"]) == (0.0, "center")
     # sgdn serve's idle OpenMP threads sleep unless the environment chose otherwise
     assert model["omp_wait_policy"] == os.environ.get("OMP_WAIT_POLICY", "PASSIVE")
     # no --threads: measured at start-up on a CPU of several cores, the fewest within 5 %
