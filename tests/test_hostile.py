@@ -176,8 +176,8 @@ def test_images_without_ground_truth_are_counted_and_reported(cornell, tmp_path,
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
-        (["predict", "--threshold", "nan"], "confidence threshold must be in [0, 1)"),
-        (["predict", "--threshold", "2"], "confidence threshold must be in [0, 1)"),
+        (["predict", "--threshold", "nan"], "detect.confidence_threshold must be in [0, 1)"),
+        (["predict", "--threshold", "2"], "detect.confidence_threshold must be in [0, 1)"),
         (["eval", "--data", "synth:4:0:64", "--iou-threshold", "2"], "IoU threshold"),
         (["eval", "--data", "synth:4:0:64", "--angle-threshold", "-1"], "angle threshold"),
         (["eval", "--data", "synth:4:0:64", "--batch-size", "0"], "batch size must be >= 1"),

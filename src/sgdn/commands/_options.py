@@ -120,10 +120,11 @@ def add_detect_arguments(
     parser: argparse.ArgumentParser,
     only: tuple[str, ...] | None = None,
     defaults: dict | None = None,
-    extra_dtypes: tuple[str, ...] = (),
+    extra_dtypes: dict[str, str] | None = None,
 ) -> None:
     """The detection flags (:data:`DETECT_FLAGS`; ``only``: some of them), each ``None`` by
-    default: the model's ``detect`` value (``defaults``: another default for some)."""
+    default: the model's ``detect`` value (``defaults``: another default for some);
+    ``extra_dtypes``: a command's own ``--dtype`` values and what each means."""
     group = parser.add_argument_group(
         "detection", "override the model's detect settings (default: the model's detect.NAME)"
     )
@@ -133,8 +134,9 @@ def add_detect_arguments(
             continue
         spec = dict(spec)
         flags = ("--" + name.replace("_", "-"), *spec.pop("aliases", ()))
-        if name == "dtype":
+        if name == "dtype" and extra_dtypes:
             spec["choices"] = (*spec["choices"], *extra_dtypes)
+            spec["help"] += "; " + "; ".join(f"{k}: {v}" for k, v in extra_dtypes.items())
         default = defaults.get(name)
         if default is not None:
             spec["help"] += f" (default here: {default})"

@@ -29,9 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--compile", action="store_true",
         help="torch.compile the network (the first call's time is reported separately)",
     )  # fmt: skip
-    # --dtype all: every precision this device supports, side by side (int8 needs
-    # --calibration, or an int8 .onnx checkpoint)
-    add_detect_arguments(parser, extra_dtypes=("all",))
+    every = "every precision this device supports, side by side (int8 needs --calibration, or "
+    add_detect_arguments(parser, extra_dtypes={"all": every + "an int8 .onnx checkpoint)"})
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--image-size", default="480x640", help="end-to-end image HxW")

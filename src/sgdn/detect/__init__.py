@@ -1,7 +1,11 @@
 """Grasp detection at inference time: the detector API and what is built on it.
 
 * :mod:`sgdn.detect.detector`: :class:`GraspDetector` (images in, grasps in original pixels
-  out; the maps are decoded by :mod:`sgdn.decoding`, shared with training validation);
+  out; the maps are decoded by :mod:`sgdn.decoding`, shared with training validation), built
+  from the model's config (its ``detect`` section, :class:`sgdn.config.DetectConfig`) in
+  stages: :mod:`~sgdn.detect.preprocess`, :mod:`~sgdn.detect.network`, the decoder,
+  :mod:`~sgdn.detect.postprocess` (with :mod:`~sgdn.detect.opening`), :mod:`~sgdn.detect.poses`;
+  what it takes and gives: :mod:`~sgdn.detect.results`;
 * :mod:`sgdn.detect.inputs`: reading images, depth maps and camera files;
 * :mod:`sgdn.detect.predict`: ``sgdn predict``'s per-image JSON and overlays;
 * :mod:`sgdn.detect.evaluate`: scoring a detector or a predictions file on a dataset;

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from copy import copy as shallow_copy
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -84,6 +85,11 @@ class GraspDetector:
         compile: bool = False,
         channels_last: bool | None = None,
     ):
+        if not isinstance(config, ExperimentConfig):
+            raise TypeError(
+                f"config must be the model's ExperimentConfig (its detect section holds the "
+                f"settings), got {type(config).__name__}; for a checkpoint use from_checkpoint"
+            )
         settings = config.detect
         check_angle_bins(settings.tta, config.model.num_angle_bins)
         self.config = config
@@ -174,8 +180,7 @@ class GraspDetector:
         fixed = sorted({"tta", "dtype"} & set(overrides))
         if fixed:
             raise ValueError(f"{fixed} are fixed when the network is built: use from_checkpoint")
-        copy = object.__new__(type(self))
-        copy.__dict__.update(self.__dict__)
+        copy = shallow_copy(self)
         copy.config = replace(self.config, detect=override_detect(self.settings, overrides))
         copy.input_crop = InputCrop.from_config(copy.config)
         copy.decoder = GraspDecoder.from_config(copy.config)
