@@ -116,8 +116,8 @@ class GraspDetector:
         config's ``detect`` values) and ``gripper``, ``compile``, ``channels_last``; any other
         name is refused with the list of valid ones."""
         build = {k: options.pop(k) for k in BUILD_OPTIONS if k in options}
-        if set(options) - set(DETECT_FIELDS):
-            unknown = sorted(set(options) - set(DETECT_FIELDS))
+        unknown = sorted(set(options) - set(DETECT_FIELDS))
+        if unknown:
             raise ValueError(
                 f"unknown detector option(s) {unknown}; valid: the DetectConfig fields "
                 f"{list(DETECT_FIELDS)} and {list(BUILD_OPTIONS)}"
