@@ -78,6 +78,24 @@ def test_an_old_config_dict_upgrades_to_the_same_detect_config():
     assert load_config(None, overrides).detect == DetectConfig(sigma=3.0, crop="object")
 
 
+def test_a_checkpoint_of_an_earlier_release_detects_with_its_old_keys(tmp_path):
+    from sgdn.checkpoint import load_checkpoint, save_checkpoint
+    from sgdn.detect.detector import GraspDetector
+    from sgdn.model import build_model
+
+    path = save_checkpoint(
+        tmp_path / "c.pt", build_model(TINY), None, None, 0, ExperimentConfig(model=TINY)
+    )
+    state = load_checkpoint(path)
+    del state["config"]["detect"]  # as written before the detect section
+    state["config"]["train"].update(confidence_sigma=2.0, point_score="grasp-x-direction")
+    state["config"]["data"]["eval_crop"] = "object"
+    torch.save(state, tmp_path / "old.pt")
+    detector = GraspDetector.from_checkpoint(tmp_path / "old.pt")
+    assert (detector.decoder.sigma, detector.decoder.point_score) == (2.0, "grasp-x-direction")
+    assert detector.crop == "object"
+
+
 def test_the_shipped_model_reads_as_its_detect_section():
     from sgdn.checkpoint import checkpoint_config, load_checkpoint
     from sgdn.pretrained import model_path
