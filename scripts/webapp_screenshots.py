@@ -1,4 +1,4 @@
-"""Screenshots of the web app for the README: the viewer on an image (a photo given with
+"""Screenshots of the web app for docs/webapp.md: the viewer on an image (a photo given with
 ``--image``, else a synthetic scene) with a trained checkpoint or a shipped model, and the
 labeller on scenes pre-filled by the geometric labeller, with one grasp drawn by mouse.
 

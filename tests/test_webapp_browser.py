@@ -2,7 +2,7 @@
 ``sgdn serve`` and ``sgdn label`` started by the tests, with mouse and keyboard only.
 
 Skipped, saying why, where Playwright or Chromium is missing (``make test`` installs both).
-Set ``SGDN_SCREENSHOTS=DIR`` to keep the screenshots (the README's come from there).
+Set ``SGDN_SCREENSHOTS=DIR`` to keep the screenshots (docs/webapp.md's come from there).
 """
 
 from __future__ import annotations

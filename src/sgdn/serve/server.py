@@ -70,7 +70,7 @@ def protocols(settings: ServerSettings) -> dict[str, str]:
     """The HTTP parser and event loop uvicorn runs with, ``auto`` resolved as uvicorn resolves
     it: the compiled ones (httptools, uvloop; ``pip install sgdn`` brings both on Linux and
     macOS) when installed. With them the demo model's median round trip at concurrency 1 was
-    1.4-4.8 ms shorter on 2 cores (README "The grasp service")."""
+    1.4-4.8 ms shorter on 2 cores (docs/results-service.md)."""
     chosen = {"http": settings.http, "loop": settings.loop}
     for key, (compiled, pure) in PROTOCOLS.items():
         if chosen[key] == "auto":
@@ -160,7 +160,7 @@ def limit_malloc_arenas(arenas: int = 2) -> bool:
     """Cap glibc's malloc arenas (as ``MALLOC_ARENA_MAX`` would) unless the environment sets
     it: each request-decoding thread otherwise gets an arena of its own, and the resident memory
     of a busy server creeps up (+6.4 % against +3.1 % with 2 arenas over a 2-minute load test,
-    README). Returns whether it was set (False off glibc)."""
+    docs/service.md). Returns whether it was set (False off glibc)."""
     import ctypes
     import ctypes.util
 
