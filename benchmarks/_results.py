@@ -5,7 +5,10 @@ A results file is ``{"records": [record, ...]}``; a record is one measurement wi
 the tables of ``docs/results*.md``, so a number has one source, with its command, machine and
 date.
 
->>> add_record("results/speed.json", {"id": "demo-bf16-b1", ...})  # doctest: +SKIP
+A benchmark run as ``python benchmarks/NAME.py`` has this folder on its path:
+
+>>> from _results import add_record  # doctest: +SKIP
+>>> add_record("results/speed.json", {"id": "lat-demo-bf16-e2e", ...})  # doctest: +SKIP
 """
 
 from __future__ import annotations
