@@ -20,6 +20,7 @@ import sys
 from collections.abc import Sequence
 
 import sgdn.commands
+from sgdn.extras import MissingExtra
 
 
 def _command_modules() -> list:
@@ -83,6 +84,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_ERROR
     try:
         return int(args._run(args) or 0)
+    except MissingExtra as missing:
+        # an optional dependency is not installed: one line naming the extra, no traceback
+        print(f"sgdn {args.command} {missing}", file=sys.stderr)
+        return EXIT_ERROR
     except (OSError, ValueError, FloatingPointError) as error:
         # bad input, files that cannot be read or written (the message names the path), or a
         # training run stopped on a non-finite loss (the message names the term)

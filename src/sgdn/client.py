@@ -19,6 +19,7 @@ import numpy as np
 
 from sgdn.detect.detector import Detection
 from sgdn.detect.inputs import ImageInput, load_rgb, parse_intrinsics
+from sgdn.extras import require
 
 
 class ServiceError(Exception):
@@ -35,7 +36,7 @@ class GraspClient:
     """``GraspClient(url).detect(rgb, depth=None, intrinsics=None) -> Detection``."""
 
     def __init__(self, url: str, timeout: float = 60.0) -> None:
-        import httpx
+        httpx = require("serve", "httpx")
 
         self.url = url.rstrip("/")
         self._http = httpx.Client(base_url=self.url, timeout=timeout)
@@ -69,7 +70,7 @@ class GraspClient:
         return self._answer(self._http.get("/v1/model"))
 
     def healthy(self) -> bool:
-        import httpx
+        httpx = require("serve", "httpx")
 
         try:
             return self._http.get("/healthz").status_code == 200

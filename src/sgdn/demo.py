@@ -156,15 +156,18 @@ def run_demo(settings: DemoSettings, log=print) -> dict:
 
 def simulated_trials(detector, settings: DemoSettings, log=print) -> dict:
     """A short MuJoCo trial run of the trained model (:func:`sgdn.sim.runner.demo_metrics`):
-    ``sim_success_rate`` and its interval, or a note when offscreen rendering is unavailable."""
+    ``sim_success_rate`` and its interval, or a note when offscreen rendering or the sim extra
+    is missing."""
     if settings.sim_trials < 1:
         return {}
+    from sgdn.extras import MissingExtra
     from sgdn.sim.backend import RenderingUnavailable
-    from sgdn.sim.runner import demo_metrics
 
     try:
+        from sgdn.sim.runner import demo_metrics  # imports MuJoCo
+
         return demo_metrics(detector, num=settings.sim_trials, seed=settings.seed)
-    except RenderingUnavailable as error:
+    except (RenderingUnavailable, MissingExtra) as error:
         log(f"simulated trials skipped: {error}")
         return {"sim_skipped": str(error)}
 

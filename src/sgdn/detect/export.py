@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from sgdn.detect.onnx_runtime import CONFIG_KEY, INPUT_NAMES, OUTPUT_NAMES, QUANTIZED_KEY
+from sgdn.extras import require
 
 
 class TupleOutputs(nn.Module):
@@ -46,6 +47,7 @@ def export_onnx(
     ``dynamo=True`` uses ``torch.export`` (the current exporter); ``False`` the TorchScript-based
     legacy exporter.
     """
+    require("export", "onnxscript" if dynamo else "onnx")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     wrapped = TupleOutputs(model).eval()
@@ -87,7 +89,8 @@ def check_onnx(path, model, input_size: int, atol: float = 1e-4) -> float:
     """Run the ONNX file with onnxruntime at batch 3 and return the max abs difference to
     PyTorch; raises ``ValueError`` above ``atol``."""
     import numpy as np
-    import onnxruntime
+
+    onnxruntime = require("export", "onnxruntime")
 
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     images = torch.rand(3, 3, input_size, input_size)
@@ -107,7 +110,7 @@ def check_onnx(path, model, input_size: int, atol: float = 1e-4) -> float:
 
 def write_metadata(path: str | Path, metadata: dict[str, str]) -> Path:
     """Add ``metadata`` (string keys and values) to an ONNX file's ``metadata_props``."""
-    import onnx
+    onnx = require("export", "onnx")
 
     from sgdn.io import atomic_write
 
@@ -121,7 +124,7 @@ def write_metadata(path: str | Path, metadata: dict[str, str]) -> Path:
 
 def read_metadata(path: str | Path) -> dict[str, str]:
     """The ``metadata_props`` of an ONNX file (without loading its weights into a session)."""
-    import onnxruntime
+    onnxruntime = require("export", "onnxruntime")
 
     session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     return dict(session.get_modelmeta().custom_metadata_map)
@@ -174,7 +177,8 @@ def quantize_int8(
     ``DequantizeLinear`` nodes (``cpu_small`` at 320 px, 2 threads: 77.7 ms against 36.0 ms)."""
     import tempfile
 
-    import onnx
+    onnx = require("export", "onnx")
+    require("export", "onnxruntime")
     from onnxruntime.quantization import (
         CalibrationDataReader,
         QuantFormat,

@@ -12,6 +12,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from sgdn.extras import require
+
 INPUT_NAMES = ["images"]
 OUTPUT_NAMES = ["confidence", "angle", "width"]
 CONFIG_KEY = "sgdn_config"  # ONNX metadata: the experiment config as JSON
@@ -24,7 +26,7 @@ class OnnxNetwork(nn.Module):
 
     def __init__(self, path: str | Path, threads: int | None = None) -> None:
         super().__init__()
-        import onnxruntime
+        onnxruntime = require("export", "onnxruntime")
 
         options = onnxruntime.SessionOptions()
         if threads:

@@ -11,3 +11,7 @@
 
 The client is :class:`sgdn.client.GraspClient`.
 """
+
+from sgdn.extras import require
+
+require("serve", "fastapi")  # every module here serves over FastAPI: say which extra, once

@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+from sgdn.extras import require
+
 
 def free_port() -> int:
     """A TCP port nothing listens on now (the OS picks it)."""
@@ -33,7 +35,7 @@ def wait_until_up(
 ) -> tuple[subprocess.Popen, str]:
     """Wait until ``url/healthz`` answers; ``RuntimeError`` with the server's output when it
     exits first or does not come up within ``timeout`` seconds."""
-    import httpx
+    httpx = require("serve", "httpx")
 
     deadline = time.time() + timeout
     while time.time() < deadline:

@@ -11,6 +11,7 @@ import json
 import os
 from dataclasses import asdict, dataclass, field, replace
 
+from sgdn.extras import require
 from sgdn.label.session import LabelSettings
 from sgdn.serve.app import ServeSettings, create_app
 
@@ -175,7 +176,7 @@ def limit_malloc_arenas(arenas: int = 2) -> bool:
 
 def serve(settings: ServerSettings) -> None:
     """Run until SIGTERM / Ctrl-C (module docstring)."""
-    import uvicorn
+    uvicorn = require("serve", "uvicorn")
 
     limit_malloc_arenas()
     options = {
@@ -212,7 +213,7 @@ def serve_label(
     import threading
     import webbrowser
 
-    import uvicorn
+    uvicorn = require("serve", "uvicorn")
 
     app, session = build_label_app(label)
     url = f"http://{host}:{port}/label"

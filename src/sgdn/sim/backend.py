@@ -13,6 +13,8 @@ import os
 import sys
 from types import ModuleType
 
+from sgdn.extras import check_installed, require
+
 GL_LIBRARIES = {"egl": "EGL", "osmesa": "OSMesa"}  # MUJOCO_GL value -> shared library name
 INSTALL_HINT = (
     "install Debian's libegl1 and libgl1-mesa-dri (EGL) or libosmesa6 (OSMesa), e.g. "
@@ -46,15 +48,9 @@ def choose_gl_backend(environ: dict | None = None, find_library=ctypes.util.find
 def import_mujoco() -> ModuleType:
     """``mujoco``, imported after ``MUJOCO_GL`` (and PyOpenGL's platform) were set."""
     if "mujoco" not in sys.modules:
+        check_installed("sim", "mujoco")
         backend = choose_gl_backend()
         os.environ["MUJOCO_GL"] = backend
         if backend in GL_LIBRARIES:
             os.environ.setdefault("PYOPENGL_PLATFORM", backend)
-    try:
-        import mujoco
-    except ImportError as error:
-        raise ImportError(
-            f"sgdn.sim needs the 'mujoco' package from PyPI ({error}); "
-            "reinstall sgdn with 'pip install -e .' or 'make install'"
-        ) from error
-    return mujoco
+    return require("sim", "mujoco")

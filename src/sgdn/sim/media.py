@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from sgdn.detect.drawing import draw_grasps, save_png
+from sgdn.extras import require
 from sgdn.geometry import TriangleGrasp
 from sgdn.sim.scene import TOP_CAMERA, VIEW_CAMERA
 from sgdn.sim.world import World
@@ -49,7 +50,7 @@ def frame_interval(timestep_s: float) -> int:
 
 def write_video(frames: list[np.ndarray], stem: str | Path) -> Path:
     """``stem.mp4`` (``stem.gif`` without ffmpeg) of ``frames``; the path written."""
-    import imageio.v2 as imageio
+    imageio = require("sim", "imageio.v2")
 
     if not frames:
         raise ValueError(f"no frames to write for {stem}")

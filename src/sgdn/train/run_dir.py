@@ -24,6 +24,7 @@ from typing import Any
 
 from sgdn.checkpoint import load_checkpoint, save_checkpoint, set_rng_state, unwrap_model
 from sgdn.config import ExperimentConfig, dump_config
+from sgdn.extras import MissingExtra, require
 from sgdn.io import atomic_write, atomic_write_text, remove_stale_temporaries
 from sgdn.model.losses import LOSS_TERMS
 from sgdn.train.averaging import TRAIN_WEIGHTS, averaged_or_trained
@@ -99,11 +100,19 @@ class RunDirectory:
         atomic_write_text(splits / "train.txt", "".join(f"{i}\n" for i in train_ids))
         atomic_write_text(splits / "val.txt", "".join(f"{i}\n" for i in val_ids))
 
-    def open_tensorboard(self, first_epoch: int) -> None:
-        """Start the TensorBoard writer; events after ``first_epoch`` of an earlier try go."""
+    def open_tensorboard(self, first_epoch: int) -> str | None:
+        """Start the TensorBoard writer; events after ``first_epoch`` of an earlier try go.
+
+        Without the tensorboard extra no events are written (metrics.csv and curves.png are):
+        returns the line that says so, else None."""
+        try:
+            require("tensorboard", "tensorboard")
+        except MissingExtra as missing:
+            return f"no TensorBoard events (metrics.csv and curves.png are written): {missing}"
         from torch.utils.tensorboard import SummaryWriter
 
         self._writer = SummaryWriter(str(self.path / "tensorboard"), purge_step=first_epoch)
+        return None
 
     def write_epoch(
         self, row: dict, model, optimizer, scheduler, cfg: ExperimentConfig, average=None

@@ -328,7 +328,8 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
         val_ids = [val_set.dataset.image_ids[i] for i in val_set.indices]
         run.prepare(cfg, train_ids, val_ids)
         copies = "" if len(train_set) == len(train_ids) else f" ({len(train_set)} an epoch)"
-        run.open_tensorboard(start_epoch + 1)
+        if note := run.open_tensorboard(start_epoch + 1):
+            log(note)
         log(
             f"training {cfg.name}: {cfg.model.backbone}, k = {cfg.model.num_angle_bins}, "
             f"{cfg.model.input_size} px, on {runtime.device} ({runtime.precision}) x "
