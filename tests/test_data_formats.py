@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,18 +21,15 @@ from sgdn.data.splits import (
 from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.data.writers import write_dataset
 
-JACQUARD = Path(__file__).resolve().parents[2] / "shared" / "data" / "jacquard-samples"
 SMALL = SynthConfig(image_size=96, max_objects=2)
 
 
-def test_jacquard_real_scenes():
-    if not JACQUARD.is_dir():
-        pytest.skip(f"real Jacquard scenes not found at {JACQUARD}")
-    data = open_dataset(f"jacquard:{JACQUARD}")
-    assert len(data) == len(list(JACQUARD.glob("*/*_grasps.txt")))
+def test_jacquard_real_scenes(jacquard_samples):
+    data = open_dataset(f"jacquard:{jacquard_samples}")
+    assert len(data) == len(list(jacquard_samples.glob("*/*_grasps.txt")))
     image_id = data.image_ids[0]
     truth = data.ground_truth(image_id)
-    first = (JACQUARD / data.object_id(image_id) / f"{image_id}_grasps.txt").read_text()
+    first = (jacquard_samples / data.object_id(image_id) / f"{image_id}_grasps.txt").read_text()
     x, y, theta, opening, jaw = (float(v) for v in first.splitlines()[0].split(";"))
     assert truth.rectangles[0, :2] == pytest.approx([x, y])
     # Jacquard's theta is clockwise on screen: negated, wrapped mod pi

@@ -8,7 +8,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from tests.conftest import JACQUARD_SAMPLES
 from tests.test_detect_detector import BrightSpotModel, spot_image
 
 from sgdn.detect.detector import GraspDetector
@@ -211,15 +210,14 @@ def test_predict_and_serve_take_the_candidate_settings(tmp_path):
     assert (serve.candidates, serve.clearance_px, serve.direction_floor) == (5, 2.5, 0.3)
 
 
-@pytest.mark.skipif(not JACQUARD_SAMPLES.is_dir(), reason="needs ../shared/data/jacquard-samples")
-def test_real_jacquard_ball_is_cleared_from_its_depth():
+def test_real_jacquard_ball_is_cleared_from_its_depth(jacquard_samples):
     """The football of the Jacquard samples (held out in the object-wise splits; a width head
     trained on the other objects opened 0 to 132 px on it): a 1 px grasp at a labelled centre
     widens to the ball's cross-section, 0.55 to 1 times the labelled opening (Jacquard's
     openings leave about a third of clearance)."""
     from sgdn.data import open_dataset
 
-    dataset = open_dataset(f"jacquard:{JACQUARD_SAMPLES}")
+    dataset = open_dataset(f"jacquard:{jacquard_samples}")
     scenes = [k for k, i in enumerate(dataset.image_ids) if i.split("_", 1)[1].startswith(BALL)]
     assert len(scenes) == 5
     for k in scenes:

@@ -16,7 +16,6 @@ import json
 
 import pytest
 
-from conftest import JACQUARD_SAMPLES
 from sgdn.checkpoint import load_checkpoint
 from sgdn.cli import main
 
@@ -58,11 +57,10 @@ def test_eval_equals_validation_on_synthetic_scenes_at_another_size(tmp_path):
     assert _bases(predictions) == {20.0}
 
 
-@pytest.mark.skipif(not JACQUARD_SAMPLES.is_dir(), reason="needs ../shared/data/jacquard-samples")
-def test_eval_equals_validation_on_jacquard_samples(tmp_path):
+def test_eval_equals_validation_on_jacquard_samples(tmp_path, jacquard_samples):
     # 1024 px scenes into the 64 px network; Jacquard gives no base: the paper's 40 px
     validation, result, predictions, config = _train_then_eval(
-        tmp_path, f"jacquard:{JACQUARD_SAMPLES}", "data.augment.scale=0.0625"
+        tmp_path, f"jacquard:{jacquard_samples}", "data.augment.scale=0.0625"
     )
     assert config["data"]["gripper_base_px"] == pytest.approx(40.0)
     assert result["num_images"] == 6

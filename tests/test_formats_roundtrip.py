@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import shared_data
 from sgdn.cli import main
 from sgdn.data import open_dataset
 from sgdn.data.labels import label_from_rectangles
@@ -26,7 +27,6 @@ from sgdn.data.writers import symmetric_unique
 from sgdn.geometry import TriangleGrasp
 from sgdn.predictions import write_predictions
 
-JACQUARD = Path(__file__).resolve().parents[2] / "shared" / "data" / "jacquard-samples"
 NUM, SEED, SIZE = 3, 1, 64
 
 
@@ -170,13 +170,11 @@ def test_writing_into_a_non_empty_folder_is_refused(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def jacquard():
-    if not JACQUARD.is_dir():
-        pytest.skip(f"real Jacquard scenes not found at {JACQUARD}")
-    return open_dataset(f"jacquard:{JACQUARD}")
+    return open_dataset(f"jacquard:{shared_data('jacquard-samples')}")
 
 
-def test_real_jacquard_ids_objects_and_split(jacquard):
-    files = sorted(JACQUARD.glob("*/*_grasps.txt"))
+def test_real_jacquard_ids_objects_and_split(jacquard, jacquard_samples):
+    files = sorted(jacquard_samples.glob("*/*_grasps.txt"))
     assert len(jacquard) == len(files) > 0
     for path in files:
         image_id = path.name[: -len("_grasps.txt")]
@@ -193,10 +191,13 @@ def test_real_jacquard_ids_objects_and_split(jacquard):
     assert sorted(split.train + split.test) == sorted(jacquard.image_ids)
 
 
-def test_real_jacquard_relabel_reads_back_as_sgdn(jacquard, tmp_path):
+def test_real_jacquard_relabel_reads_back_as_sgdn(jacquard, jacquard_samples, tmp_path):
     out = tmp_path / "relabelled"
     assert (
-        main(["relabel", "--data", f"jacquard:{JACQUARD}", "--out", str(out), "--limit", "2"]) == 0
+        main(
+            ["relabel", "--data", f"jacquard:{jacquard_samples}", "--out", str(out), "--limit", "2"]
+        )
+        == 0
     )
     back = open_dataset(f"sgdn:{out}")
     assert back.image_ids == jacquard.image_ids[:2]
@@ -227,8 +228,8 @@ def _gt_predictions(dataset, rotation):
     return predictions
 
 
-def test_real_jacquard_eval_predictions_cli(jacquard, tmp_path):
-    spec = f"jacquard:{JACQUARD}"
+def test_real_jacquard_eval_predictions_cli(jacquard, jacquard_samples, tmp_path):
+    spec = f"jacquard:{jacquard_samples}"
     results = {}
     for name, rotation in (("same", 0.0), ("rotated", math.pi / 2)):
         predictions = _gt_predictions(jacquard, rotation)

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import shared_data
 from sgdn.config import AugmentConfig
 from sgdn.data.affine import invert_affine, map_grasp, similarity_affine
 from sgdn.data.labeller import (
@@ -48,7 +49,6 @@ K = 36
 SCENE = 128
 SYNTH = SynthConfig(image_size=SCENE, max_objects=3, wall_prob=0.6, near_prob=0.6)
 SYNTH_BASE = SYNTH.gripper_px().base_px  # the gripper's base in original pixels
-JACQUARD = Path(__file__).resolve().parents[2] / "shared" / "data" / "jacquard-samples"
 
 
 # --------------------------------------------------------------------------------------------
@@ -292,11 +292,9 @@ def test_oracle_on_a_cornell_fixture(tmp_path):
 @pytest.fixture(scope="module")
 def jacquard():
     """The real Jacquard sample scenes with their region labels (from the rectangles)."""
-    if not JACQUARD.is_dir():
-        pytest.skip(f"real Jacquard scenes not found at {JACQUARD}")
     from sgdn.data.jacquard import JacquardDataset
 
-    dataset = JacquardDataset(JACQUARD, depth="none")
+    dataset = JacquardDataset(shared_data("jacquard-samples"), depth="none")
     return dataset, [sample_with_label(dataset[i]) for i in range(len(dataset))]
 
 

@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import CORNELL_SAMPLES, huge_png_header, write_tiny_checkpoint
+from conftest import huge_png_header, write_tiny_checkpoint
 from sgdn.data.labels import format_label_text, label_from_rectangles, label_from_text
 from sgdn.data.spec import open_dataset
 from sgdn.label.document import (
@@ -253,14 +253,14 @@ def test_bad_images_and_folders_are_named(tmp_path):
         LabelSession(LabelSettings(tmp_path / "out", tmp_path / "elsewhere"))
 
 
-def test_data_rectangles_become_editable_two_way_grasps(tmp_path):
-    dataset = open_dataset(f"cornell:{CORNELL_SAMPLES}")
+def test_data_rectangles_become_editable_two_way_grasps(tmp_path, cornell_samples):
+    dataset = open_dataset(f"cornell:{cornell_samples}")
     sample = dataset[0]
     images = tmp_path / "images"
     images.mkdir()
     write_image(images / f"{sample.image_id}r.png", sample.image)
     session = LabelSession(
-        LabelSettings(images, tmp_path / "out", data=f"cornell:{CORNELL_SAMPLES}")
+        LabelSettings(images, tmp_path / "out", data=f"cornell:{cornell_samples}")
     )
     assert session.entries[0].image_id == sample.image_id
     opened = session.open(0)

@@ -22,11 +22,6 @@ from sgdn.model import efficientnet as lite0
 from sgdn.model.sgdn import IMAGENET_MEAN, IMAGENET_STD
 from sgdn.model.weights import read_state_dict
 
-CORNELL = Path(__file__).resolve().parents[2] / "shared" / "data" / "cornell-samples" / "01"
-needs_cornell = pytest.mark.skipif(
-    not CORNELL.is_dir(), reason="needs ../shared/data/cornell-samples"
-)
-
 
 @pytest.fixture(scope="module")
 def file_state() -> dict[str, torch.Tensor]:
@@ -173,27 +168,30 @@ OBJECTS = {
 }
 
 
-def _object_crop(number: int, size: int) -> torch.Tensor:
-    """A square crop around the labelled grasps of Cornell image ``number``, ImageNet-normalised."""
-    lines = read_number_lines(CORNELL / f"pcd{number:04d}cpos.txt", 2, "x y")
+def _object_crop(cornell: Path, number: int, size: int) -> torch.Tensor:
+    """A square crop around the labelled grasps of Cornell image ``number`` (in the samples'
+    folder ``cornell``), ImageNet-normalised."""
+    folder = cornell / "01"
+    lines = read_number_lines(folder / f"pcd{number:04d}cpos.txt", 2, "x y")
     corners = np.array([values for _, values in lines])  # x right, y down, pixels
     (x0, y0), (x1, y1) = corners.min(0), corners.max(0)
     cx, cy, side = (x0 + x1) / 2, (y0 + y1) / 2, max(160.0, 1.6 * max(x1 - x0, y1 - y0))
     box = (cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2)
-    image = Image.open(CORNELL / f"pcd{number:04d}r.png").convert("RGB").crop(box)
+    image = Image.open(folder / f"pcd{number:04d}r.png").convert("RGB").crop(box)
     pixels = np.array(image.resize((size, size), Image.BILINEAR))
     mean, std = (torch.tensor(v).view(3, 1, 1) for v in (IMAGENET_MEAN, IMAGENET_STD))
     return (torch.from_numpy(pixels).permute(2, 0, 1).float() / 255 - mean) / std
 
 
-@needs_cornell
-def test_pretrained_classifier_names_real_objects():
+def test_pretrained_classifier_names_real_objects(cornell_samples):
     from timm.data import ImageNetInfo
 
     classifier = lite0.build_lite0_classifier()
     names = ImageNetInfo().index_to_description
     with torch.no_grad():
-        probabilities = classifier(torch.stack([_object_crop(n, 224) for n in (109, 116)]))
+        probabilities = classifier(
+            torch.stack([_object_crop(cornell_samples, n, 224) for n in (109, 116)])
+        )
     probabilities = probabilities.softmax(1)
     top5 = [[names(i).lower() for i in row.topk(5).indices.tolist()] for row in probabilities]
     assert any("sunglass" in name for name in top5[0]), top5[0]
@@ -216,13 +214,12 @@ def _leave_one_object_out(features: torch.Tensor, kinds: list[str], objects: lis
     return correct / len(objects)
 
 
-@needs_cornell
-def test_pretrained_features_separate_object_kinds(pretrained_backbone):
+def test_pretrained_features_separate_object_kinds(pretrained_backbone, cornell_samples):
     crops, kinds, objects = [], [], []
     instances = [(kind, numbers) for kind, group in OBJECTS.items() for numbers in group]
     for object_id, (kind, numbers) in enumerate(instances):
         for number in numbers[:3]:  # three images of each object keep the test quick
-            crops.append(_object_crop(number, 112))
+            crops.append(_object_crop(cornell_samples, number, 112))
             kinds.append(kind)
             objects.append(object_id)
     images = torch.stack(crops)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import CORNELL_SAMPLES, write_tiny_checkpoint
+from conftest import write_tiny_checkpoint
 from sgdn import pretrained
 from sgdn.cli import main
 
@@ -99,9 +99,8 @@ def test_from_pretrained_detects_on_an_image():
     assert found.best is not None and 100 <= found.best.x <= 240
 
 
-@pytest.mark.skipif(not CORNELL_SAMPLES.is_dir(), reason="needs ../shared/data/cornell-samples")
-def test_predict_and_eval_with_a_named_model(tmp_path, capsys):
-    image = CORNELL_SAMPLES / "01" / "pcd0100r.png"
+def test_predict_and_eval_with_a_named_model(tmp_path, capsys, cornell_samples):
+    image = cornell_samples / "01" / "pcd0100r.png"
     assert main(["predict", "--model", "tabletop-small", str(image), "--out", str(tmp_path)]) == 0
     written = json.loads((tmp_path / "pcd0100r.json").read_text())
     grasp = written["grasps"][0]

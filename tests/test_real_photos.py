@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import CORNELL_SAMPLES, JACQUARD_SAMPLES
 from sgdn.data.crops import clamp_center, eval_affine, image_scale, object_center
 from sgdn.data.sample import Sample
 
@@ -69,17 +68,15 @@ def _crop_covers(spec: str, crop: str, window: float) -> float:
     return float(np.mean(covered))
 
 
-@pytest.mark.skipif(not CORNELL_SAMPLES.is_dir(), reason="needs ../shared/data/cornell-samples")
-def test_object_crop_keeps_every_cornell_grasp_in_view():
-    spec = f"cornell:{CORNELL_SAMPLES}"
+def test_object_crop_keeps_every_cornell_grasp_in_view(cornell_samples):
+    spec = f"cornell:{cornell_samples}"
     # 300 original pixels: tabletop_small's 224 px crop at scale 0.75
     assert _crop_covers(spec, "object", 300) == 1.0
     assert _crop_covers(spec, "center", 300) < 1.0
 
 
-@pytest.mark.skipif(not JACQUARD_SAMPLES.is_dir(), reason="needs ../shared/data/jacquard-samples")
-def test_object_crop_on_jacquard_is_no_worse_than_the_centre():
-    spec = f"jacquard:{JACQUARD_SAMPLES}"
+def test_object_crop_on_jacquard_is_no_worse_than_the_centre(jacquard_samples):
+    spec = f"jacquard:{jacquard_samples}"
     assert _crop_covers(spec, "object", 700) >= _crop_covers(spec, "center", 700)
 
 
