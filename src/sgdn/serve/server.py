@@ -53,7 +53,7 @@ class ServerSettings:
             )
         for name, (compiled, _) in zip((self.http, self.loop), PROTOCOLS.values(), strict=True):
             if name == compiled and not _installed(compiled):
-                raise ValueError(f"{name} is not installed: pip install {name}")
+                raise ValueError(f"{name} is not installed: pip install 'sgdn[serve]'")
 
 
 PROTOCOLS = {"http": ("httptools", "h11"), "loop": ("uvloop", "asyncio")}
@@ -69,8 +69,8 @@ def _installed(module: str) -> bool:
 
 def protocols(settings: ServerSettings) -> dict[str, str]:
     """The HTTP parser and event loop uvicorn runs with, ``auto`` resolved as uvicorn resolves
-    it: the compiled ones (httptools, uvloop; ``pip install sgdn`` brings both on Linux and
-    macOS) when installed. With them the demo model's median round trip at concurrency 1 was
+    it: the compiled ones (httptools, uvloop; ``pip install 'sgdn[serve]'`` brings both on Linux
+    and macOS) when installed. With them the demo model's median round trip at concurrency 1 was
     1.4-4.8 ms shorter on 2 cores (README "The grasp service")."""
     chosen = {"http": settings.http, "loop": settings.loop}
     for key, (compiled, pure) in PROTOCOLS.items():
