@@ -25,6 +25,11 @@ EXTRAS = ("serve", "sim", "export", "tensorboard", "dev")
 """The optional-dependency groups of pyproject.toml."""
 
 
+def _check_extra(extra: str) -> None:
+    if extra not in EXTRAS:
+        raise ValueError(f"unknown extra {extra!r}; the extras are {', '.join(EXTRAS)}")
+
+
 class MissingExtra(ImportError):
     """An optional dependency is not installed; the message names the extra that brings it.
 
@@ -47,8 +52,7 @@ def require(extra: str, module: str) -> ModuleType:
     >>> require("serve", "fastapi").__name__  # doctest: +SKIP
     'fastapi'
     """
-    if extra not in EXTRAS:
-        raise ValueError(f"unknown extra {extra!r}; the extras are {', '.join(EXTRAS)}")
+    _check_extra(extra)
     try:
         return importlib.import_module(module)
     except ModuleNotFoundError as error:
@@ -61,7 +65,6 @@ def require(extra: str, module: str) -> ModuleType:
 def check_installed(extra: str, module: str) -> None:
     """:class:`MissingExtra` naming ``extra`` when ``module`` is not installed, without
     importing it (for a module whose import must wait: MuJoCo reads ``MUJOCO_GL`` then)."""
-    if extra not in EXTRAS:
-        raise ValueError(f"unknown extra {extra!r}; the extras are {', '.join(EXTRAS)}")
+    _check_extra(extra)
     if importlib.util.find_spec(module) is None:  # also None for a module blocked in sys.modules
         raise MissingExtra(extra, module)
