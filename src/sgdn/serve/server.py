@@ -11,6 +11,7 @@ import json
 import os
 from dataclasses import asdict, dataclass, field, replace
 
+from sgdn.extras import require
 from sgdn.label.session import LabelSettings
 from sgdn.serve.app import ServeSettings, create_app
 
@@ -48,7 +49,7 @@ class ServerSettings:
             )
         for name, (compiled, _) in zip((self.http, self.loop), PROTOCOLS.values(), strict=True):
             if name == compiled and not _installed(compiled):
-                raise ValueError(f"{name} is not installed: pip install {name}")
+                raise ValueError(f"{name} is not installed: pip install 'sgdn[serve]'")
 
 
 PROTOCOLS = {"http": ("httptools", "h11"), "loop": ("uvloop", "asyncio")}
@@ -64,8 +65,8 @@ def _installed(module: str) -> bool:
 
 def protocols(settings: ServerSettings) -> dict[str, str]:
     """The HTTP parser and event loop uvicorn runs with, ``auto`` resolved as uvicorn resolves
-    it: the compiled ones (httptools, uvloop; ``pip install sgdn`` brings both on Linux and
-    macOS) when installed. With them the demo model's median round trip at concurrency 1 was
+    it: the compiled ones (httptools, uvloop; ``pip install 'sgdn[serve]'`` brings both on Linux
+    and macOS) when installed. With them the demo model's median round trip at concurrency 1 was
     1.4-4.8 ms shorter on 2 cores (docs/results-service.md)."""
     chosen = {"http": settings.http, "loop": settings.loop}
     for key, (compiled, pure) in PROTOCOLS.items():
@@ -166,7 +167,7 @@ def limit_malloc_arenas(arenas: int = 2) -> bool:
 
 def serve(settings: ServerSettings) -> None:
     """Run until SIGTERM / Ctrl-C (module docstring)."""
-    import uvicorn
+    uvicorn = require("serve", "uvicorn")
 
     limit_malloc_arenas()
     options = {
@@ -203,7 +204,7 @@ def serve_label(
     import threading
     import webbrowser
 
-    import uvicorn
+    uvicorn = require("serve", "uvicorn")
 
     app, session = build_label_app(label)
     url = f"http://{host}:{port}/label"
