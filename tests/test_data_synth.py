@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from sgdn.data import open_dataset
-from sgdn.data.labeller import OBSTACLE, GripperConfig, feasible_grasps, refine_rectangles
+from sgdn.data.labeller import OBSTACLE, feasible_grasps, refine_rectangles
 from sgdn.data.synth import BASIC_TYPES, SynthConfig, SynthDataset, generate_scene
+from sgdn.gripper import GripperPixels
 
 
 def _bar_scene(slot: bool = False, wall_row: int | None = None):
@@ -25,7 +26,7 @@ def _bar_scene(slot: bool = False, wall_row: int | None = None):
 
 
 def test_feasibility_rules_by_hand():
-    g = GripperConfig(base_px=40, finger_radius_px=3, max_opening_px=150, clearance_px=6)
+    g = GripperPixels(base_px=40, finger_radius_px=3, max_opening_px=150, clearance_px=6)
     up, down = math.pi / 2, 3 * math.pi / 2  # apex above / below the bar (y points down)
     centre = [[60.0, 49.5]]
     free = _bar_scene()
@@ -51,7 +52,7 @@ def test_feasibility_rules_by_hand():
 def test_refine_symmetric_rectangles_to_directions():
     slotted = _bar_scene(slot=True, wall_row=58)
     rects = np.array([[60.0, 49.5, math.pi / 2, 22.0, 20.0]])
-    out = refine_rectangles(rects, slotted, GripperConfig())
+    out = refine_rectangles(rects, slotted, GripperPixels())
     assert out.shape == (1, 5) and out[0, 2] == pytest.approx(3 * math.pi / 2)
     assert len(refine_rectangles(rects, _bar_scene())) == 2
 

@@ -94,14 +94,14 @@ def test_poses_and_overlay(tmp_path):
 
 
 def test_a_gripper_in_metres_sets_the_base_of_grasps_with_a_pose():
-    from sgdn.pose import GripperSize
+    from sgdn.gripper import Gripper
 
     depth = np.full((96, 128), 0.8, np.float32)  # 0.8 / 500 = 1.6 mm per pixel
-    sized = GraspDetector(BrightSpotModel(), input_size=64, gripper=GripperSize(0.032))
+    sized = GraspDetector(BrightSpotModel(), input_size=64, gripper=Gripper(0.032, None))
     result = sized.detect(spot_image(), depth=depth, intrinsics=(500, 500, 64, 48))
     assert result.best.base == pytest.approx(20.0) and result.poses[0].base == 0.032
     assert GraspDetector(BrightSpotModel(), input_size=64).detect(spot_image()).best.base == 40
-    tight = GraspDetector(BrightSpotModel(), input_size=64, gripper=GripperSize(0.03, 0.01))
+    tight = GraspDetector(BrightSpotModel(), input_size=64, gripper=Gripper(0.03, 0.01))
     result = tight.detect(spot_image(), depth=depth, intrinsics=(500, 500, 64, 48))
     assert result.poses == [None] and "stroke" in result.pose_errors[0]
     assert result.best.base == 40.0  # no pose: the model's pixels stay

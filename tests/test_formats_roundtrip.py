@@ -353,15 +353,15 @@ def test_tilted_table_is_not_an_obstacle():
 def test_relabel_gripper_flags_scale_the_gripper_to_the_image(jacquard):
     """At 1024 px the paper's 150 px stroke cannot close around a phone; a scaled gripper can."""
     from sgdn.cli import build_parser
-    from sgdn.data.labeller import GripperConfig
     from sgdn.data.relabel import relabel_sample
+    from sgdn.gripper import GripperPixels
 
     args = build_parser().parse_args(
         ["relabel", "--data", "x:y", "--out", "z", "--max-opening-px", "450", "--base-px", "120",
          "--finger-radius-px", "9"]
     )  # fmt: skip
     assert (args.max_opening_px, args.base_px, args.finger_radius_px) == (450, 120, 9)
-    gripper = GripperConfig(base_px=120, max_opening_px=450, finger_radius_px=9)
+    gripper = GripperPixels(base_px=120, max_opening_px=450, finger_radius_px=9)
     phone = next(i for i, image_id in enumerate(jacquard.image_ids) if "1d7830c5" in image_id)
     sample = jacquard[phone]
     assert sample.rectangles[:, 3].min() > 150  # every Jacquard grasp of it opens wider

@@ -28,7 +28,6 @@ from sgdn.data.affine import invert_affine, map_grasp, similarity_affine
 from sgdn.data.labeller import (
     OBSTACLE,
     GraspLabelAccumulator,
-    GripperConfig,
     feasible_grasps,
     label_from_mask,
 )
@@ -41,6 +40,7 @@ from sgdn.decoding import best_grasps, peak_grasps
 from sgdn.detect.detector import GraspDetector
 from sgdn.encoding import angle_to_bin, encode_width, expand_angle_targets
 from sgdn.geometry import TriangleGrasp, angle_difference, direction
+from sgdn.gripper import GripperPixels
 from sgdn.metric import MetricSettings, evaluate_predictions, grasp_is_correct
 from sgdn.model import GraspOutputs
 
@@ -497,7 +497,7 @@ def wall_scene(with_wall: bool = True) -> tuple[Sample, np.ndarray]:
     :func:`sgdn.data.labeller.feasible_grasps` says the gripper fits."""
     mask, wall = wall_masks(with_wall)
     occupancy = np.where(wall, OBSTACLE, mask).astype(np.int32)
-    gripper = GripperConfig()
+    gripper = GripperPixels()
     acc = GraspLabelAccumulator(mask.shape, 1.5, gripper.base_px)
     centres = np.stack([np.arange(56.0, 72.0), np.full(16, BAR_AXIS_ROW)], axis=1)
     opening = 10 + 2 * gripper.clearance_px

@@ -3,7 +3,8 @@
 Layers, bottom to top (a module may import its own layer and the ones below, nothing above,
 not even inside a function):
 
-0. conventions and plumbing: geometry, encoding, io, config, pose, predictions, runtime;
+0. conventions and plumbing: geometry, encoding, io, config, gripper, pose, predictions,
+   runtime;
 1. data, model, and what training and inference share: metric, decoding, checkpoint, the
    shipped models (pretrained);
 2. training and inference: train, detect;
@@ -24,8 +25,8 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 LAYERS = [
-    ["sgdn", "sgdn.geometry", "sgdn.encoding", "sgdn.io", "sgdn.config", "sgdn.pose",
-     "sgdn.predictions", "sgdn.runtime"],
+    ["sgdn", "sgdn.geometry", "sgdn.encoding", "sgdn.io", "sgdn.config", "sgdn.gripper",
+     "sgdn.pose", "sgdn.predictions", "sgdn.runtime"],
     ["sgdn.data", "sgdn.model", "sgdn.metric", "sgdn.decoding", "sgdn.checkpoint",
      "sgdn.pretrained"],
     ["sgdn.train", "sgdn.detect"],

@@ -105,17 +105,17 @@ def test_quaternion_and_bad_inputs():
 
 
 def test_base_in_metres_and_the_gripper_size_wins_with_depth():
-    from sgdn.pose import GripperSize
+    from sgdn.gripper import Gripper
 
     grasp = TriangleGrasp(CX, CY, theta=0.0, width=100.0, base=40.0)
     depth = plane_depth(distance=0.5)  # 1 px = 0.5 / 500 = 1 mm
     pose = grasp_to_pose(grasp, depth, INTR)
     assert pose.base == pytest.approx(0.040) and pose.grasp.base == 40.0
     # a 30 mm base at 1 mm per pixel is 30 px, whatever the model's pixels said
-    sized = grasp_to_pose(grasp, depth, INTR, gripper=GripperSize(base_m=0.03))
+    sized = grasp_to_pose(grasp, depth, INTR, gripper=Gripper(base_m=0.03, stroke_m=None))
     assert sized.grasp.base == pytest.approx(30.0) and sized.base == pytest.approx(0.03)
     assert sized.opening == pytest.approx(0.1)
     with pytest.raises(ValueError, match="more than the gripper's stroke 0.0800 m"):
-        grasp_to_pose(grasp, depth, INTR, gripper=GripperSize(0.03, max_opening_m=0.08))
-    with pytest.raises(ValueError, match="gripper base"):
-        GripperSize(base_m=-0.01)
+        grasp_to_pose(grasp, depth, INTR, gripper=Gripper(0.03, stroke_m=0.08))
+    with pytest.raises(ValueError, match="gripper.base_m"):
+        Gripper(base_m=-0.01)

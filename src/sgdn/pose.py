@@ -22,6 +22,12 @@ Conventions:
   direction, from the two-finger base towards the single-finger apex (the image direction
   ``theta`` carried onto the surface plane); ``y = z x x`` (right-handed), along the two-finger
   base.
+
+Which base ``d`` wins: the triangle base in image pixels comes from the model (the value it was
+trained and validated with, ``data.gripper_base_px``) until depth and intrinsics give the scale
+of a grasp; then, with a physical gripper (:class:`sgdn.gripper.Gripper`, metres), its base
+wins for that grasp (``d_px = base_m / metres per pixel`` at its depth, across ``theta``), and
+a grasp that needs more opening than its stroke gets no pose.
 """
 
 from __future__ import annotations
@@ -33,34 +39,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from sgdn.geometry import TriangleGrasp, direction
+from sgdn.gripper import Gripper
 
 NORMAL_RADIUS_PX = 4
 """Half-size of the window of depth pixels a plane is fitted to for the surface normal."""
-
-
-@dataclass(frozen=True)
-class GripperSize:
-    """A gripper's physical size in metres, for poses from depth and intrinsics.
-
-    * ``base_m``: the base ``d``, the distance between the two fingers of the two-finger side;
-    * ``max_opening_m``: the stroke, the widest opening (None: not checked).
-
-    Which ``d`` wins: the triangle base in image pixels comes from the model (the value it was
-    trained and validated with, ``data.gripper_base_px``) until depth and intrinsics give the
-    scale of a grasp; then, with a ``GripperSize``, the physical base wins for that grasp
-    (``d_px = base_m / metres per pixel`` at its depth, across ``theta``), and a grasp that
-    needs more opening than the stroke gets no pose.
-    """
-
-    base_m: float
-    max_opening_m: float | None = None
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.base_m) and self.base_m > 0):
-            raise ValueError(f"gripper base must be a length > 0 in metres, got {self.base_m}")
-        stroke = self.max_opening_m
-        if stroke is not None and not (math.isfinite(stroke) and stroke > 0):
-            raise ValueError(f"gripper stroke must be a length > 0 in metres, got {stroke}")
 
 
 @dataclass(frozen=True)
@@ -256,7 +238,7 @@ def grasp_to_pose(
     search_radius: int = 5,
     normal_radius: int = NORMAL_RADIUS_PX,
     depth_is_range: bool = False,
-    gripper: GripperSize | None = None,
+    gripper: Gripper | None = None,
 ) -> GripperPose:
     """The 7D gripper pose of ``grasp`` (original-image pixels) from a depth map.
 
@@ -270,9 +252,10 @@ def grasp_to_pose(
     * opening: ``omega`` pixels at depth ``z`` along ``theta``,
       ``omega * z * sqrt((cos(theta) / fx)^2 + (sin(theta) / fy)^2)`` metres; the base ``d``
       likewise across ``theta`` (``sin`` and ``cos`` swapped);
-    * with ``gripper`` (:class:`GripperSize`): the returned pose's ``grasp`` carries the
-      gripper's base in pixels at this depth, ``base`` is ``gripper.base_m``, and an opening
-      wider than ``gripper.max_opening_m`` raises ``ValueError``.
+    * with ``gripper`` (:class:`sgdn.gripper.Gripper`): the returned pose's ``grasp`` carries
+      the gripper's base in pixels at this depth, ``base`` is ``gripper.base_m``, and an opening
+      wider than ``gripper.stroke_m`` (when given) raises ``ValueError`` (which ``d`` wins: module
+      docstring).
 
     The result is in the camera frame, or the world frame when ``camera_to_world`` is given.
     """
@@ -307,10 +290,10 @@ def grasp_to_pose(
     opening = grasp.width * z_point * math.hypot(c / fx, s / fy)
     metres_across = z_point * math.hypot(s / fx, c / fy)  # per pixel along the base
     if gripper is not None:
-        if gripper.max_opening_m is not None and opening > gripper.max_opening_m:
+        if gripper.stroke_m is not None and opening > gripper.stroke_m:
             raise ValueError(
                 f"the grasp at (x={grasp.x:.1f}, y={grasp.y:.1f}) needs an opening of "
-                f"{opening:.4f} m, more than the gripper's stroke {gripper.max_opening_m:.4f} m"
+                f"{opening:.4f} m, more than the gripper's stroke {gripper.stroke_m:.4f} m"
             )
         grasp = replace(grasp, base=gripper.base_m / metres_across)
     base = grasp.base * metres_across

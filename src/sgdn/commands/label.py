@@ -10,9 +10,9 @@ HELP = "Label three-finger grasps on a folder of images in the browser (saves sg
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from sgdn.data.labeller import GripperConfig
+    from sgdn.gripper import GripperPixels
 
-    defaults = GripperConfig()
+    defaults = GripperPixels()
     parser.add_argument("--images", required=True, help="folder of images to label (recursive)")
     parser.add_argument(
         "--out", required=True,

@@ -85,9 +85,9 @@ def run(args: argparse.Namespace) -> int:
     if args.threshold is not None:
         kwargs["confidence_threshold"] = args.threshold
     if args.gripper_base_m is not None:
-        from sgdn.pose import GripperSize
+        from sgdn.gripper import Gripper
 
-        kwargs["gripper"] = GripperSize(args.gripper_base_m, args.gripper_stroke_m)
+        kwargs["gripper"] = Gripper(args.gripper_base_m, args.gripper_stroke_m)
     elif args.gripper_stroke_m is not None:
         raise ValueError("--gripper-stroke-m needs --gripper-base-m too")
     detector = detector_from_args(args, **kwargs)

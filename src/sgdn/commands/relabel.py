@@ -10,9 +10,9 @@ HELP = "Label a dataset for the three-finger gripper from rectangles, masks, or 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from sgdn.data.labeller import GripperConfig
+    from sgdn.gripper import GripperPixels
 
-    defaults = GripperConfig()
+    defaults = GripperPixels()
     parser.add_argument("--data", required=True, help="dataset spec FORMAT:PATH")
     parser.add_argument("--out", required=True, help="output folder (sgdn layout)")
     parser.add_argument(
@@ -45,11 +45,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sgdn.data import open_dataset
-    from sgdn.data.labeller import GripperConfig
     from sgdn.data.relabel import RelabelledDataset
     from sgdn.data.writers import write_dataset
+    from sgdn.gripper import GripperPixels
 
-    gripper = GripperConfig(
+    gripper = GripperPixels(
         base_px=args.base_px,
         max_opening_px=args.max_opening_px,
         finger_radius_px=args.finger_radius_px,

@@ -15,6 +15,9 @@ candidate is **feasible** when
    meets no other object before the target (a base finger beside a short object may meet
    nothing).
 
+The gripper is a :class:`sgdn.gripper.GripperPixels` (its size in image pixels; by default
+the paper's, :data:`sgdn.gripper.PAPER_GRIPPER`).
+
 Occupancy maps are ``int32 [H, W]`` indexed ``[row, col]``: 0 = free, ``k > 0`` = object ``k``,
 ``-1`` = an obstacle that is not an object (wall, clutter). Directions where the two-finger side
 has no room but the single finger fits become one-directional labels: the case the
@@ -24,32 +27,15 @@ three-finger representation exists for.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from sgdn.data.labels import LabelBuilder
 from sgdn.data.sample import GraspLabel
 from sgdn.geometry import TWO_PI, circular_difference, direction, normal, wrap_angle
+from sgdn.gripper import PAPER_GRIPPER, GripperPixels
 
 OBSTACLE = -1
-
-
-@dataclass(frozen=True)
-class GripperConfig:
-    """The three-finger gripper as the labeller sees it, in pixels."""
-
-    base_px: float = 40.0  # d: distance between the two fingers of the base (paper: 40 px)
-    finger_radius_px: float = 3.0  # fingertip footprint: fingers need this much free space
-    max_opening_px: float = 150.0  # the gripper's stroke (paper's width scale)
-    clearance_px: float = 6.0  # opening = object extent + 2 * clearance along the closing line
-
-    def __post_init__(self) -> None:
-        for name in ("base_px", "finger_radius_px", "max_opening_px"):
-            if not getattr(self, name) > 0:  # NaN fails too
-                raise ValueError(f"gripper {name} must be > 0 pixels, got {getattr(self, name)}")
-        if not self.clearance_px >= 0:
-            raise ValueError(f"gripper clearance_px must be >= 0, got {self.clearance_px}")
 
 
 _RIM = np.array([[math.cos(a), math.sin(a)] for a in np.arange(8) * math.pi / 4])
@@ -83,7 +69,7 @@ def feasible_grasps(
     centers: np.ndarray,
     thetas: np.ndarray,
     openings: np.ndarray,
-    gripper: GripperConfig = GripperConfig(),
+    gripper: GripperPixels = PAPER_GRIPPER,
 ) -> np.ndarray:
     """Whether each candidate ``(centers[i], thetas[i], openings[i])`` is feasible (module doc).
 
@@ -183,7 +169,7 @@ class GraspLabelAccumulator:
 def refine_rectangles(
     rectangles: np.ndarray,
     occupancy: np.ndarray,
-    gripper: GripperConfig = GripperConfig(),
+    gripper: GripperPixels = PAPER_GRIPPER,
 ) -> np.ndarray:
     """Directional rectangles from symmetric ones: keep ``theta`` and/or ``theta + pi`` where
     the three-finger grasp is feasible on ``occupancy`` (the target is the object under the
@@ -252,7 +238,7 @@ def _table_plane(depth: np.ndarray, table: np.ndarray) -> np.ndarray:
 def label_from_mask(
     mask: np.ndarray | None,
     depth: np.ndarray | None = None,
-    gripper: GripperConfig = GripperConfig(),
+    gripper: GripperPixels = PAPER_GRIPPER,
     num_directions: int = 36,
     stride_px: int = 3,
     label_radius_px: float = 1.5,

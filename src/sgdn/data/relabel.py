@@ -8,7 +8,7 @@
   grasp is feasible on the mask (:func:`sgdn.data.labeller.refine_rectangles`);
 * ``auto``: ``both`` when a sample has a mask or depth, else ``rectangles``.
 
-The gripper is given in image pixels (:class:`sgdn.data.labeller.GripperConfig`; the paper's
+The gripper is given in image pixels (:class:`sgdn.gripper.GripperPixels`; the paper's
 40 px base and 150 px stroke by default): scale it with the image.
 """
 
@@ -17,14 +17,15 @@ from __future__ import annotations
 from dataclasses import replace
 
 from sgdn.data.dataset import GraspDataset
-from sgdn.data.labeller import GripperConfig, label_from_mask, occupancy_from, refine_rectangles
+from sgdn.data.labeller import label_from_mask, occupancy_from, refine_rectangles
 from sgdn.data.labels import label_from_rectangles
 from sgdn.data.sample import GroundTruth, Sample
+from sgdn.gripper import GripperPixels
 
 LABEL_SOURCES = ("auto", "rectangles", "masks", "both")
 
 
-def relabel_sample(sample: Sample, source: str = "auto", gripper: GripperConfig | None = None):
+def relabel_sample(sample: Sample, source: str = "auto", gripper: GripperPixels | None = None):
     """The sample with a new label (and directional rectangles when masks were used)."""
     if source not in LABEL_SOURCES:
         raise ValueError(f"label source must be one of {LABEL_SOURCES}, got {source!r}")
@@ -33,7 +34,7 @@ def relabel_sample(sample: Sample, source: str = "auto", gripper: GripperConfig 
         source = "both" if has_geometry else "rectangles"
     if source in ("masks", "both") and not has_geometry:
         raise ValueError(f"{sample.source}: label source {source!r} needs a mask or depth map")
-    gripper = gripper or GripperConfig()
+    gripper = gripper or GripperPixels()
     shape = sample.image.shape[:2]
     if source == "rectangles":
         label = label_from_rectangles(sample.rectangles, shape, directional=sample.directional)
@@ -57,7 +58,7 @@ class RelabelledDataset:
         self,
         dataset: GraspDataset,
         source: str = "auto",
-        gripper: GripperConfig | None = None,
+        gripper: GripperPixels | None = None,
         limit: int | None = None,
     ) -> None:
         if source not in LABEL_SOURCES:
@@ -65,7 +66,7 @@ class RelabelledDataset:
         if limit is not None and limit < 1:
             raise ValueError(f"limit must be >= 1 (or None for all), got {limit}")
         self.dataset, self.source = dataset, source
-        self.gripper = gripper or GripperConfig()
+        self.gripper = gripper or GripperPixels()
         count = len(dataset) if limit is None else min(limit, len(dataset))
         self.image_ids = list(dataset.image_ids[:count])
         self.name = dataset.name

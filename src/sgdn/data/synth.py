@@ -28,12 +28,12 @@ import numpy as np
 from sgdn.data.labeller import (
     OBSTACLE,
     GraspLabelAccumulator,
-    GripperConfig,
     feasible_grasps,
     spread_directions,
 )
 from sgdn.data.sample import GroundTruth, Sample
 from sgdn.geometry import TWO_PI, direction, wrap_angle
+from sgdn.gripper import GripperPixels
 
 OBJECT_TYPES = ("bar", "box", "disc", "L", "T", "mug")
 BASIC_TYPES = ("bar", "box", "disc")
@@ -56,9 +56,9 @@ class SynthConfig:
     noise: float = 4.0  # pixel noise (std in grey levels)
     label_radius_px: float = 1.5  # label pixels within this radius of a feasible centre
     rect_spacing_px: float = 6.0  # ground-truth rectangles along a grasp line, this far apart
-    base_px: float | None = None  # gripper base d; None: 40 * image_size / 320
+    base_px: float | None = None  # gripper base d; None: 40 * image_size / 320 (the paper's)
     camera_height_m: float = 0.7  # depth of the table
-    gripper: GripperConfig = field(default_factory=GripperConfig)  # base_px overrides its base
+    gripper: GripperPixels = field(default_factory=GripperPixels)  # base_px overrides its base
     # "plain": the scenes above. "tabletop": domain-randomised to look like real tabletop
     # photos (:func:`_render_tabletop`): a table of random colour and texture on a darker floor,
     # textured multi-coloured objects, soft shadows, lighting gradients, flat distractors
@@ -91,8 +91,11 @@ class SynthConfig:
     def scale(self) -> float:
         return self.image_size / 320.0
 
-    def gripper_px(self) -> GripperConfig:
-        base = 40.0 * self.scale if self.base_px is None else self.base_px
+    def gripper_px(self) -> GripperPixels:
+        """The gripper at this scene size: :attr:`gripper` (for 320 px scenes) with its base,
+        fingertips and clearance scaled by :attr:`scale` (the stroke is not), the base
+        ``base_px`` when given."""
+        base = GripperPixels.base_px * self.scale if self.base_px is None else self.base_px
         s = self.scale
         return replace(
             self.gripper,
@@ -288,7 +291,7 @@ def _label_scene(cfg: SynthConfig, objects, occupancy):
     return acc.finish()
 
 
-def _label_bar(acc, occupancy, obj_id, part: _Part, gripper: GripperConfig, spacing: float):
+def _label_bar(acc, occupancy, obj_id, part: _Part, gripper: GripperPixels, spacing: float):
     """Centres along the bar axis; the grasp closes across the bar, in either direction."""
     margin = min(part.length / 2 - 1, 2 * gripper.finger_radius_px)
     s = np.arange(-part.length / 2 + margin, part.length / 2 - margin + 1e-9, 1.0)
@@ -314,7 +317,7 @@ def _label_bar(acc, occupancy, obj_id, part: _Part, gripper: GripperConfig, spac
         acc.add_rectangles(centers[idx], np.full(idx.size, theta), opening)
 
 
-def _label_disc(acc, occupancy, obj_id, part: _Part, gripper: GripperConfig, num: int = 16):
+def _label_disc(acc, occupancy, obj_id, part: _Part, gripper: GripperPixels, num: int = 16):
     """A round part closes from any side: unconstrained where all directions are feasible."""
     thetas = np.arange(num) * (TWO_PI / num)
     center = np.array([[part.x, part.y]])

@@ -39,7 +39,8 @@ from sgdn.detect.opening import (
 )
 from sgdn.detect.tta import averaged_network, check_angle_bins
 from sgdn.geometry import TriangleGrasp
-from sgdn.pose import GripperPose, GripperSize, grasp_to_pose
+from sgdn.gripper import Gripper
+from sgdn.pose import GripperPose, grasp_to_pose
 from sgdn.runtime import PRECISIONS, autocast, resolve_device, resolve_dtype
 
 # --- results --------------------------------------------------------------------------------
@@ -154,8 +155,8 @@ class GraspDetector:
     network through ``torch.compile`` (inductor): faster per call, but the first call compiles
     for minutes on a CPU, so it pays off only in a long-running process (``sgdn serve
     --compile``), never in a one-shot command. ``gripper``
-    (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
-    base at their depth, and refuses poses that need more than its stroke (see there which
+    (:class:`~sgdn.gripper.Gripper`, metres) makes grasps with a 7D pose carry the physical
+    base at their depth, and refuses poses that need more than its stroke (:mod:`sgdn.pose`: which
     ``d`` wins). ``opening`` says where a grasp's width comes from: ``"fingers"`` (default) the
     width head's, widened where an image's depth shows the object under the grasp to be wider
     along the closing line and then until no fingertip lands on it
@@ -190,7 +191,7 @@ class GraspDetector:
         config: Any = None,
         dtype: str = "auto",
         channels_last: bool | None = None,
-        gripper: GripperSize | None = None,
+        gripper: Gripper | None = None,
         compile: bool = False,
         opening: str = DEFAULT_OPENING,
         candidates: int = 1,

@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sgdn.data.labeller import GripperConfig
 from sgdn.data.labels import RegionRule, read_label_file
+from sgdn.gripper import GripperPixels
 from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, read_text_file
 from sgdn.label.document import (
     DocumentError,
@@ -86,8 +86,8 @@ class LabelSettings:
     assist: str | None = None  # "geometric", a checkpoint path, or None
     # the gripper in image pixels; base d: this, else the dataset's, else the model's, else 40
     base_px: float | None = None
-    max_opening_px: float = GripperConfig.max_opening_px
-    finger_radius_px: float = GripperConfig.finger_radius_px
+    max_opening_px: float = GripperPixels.max_opening_px
+    finger_radius_px: float = GripperPixels.finger_radius_px
     device: str = "cpu"  # where an assisting model runs
 
 
@@ -196,8 +196,8 @@ class LabelSession:
             base = self.dataset.gripper_base_px
         if base is None and detector is not None:
             base = detector.base_px
-        self.gripper = GripperConfig(
-            base_px=float(base if base is not None else GripperConfig.base_px),
+        self.gripper = GripperPixels(
+            base_px=float(base if base is not None else GripperPixels.base_px),
             max_opening_px=settings.max_opening_px,
             finger_radius_px=settings.finger_radius_px,
         )

@@ -24,15 +24,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sgdn.data.labeller import (
-    GripperConfig,
-    feasible_grasps,
-    label_from_mask,
-    occupancy_from,
-)
+from sgdn.data.labeller import feasible_grasps, label_from_mask, occupancy_from
 from sgdn.data.sample import GraspLabel
 from sgdn.data.synth import SynthConfig, generate_scene
 from sgdn.geometry import TriangleGrasp
+from sgdn.gripper import GripperPixels
 from sgdn.sim.scene import synth_config
 from sgdn.sim.settings import SimSettings
 
@@ -57,21 +53,19 @@ class OracleGrasps:
         return TriangleGrasp(x, y, theta, opening, base=base_px)
 
 
-def gripper_pixels(settings: SimSettings) -> GripperConfig:
-    """The simulated gripper in pixels at the table, as the labeller models it: a parallel
-    gripper's jaw is a base of ``jaw_width_m`` (both of its sides are then checked, see
-    :func:`oracle_grasps`). The clearance (opening beyond the object) is the synthetic labels'
-    at this image size, so the oracle and the demo model open alike."""
+def gripper_pixels(settings: SimSettings) -> GripperPixels:
+    """The simulated gripper in pixels at the table (:meth:`sgdn.gripper.Gripper.in_pixels`),
+    as the labeller models it: a parallel gripper's jaw is a base of ``jaw_width_m`` (both of
+    its sides are then checked, see :func:`oracle_grasps`). The clearance (opening beyond the
+    object) is the synthetic labels' at this image size, so the oracle and the demo model open
+    alike."""
     ppm = settings.pixels_per_metre
     grip = settings.gripper
     synth = SynthConfig(image_size=settings.camera.image_size).gripper_px()
-    base = grip.base_m if grip.kind == "three-finger" else grip.jaw_width_m
-    return replace(
-        synth,
-        base_px=base * ppm,
-        finger_radius_px=grip.finger_radius_m * ppm,
-        max_opening_px=grip.stroke_m * ppm,
-    )
+    pixels = grip.in_pixels(ppm, clearance_px=synth.clearance_px)
+    if grip.kind == "parallel":
+        pixels = replace(pixels, base_px=grip.jaw_width_m * ppm)
+    return pixels
 
 
 def oracle_grasps(mask: np.ndarray, depth: np.ndarray, settings: SimSettings) -> OracleGrasps:

@@ -18,10 +18,12 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from sgdn.gripper import Gripper, GripperPixels
+
 GRIPPER_KINDS = ("three-finger", "parallel")
 POLICIES = ("model", "flipped", "symmetric", "oracle", "random")  # see sgdn.sim.policies
 SCENE_KINDS = ("all", "one-way", "single")
-BASE_PX_AT_320 = 40.0  # the paper's d in pixels of a 320 px image
+BASE_PX_AT_320 = GripperPixels.base_px  # the paper's d (40 px) in pixels of a 320 px image
 
 
 def _check_positive(owner: str, **values: float) -> None:
@@ -38,15 +40,12 @@ def _check_range(owner: str, name: str, pair: tuple[float, float], low: float = 
 
 
 @dataclass(frozen=True)
-class GripperSettings:
-    """The gripper, in metres. Defaults: a typical unsymmetrical three-finger gripper of the
-    size the paper's d = 40 px implies at this scene scale (5 cm between the two base fingers,
-    15 cm stroke, 8 mm thick fingers 10 cm long, 15 N per side)."""
+class GripperSettings(Gripper):
+    """The simulated gripper: its size (:class:`sgdn.gripper.Gripper`, metres: ``base_m``,
+    ``stroke_m``, ``finger_radius_m``; the base ``d`` sets the camera scale too) and how it is
+    built and moves. Defaults: the ``Gripper``'s size, fingers 10 cm long, 15 N per side."""
 
     kind: str = "three-finger"  # "three-finger" (1 finger vs 2) or "parallel" (jaw vs jaw)
-    base_m: float = 0.05  # d: spacing of the two base fingers; sets the camera scale too
-    stroke_m: float = 0.15  # largest opening between the fingers' axes
-    finger_radius_m: float = 0.004  # fingertip radius; the labeller's 3 px at 320 px
     finger_length_m: float = 0.10  # palm to fingertip: reaches past 8 cm tall objects
     jaw_width_m: float = 0.02  # parallel jaws only: pad width along the base axis
     max_force_n: float = 15.0  # closing force limit per side: holds 0.4 kg at friction 0.6
@@ -58,11 +57,10 @@ class GripperSettings:
     def __post_init__(self) -> None:
         if self.kind not in GRIPPER_KINDS:
             raise ValueError(f"gripper kind must be one of {GRIPPER_KINDS}, got {self.kind!r}")
+        super().__post_init__()  # the size
         _check_positive(
             "gripper",
-            base_m=self.base_m,
-            stroke_m=self.stroke_m,
-            finger_radius_m=self.finger_radius_m,
+            stroke_m=self.stroke_m,  # the simulated fingers need a stroke
             finger_length_m=self.finger_length_m,
             jaw_width_m=self.jaw_width_m,
             max_force_n=self.max_force_n,
