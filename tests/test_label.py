@@ -26,7 +26,9 @@ from sgdn.label.document import (
     rasterise,
     saved_label,
 )
-from sgdn.label.session import LabelError, LabelSession, LabelSettings, import_label_file
+from sgdn.label.errors import LabelError
+from sgdn.label.session import LabelSession, LabelSettings
+from sgdn.label.uploads import import_label_file
 
 SHAPE = (60, 80)
 

@@ -1,7 +1,8 @@
 """A labelling session: a folder of images, an output folder, and what was saved for each image.
 
 Images are the ``.png``, ``.jpg``, ``.jpeg`` and ``.bmp`` files under ``images`` (recursively,
-sorted; hidden files, ``*mask.png`` companions and the output folder are left out); each gets
+sorted; hidden files, ``*mask.png`` companions and the output folder are left out:
+:func:`sgdn.label.images.find_images`); each gets
 the image id of :func:`sgdn.data.spec.image_id_of_file`, which must be unique. Image
 ``SUB/NAME`` is saved in ``out/SUB/`` as
 
@@ -30,23 +31,21 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
-import math
-import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from sgdn.data.labels import RegionRule, read_label_file
 from sgdn.gripper import GripperPixels
 from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, read_text_file
+from sgdn.label.assist import files_beside, geometric_proposal, model_proposal
 from sgdn.label.document import (
     DocumentError,
     LabelDocument,
     cornell_rectangles_text,
     document_rectangles,
-    grasps_from_detection,
     grasps_from_rectangles,
     label_stats,
     label_text_of,
@@ -54,26 +53,9 @@ from sgdn.label.document import (
     parse_document,
     saved_label,
 )
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
-SGDN_IMAGE_SUFFIXES = ("r.png", ".png", ".jpg", ".jpeg")  # what the sgdn: loader finds
-MEDIA_TYPES = {
-    ".png": "image/png",
-    ".jpg": "image/jpeg",
-    ".jpeg": "image/jpeg",
-    ".bmp": "image/bmp",
-}
-ASSIST_TOP_K = 10
-MAX_IMPORT_BYTES = 20 * 2**20
-
-
-class LabelError(Exception):
-    """A labelling request that cannot be done: ``status`` (4xx) and a message for the page."""
-
-    def __init__(self, status: int, message: str) -> None:
-        super().__init__(message)
-        self.status = status
-        self.message = message
+from sgdn.label.errors import LabelError
+from sgdn.label.images import IMAGE_SUFFIXES, MEDIA_TYPES, ImageEntry, find_images
+from sgdn.label.uploads import MAX_IMPORT_BYTES, import_label_file
 
 
 @dataclass(frozen=True)
@@ -89,66 +71,6 @@ class LabelSettings:
     max_opening_px: float = GripperPixels.max_opening_px
     finger_radius_px: float = GripperPixels.finger_radius_px
     device: str = "cpu"  # where an assisting model runs
-
-
-@dataclass
-class ImageEntry:
-    """One image of the session and its files in the output folder."""
-
-    index: int
-    image_id: str
-    path: Path
-    out_dir: Path
-    shape: tuple[int, int] | None = None  # (H, W) once opened
-    keep: dict[Path, str] = field(default_factory=dict)  # files to rename on the first save
-
-    @property
-    def label_path(self) -> Path:
-        return self.out_dir / f"{self.image_id}Label.txt"
-
-    @property
-    def document_path(self) -> Path:
-        return self.out_dir / f"{self.image_id}Grasps.json"
-
-    @property
-    def rectangles_path(self) -> Path:
-        return self.out_dir / f"{self.image_id}cpos.txt"
-
-    @property
-    def out_image(self) -> Path:
-        name = self.path.name
-        if any(name == self.image_id + s for s in SGDN_IMAGE_SUFFIXES):
-            return self.out_dir / name
-        return self.out_dir / f"{self.image_id}.png"
-
-    def labelled(self) -> bool:
-        """A ``Label.txt`` with at least one grasp pixel (its first line is a label line: a
-        cheap look, so that another tool's file of that name does not count)."""
-        try:
-            with open(self.label_path, "rb") as handle:
-                first = handle.readline(4096).decode("utf-8").replace(",", " ").split()
-        except (OSError, UnicodeDecodeError):
-            return False
-        try:
-            return len(first) in (3, 4, 5) and all(math.isfinite(float(v)) for v in first)
-        except ValueError:
-            return False
-
-
-def find_images(folder: Path, exclude: Path | None = None) -> list[Path]:
-    """The session's images under ``folder`` (module docstring), sorted by relative path."""
-    found = []
-    for path in sorted(folder.rglob("*")):
-        relative = path.relative_to(folder)
-        if any(part.startswith(".") for part in relative.parts):
-            continue
-        if exclude is not None and exclude != folder and path.is_relative_to(exclude):
-            continue
-        name = path.name.lower()
-        if path.suffix.lower() in IMAGE_SUFFIXES and not name.endswith("mask.png"):
-            if path.is_file():
-                found.append(path)
-    return found
 
 
 class LabelSession:
@@ -463,26 +385,11 @@ class LabelSession:
         atomic_write(target, lambda f: f.write(data.tobytes()))
 
     def _geometric(self, entry: ImageEntry, shape) -> dict[str, Any]:
-        from sgdn.data.labeller import label_from_mask
-
         mask, depth, source = self._mask_and_depth(entry, shape)
-        if mask is None and depth is None:
-            raise LabelError(
-                422,
-                f"the geometric labeller needs a mask or depth for {entry.image_id}: put "
-                f"{entry.image_id}mask.png (object ids, 0 = background) or {entry.image_id}d.tiff "
-                "(float32 metres) beside the image, or give --data with masks or depth",
-            )
-        label, _ = label_from_mask(mask, depth, self.gripper)
-        return {
-            "base": label_text_of(label),
-            "message": f"geometric labeller: {label.num_pixels} grasp pixels from {source}",
-        }
+        return geometric_proposal(entry.image_id, mask, depth, source, self.gripper)
 
     def _mask_and_depth(self, entry: ImageEntry, shape):
         """The image's mask and depth: from ``--data``, else files beside the image."""
-        import cv2
-
         if entry.image_id in self._dataset_index:
             try:
                 sample = self.dataset[self._dataset_index[entry.image_id]]
@@ -490,87 +397,7 @@ class LabelSession:
                 sample = None
             if sample is not None and (sample.mask is not None or sample.depth is not None):
                 return sample.mask, sample.depth, self.settings.data
-        folder, image_id = entry.path.parent, entry.image_id
-        mask = depth = None
-        names = []
-        for name in (f"{image_id}mask.png", f"{image_id}_mask.png"):
-            if (folder / name).is_file():
-                mask = cv2.imread(str(folder / name), cv2.IMREAD_UNCHANGED)
-                names.append(name)
-                break
-        for name in (f"{image_id}d.tiff", f"{image_id}_perfect_depth.tiff"):
-            if (folder / name).is_file():
-                from sgdn.data.jacquard import read_depth_tiff
-
-                depth = read_depth_tiff(folder / name)
-                names.append(name)
-                break
-        for array, what in ((mask, "mask"), (depth, "depth")):
-            if array is not None and tuple(array.shape[:2]) != tuple(shape):
-                raise LabelError(422, f"the {what} of {image_id} is not the image's size")
-        if mask is not None and mask.ndim == 3:
-            mask = mask[..., 0]
-        return mask, depth, " and ".join(names)
+        return files_beside(entry.path, entry.image_id, shape)
 
     def _model(self, entry: ImageEntry) -> dict[str, Any]:
-        detection = self.detector.detect(str(entry.path), top_k=ASSIST_TOP_K)
-        grasps = grasps_from_detection(detection, self.gripper.base_px)
-        return {
-            "items": LabelDocument(None, list(grasps)).as_dict()["items"],
-            "message": f"model: {len(grasps)} detected grasps (top {ASSIST_TOP_K}) to correct",
-        }
-
-
-# --- label files given by the person ---------------------------------------------------------
-
-EXPECTED_IMPORTS = (
-    "the authors' <id>Label.txt ('row col width', 'row col theta width' or 'row col theta1 "
-    "theta2 width' per line), Cornell <id>cpos.txt (4 'x y' lines per rectangle), Jacquard "
-    "<id>_grasps.txt ('x;y;theta;opening;jaws') or sgdn <id>Rectangles.txt ('x y theta "
-    "opening jaw')"
-)
-
-
-def import_label_file(name: str, data: bytes, shape: tuple[int, int]) -> dict[str, Any]:
-    """A proposal (``{"base"}`` or ``{"items"}``, and a message) from an uploaded label file;
-    :class:`LabelError` 422 saying what was expected otherwise (module docstring)."""
-    from sgdn.data.cornell import read_cornell_rectangles
-    from sgdn.data.jacquard import read_jacquard_grasps
-    from sgdn.data.sgdn_format import read_rectangles_file
-
-    head = data.lstrip()[:1]
-    if head in (b"{", b"["):
-        raise LabelError(
-            422, f"{name} is JSON (LabelMe, COCO or another tool's?): region and box tools "
-            f"carry no grasp direction, nothing was imported; expected {EXPECTED_IMPORTS}",
-        )  # fmt: skip
-    if head == b"<":
-        raise LabelError(
-            422, f"{name} is XML (Pascal VOC?): nothing was imported; expected {EXPECTED_IMPORTS}"
-        )
-    lower = name.lower()
-    with tempfile.TemporaryDirectory(prefix="sgdn-import-") as folder:
-        path = Path(folder) / (name if name.isprintable() else "upload.txt")
-        path.write_bytes(data)
-        try:
-            if lower.endswith(("cpos.txt", "cneg.txt")):
-                rects, dropped = read_cornell_rectangles(path)
-                grasps, kind = grasps_from_rectangles(rects, False), "two-way"
-            elif lower.endswith("grasps.txt"):
-                grasps, kind = grasps_from_rectangles(read_jacquard_grasps(path), False), "two-way"
-            elif lower.endswith("rectangles.txt"):
-                grasps, kind = grasps_from_rectangles(read_rectangles_file(path), True), "one-way"
-            else:
-                label = read_label_file(path, shape)
-                return {
-                    "base": label_text_of(label),
-                    "message": f"imported {label.num_pixels} labelled pixels from {name}",
-                }
-        except (OSError, ValueError) as error:
-            why = str(error).replace(str(path), name)
-            raise LabelError(
-                422, f"{name} is not a label file sgdn reads ({why}); nothing was imported. "
-                f"Expected {EXPECTED_IMPORTS}",
-            ) from None  # fmt: skip
-    items = LabelDocument(None, list(grasps)).as_dict()["items"]
-    return {"items": items, "message": f"imported {len(items)} {kind} grasps from {name}"}
+        return model_proposal(self.detector, entry.path, self.gripper.base_px)

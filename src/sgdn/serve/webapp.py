@@ -30,7 +30,8 @@ from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 from sgdn.detect.inputs import MAX_IMAGE_PIXELS
-from sgdn.label.session import LabelError, LabelSession
+from sgdn.label.errors import LabelError
+from sgdn.label.session import LabelSession
 from sgdn.serve.requests import RequestError
 
 STATIC = Path(__file__).resolve().parent / "static"
