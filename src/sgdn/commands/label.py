@@ -10,9 +10,8 @@ HELP = "Label three-finger grasps on a folder of images in the browser (saves sg
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from sgdn.gripper import GripperPixels
+    from sgdn.gripper import PAPER_GRIPPER
 
-    defaults = GripperPixels()
     parser.add_argument("--images", required=True, help="folder of images to label (recursive)")
     parser.add_argument(
         "--out", required=True,
@@ -36,15 +35,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--base-px", type=float, default=None,
         help="gripper base d in image pixels (default: --data's, else the --assist model's, "
-        f"else {defaults.base_px:g})",
+        f"else {PAPER_GRIPPER.base_px:g})",
     )  # fmt: skip
     parser.add_argument(
-        "--max-opening-px", type=float, default=defaults.max_opening_px,
-        help=f"gripper stroke in image pixels for the geometric labeller ({defaults.max_opening_px:g})",
+        "--max-opening-px", type=float, default=PAPER_GRIPPER.max_opening_px,
+        help="gripper stroke in image pixels for the geometric labeller "
+        f"({PAPER_GRIPPER.max_opening_px:g})",
     )  # fmt: skip
     parser.add_argument(
-        "--finger-radius-px", type=float, default=defaults.finger_radius_px,
-        help=f"fingertip radius in pixels for the geometric labeller ({defaults.finger_radius_px:g})",
+        "--finger-radius-px", type=float, default=PAPER_GRIPPER.finger_radius_px,
+        help="fingertip radius in pixels for the geometric labeller "
+        f"({PAPER_GRIPPER.finger_radius_px:g})",
     )  # fmt: skip
     parser.add_argument(
         "--no-browser", action="store_true", help="do not open the page in a browser"

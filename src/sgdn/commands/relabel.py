@@ -10,9 +10,8 @@ HELP = "Label a dataset for the three-finger gripper from rectangles, masks, or 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from sgdn.gripper import GripperPixels
+    from sgdn.gripper import PAPER_GRIPPER
 
-    defaults = GripperPixels()
     parser.add_argument("--data", required=True, help="dataset spec FORMAT:PATH")
     parser.add_argument("--out", required=True, help="output folder (sgdn layout)")
     parser.add_argument(
@@ -27,19 +26,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--base-px",
         type=float,
-        default=defaults.base_px,
-        help=f"gripper base d in image pixels (default {defaults.base_px:g}, the paper's)",
+        default=PAPER_GRIPPER.base_px,
+        help=f"gripper base d in image pixels (default {PAPER_GRIPPER.base_px:g}, the paper's)",
     )
     parser.add_argument(
         "--max-opening-px",
         type=float,
-        default=defaults.max_opening_px,
-        help=f"gripper stroke in image pixels (default {defaults.max_opening_px:g}); scale it "
+        default=PAPER_GRIPPER.max_opening_px,
+        help=f"gripper stroke in image pixels (default {PAPER_GRIPPER.max_opening_px:g}); scale it "
         "with the image, e.g. about 3x for 1024 px Jacquard scenes",
     )
     parser.add_argument(
-        "--finger-radius-px", type=float, default=defaults.finger_radius_px,
-        help=f"fingertip footprint radius in pixels (default {defaults.finger_radius_px:g})",
+        "--finger-radius-px", type=float, default=PAPER_GRIPPER.finger_radius_px,
+        help=f"fingertip footprint radius in pixels (default {PAPER_GRIPPER.finger_radius_px:g})",
     )  # fmt: skip
 
 

@@ -20,7 +20,7 @@ from sgdn.data.dataset import GraspDataset
 from sgdn.data.labeller import label_from_mask, occupancy_from, refine_rectangles
 from sgdn.data.labels import label_from_rectangles
 from sgdn.data.sample import GroundTruth, Sample
-from sgdn.gripper import GripperPixels
+from sgdn.gripper import PAPER_GRIPPER, GripperPixels
 
 LABEL_SOURCES = ("auto", "rectangles", "masks", "both")
 
@@ -34,7 +34,7 @@ def relabel_sample(sample: Sample, source: str = "auto", gripper: GripperPixels 
         source = "both" if has_geometry else "rectangles"
     if source in ("masks", "both") and not has_geometry:
         raise ValueError(f"{sample.source}: label source {source!r} needs a mask or depth map")
-    gripper = gripper or GripperPixels()
+    gripper = gripper or PAPER_GRIPPER
     shape = sample.image.shape[:2]
     if source == "rectangles":
         label = label_from_rectangles(sample.rectangles, shape, directional=sample.directional)
@@ -66,7 +66,7 @@ class RelabelledDataset:
         if limit is not None and limit < 1:
             raise ValueError(f"limit must be >= 1 (or None for all), got {limit}")
         self.dataset, self.source = dataset, source
-        self.gripper = gripper or GripperPixels()
+        self.gripper = gripper or PAPER_GRIPPER
         count = len(dataset) if limit is None else min(limit, len(dataset))
         self.image_ids = list(dataset.image_ids[:count])
         self.name = dataset.name

@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from sgdn.data.labels import RegionRule, read_label_file
-from sgdn.gripper import GripperPixels
+from sgdn.gripper import PAPER_GRIPPER, GripperPixels
 from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, read_text_file
 from sgdn.label.assist import files_beside, geometric_proposal, model_proposal
 from sgdn.label.document import (
@@ -68,8 +68,8 @@ class LabelSettings:
     assist: str | None = None  # "geometric", a checkpoint path, or None
     # the gripper in image pixels; base d: this, else the dataset's, else the model's, else 40
     base_px: float | None = None
-    max_opening_px: float = GripperPixels.max_opening_px
-    finger_radius_px: float = GripperPixels.finger_radius_px
+    max_opening_px: float = PAPER_GRIPPER.max_opening_px
+    finger_radius_px: float = PAPER_GRIPPER.finger_radius_px
     device: str = "cpu"  # where an assisting model runs
 
 
@@ -119,7 +119,7 @@ class LabelSession:
         if base is None and detector is not None:
             base = detector.base_px
         self.gripper = GripperPixels(
-            base_px=float(base if base is not None else GripperPixels.base_px),
+            base_px=float(base if base is not None else PAPER_GRIPPER.base_px),
             max_opening_px=settings.max_opening_px,
             finger_radius_px=settings.finger_radius_px,
         )

@@ -18,12 +18,11 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from sgdn.gripper import Gripper, GripperPixels
+from sgdn.gripper import PAPER_GRIPPER, Gripper
 
 GRIPPER_KINDS = ("three-finger", "parallel")
 POLICIES = ("model", "flipped", "symmetric", "oracle", "random")  # see sgdn.sim.policies
 SCENE_KINDS = ("all", "one-way", "single")
-BASE_PX_AT_320 = GripperPixels.base_px  # the paper's d (40 px) in pixels of a 320 px image
 
 
 def _check_positive(owner: str, **values: float) -> None:
@@ -167,7 +166,7 @@ class SimSettings:
     @property
     def pixels_per_metre(self) -> float:
         """Image pixels per metre at the table: the base ``d`` spans 40 px of 320."""
-        base_px = BASE_PX_AT_320 * self.camera.image_size / 320.0
+        base_px = PAPER_GRIPPER.base_px * self.camera.image_size / 320.0
         return base_px / self.gripper.base_m
 
     @property

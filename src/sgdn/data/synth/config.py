@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from sgdn.gripper import GripperPixels
+from sgdn.gripper import PAPER_GRIPPER, GripperPixels
 
 OBJECT_TYPES = ("bar", "box", "disc", "L", "T", "mug")
 BASIC_TYPES = ("bar", "box", "disc")
@@ -73,7 +73,7 @@ class SynthConfig:
         """The gripper at this scene size: :attr:`gripper` (for 320 px scenes) with its base,
         fingertips and clearance scaled by :attr:`scale` (the stroke is not), the base
         ``base_px`` when given."""
-        base = GripperPixels.base_px * self.scale if self.base_px is None else self.base_px
+        base = PAPER_GRIPPER.base_px * self.scale if self.base_px is None else self.base_px
         s = self.scale
         return replace(
             self.gripper,
