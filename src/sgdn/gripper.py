@@ -34,24 +34,24 @@ def _check_length(name: str, value: float, unit: str) -> None:
     except TypeError:  # None, a string
         ok = False
     if not ok:
-        raise ValueError(f"gripper.{name} must be a length > 0 in {unit}, got {value!r}")
+        raise ValueError(f"{name} must be a length > 0 in {unit}, got {value!r}")
 
 
 @dataclass(frozen=True)
 class Gripper:
-    """The three-finger gripper's size in metres (module docstring). Defaults: a typical
-    gripper of the size the paper's ``d`` = 40 px implies on a 320 px image of a table seen
-    from 0.7 m (5 cm base, 15 cm stroke, 4 mm fingertips): the simulated gripper."""
+    """The three-finger gripper's size in metres (module docstring). Defaults: the simulated
+    gripper, a typical unsymmetrical three-finger one (5 cm base, 15 cm stroke, 4 mm
+    fingertips); the simulator's camera sees its base as the paper's 40 px of a 320 px image."""
 
     base_m: float = 0.05  # d: spacing of the two base fingers
     stroke_m: float | None = 0.15  # widest opening; None: not known (poses do not check it)
     finger_radius_m: float = 0.004  # fingertip radius
 
     def __post_init__(self) -> None:
-        _check_length("base_m", self.base_m, "metres")
+        _check_length("gripper.base_m", self.base_m, "metres")
         if self.stroke_m is not None:
-            _check_length("stroke_m", self.stroke_m, "metres")
-        _check_length("finger_radius_m", self.finger_radius_m, "metres")
+            _check_length("gripper.stroke_m", self.stroke_m, "metres")
+        _check_length("gripper.finger_radius_m", self.finger_radius_m, "metres")
 
     def in_pixels(
         self, pixels_per_metre: float, clearance_px: float | None = None

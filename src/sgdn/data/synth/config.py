@@ -70,9 +70,9 @@ class SynthConfig:
         return self.image_size / 320.0
 
     def gripper_px(self) -> GripperPixels:
-        """The gripper at this scene size: :attr:`gripper` (for 320 px scenes) with its base,
-        fingertips and clearance scaled by :attr:`scale` (the stroke is not), the base
-        ``base_px`` when given."""
+        """The labeller's gripper at this scene size: :attr:`gripper` (for 320 px scenes) with
+        its fingertips (at least 1 px) and clearance (at least 2 px) scaled by :attr:`scale`,
+        the stroke as it is, and the base ``base_px``, else the paper's 40 px scaled."""
         base = PAPER_GRIPPER.base_px * self.scale if self.base_px is None else self.base_px
         s = self.scale
         return replace(
