@@ -14,7 +14,8 @@ import pytest
 from conftest import SHARED_ENV, shared_data
 
 TESTS = Path(__file__).resolve().parent
-EXEMPT = {"conftest.py", Path(__file__).name}  # the helper, and this check's own patterns
+# the helper, this check's own patterns, and the docs check (it looks for the name in the docs)
+EXEMPT = {"conftest.py", Path(__file__).name, "test_results_docs.py"}
 
 
 def _docstrings(tree: ast.AST) -> set[int]:

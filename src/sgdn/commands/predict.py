@@ -68,9 +68,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--depth needs --intrinsics FILE to compute 7D poses")
     kwargs = {}
     if args.gripper_base_m is not None:
-        from sgdn.pose import GripperSize
+        from sgdn.gripper import Gripper
 
-        kwargs["gripper"] = GripperSize(args.gripper_base_m, args.gripper_stroke_m)
+        kwargs["gripper"] = Gripper(args.gripper_base_m, args.gripper_stroke_m)
     elif args.gripper_stroke_m is not None:
         raise ValueError("--gripper-stroke-m needs --gripper-base-m too")
     detector = detector_from_args(args, **kwargs)

@@ -51,7 +51,7 @@ from sgdn.detect.preprocess import (
 )
 from sgdn.detect.results import Detection, DetectRequest
 from sgdn.detect.tta import check_angle_bins
-from sgdn.pose import GripperSize
+from sgdn.gripper import Gripper
 from sgdn.runtime import resolve_device
 
 __all__ = ["DIRECTION_FLOOR", "Detection", "DetectRequest", "GraspDetector", "eval_scale"]
@@ -68,7 +68,7 @@ class GraspDetector:
     ``model`` maps float ``[B, 3, S, S]`` RGB in ``[0, 1]`` to ``GraspOutputs``; ``config``
     is the :class:`~sgdn.config.ExperimentConfig` it was trained with (``S`` =
     ``model.input_size``; ``detect``: every inference setting). ``gripper``
-    (:class:`~sgdn.pose.GripperSize`, metres) makes grasps with a 7D pose carry the physical
+    (:class:`~sgdn.gripper.Gripper`, metres) makes grasps with a 7D pose carry the physical
     base at their depth, and refuses poses that need more than its stroke. ``compile`` and
     ``channels_last``: see :mod:`sgdn.detect.network`.
 
@@ -81,7 +81,7 @@ class GraspDetector:
         model: torch.nn.Module,
         config: ExperimentConfig,
         device: str | torch.device = "cpu",
-        gripper: GripperSize | None = None,
+        gripper: Gripper | None = None,
         compile: bool = False,
         channels_last: bool | None = None,
     ):

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from sgdn.detect.results import Detection
-from sgdn.pose import GripperSize, grasp_to_pose
+from sgdn.gripper import Gripper
+from sgdn.pose import grasp_to_pose
 
 
 def add_poses(
@@ -15,7 +16,7 @@ def add_poses(
     intrinsics,
     camera_to_world: np.ndarray | None = None,
     top_down: bool = False,
-    gripper: GripperSize | None = None,
+    gripper: Gripper | None = None,
 ) -> None:
     """Set ``result.poses`` and ``result.pose_errors``: per grasp its pose, or None and why
     (missing depth, an opening beyond ``gripper``'s stroke). ``depth`` is ``float [H, W]``
