@@ -107,38 +107,6 @@ def test_sparse_labels_get_thicker_strips():
         load_config(None, ["data.region_sparse_opening_fraction=1.5"])
 
 
-def test_sparse_images_leave_the_rest_of_each_rectangle_unknown():
-    """A 20 px opening along x at (20, 20), jaw 10: the 0.3 strip covers |x - 20| <= 3 (columns
-    17..23), the band of fraction 1.0 |x - 20| <= 10 (columns 10..30), rows 15..25 both; the
-    band's other 14 columns x 11 rows are unknown, and decode as background."""
-    from sgdn.data.labels import unknown_band
-    from sgdn.encoding import UNKNOWN
-
-    rule = RegionRule(0.15, 3.0, 1.0, sparse_opening_fraction=0.3, sparse_below=3)
-    rect = np.array([[20.0, 20.0, 0.0, 20.0, 10.0]])
-    label = label_from_rectangles(rect, (40, 40), region=rule)
-    band = unknown_band(rect, (40, 40), 1.0, rule)
-    targets = label_to_targets(label, unknown=band)
-    confidence = targets["confidence"]
-    rows, cols = np.nonzero(confidence == UNKNOWN)
-    assert (cols.min(), cols.max(), rows.min(), rows.max()) == (10, 30, 15, 25)
-    assert len(rows) == 14 * 11 and not (confidence[15:26, 17:24] != 1).any()
-    assert int((confidence == 1).sum()) == label.num_pixels == 7 * 11
-    assert targets_to_label(targets).num_pixels == label.num_pixels  # round trip
-    # densely labelled (3 rectangles, sparse_below 3), no fraction, or no rectangles: none
-    assert unknown_band(rect.repeat(3, 0), (40, 40), 1.0, rule) is None
-    assert unknown_band(rect, (40, 40), None, rule) is None
-    assert unknown_band(np.zeros((0, 5)), (40, 40), 1.0, rule) is None
-    with pytest.raises(ValueError, match="unknown pixels are"):
-        label_to_targets(label, unknown=np.zeros((3, 3), bool))
-    from sgdn.config import load_config
-
-    data = load_config(None, ["data.region_sparse_unknown_fraction=1.0"]).data
-    assert data.region_sparse_unknown_fraction == 1.0
-    with pytest.raises(ValueError, match="region_sparse_unknown_fraction must be in"):
-        load_config(None, ["data.region_sparse_unknown_fraction=0"])
-
-
 def test_rotated_rectangle_strip_follows_the_jaw():
     # opening along 90 deg (up on screen): the strip runs horizontally (along the jaw)
     rect = np.array([[20.0, 20.0, math.pi / 2, 40.0, 20.0]])

@@ -56,29 +56,6 @@ def test_items_follow_the_contract(tmp_path):
     assert item["width"][on].float().mean().item() == pytest.approx(30.0 * zoom, rel=0.02)
 
 
-def test_training_items_of_sparse_parallel_jaw_images_carry_unknown_pixels(tmp_path):
-    """``unknown_fraction``: a Cornell fixture (one rectangle an image) gets unknown pixels
-    around its unchanged grasp pixels; a synthetic scene (directional, labelled exhaustively)
-    none; and only the training set of a config with the field asks for them."""
-    from sgdn.config import load_config
-    from sgdn.encoding import UNKNOWN
-    from sgdn.train.loaders import target_datasets
-
-    dataset = open_dataset(f"cornell:{write_cornell_fixture(tmp_path / 'c')}")
-    plain = GraspTargetDataset(dataset, build_eval_transform(64))[0]["confidence"]
-    marked = GraspTargetDataset(dataset, build_eval_transform(64), unknown_fraction=1.0)[0]
-    marked = marked["confidence"]
-    assert (plain == UNKNOWN).sum() == 0 and (marked == UNKNOWN).sum() > (plain == 1).sum()
-    assert torch.equal(marked == 1, plain == 1)
-    synth = open_dataset("synth:2:0:64")
-    for item in GraspTargetDataset(synth, build_eval_transform(64), unknown_fraction=1.0):
-        assert (item["confidence"] == UNKNOWN).sum() == 0 and (item["confidence"] == 1).any()
-    cfg = load_config(None, ["data.region_sparse_unknown_fraction=1.0", "model.input_size=64",
-                             "data.augment.crop_size=64"])  # fmt: skip
-    train, val = target_datasets(cfg, dataset, dataset, [0, 1], [2])
-    assert train.unknown_fraction == 1.0 and val.unknown_fraction is None
-
-
 def test_default_collate_with_workers_and_indices(tmp_path):
     dataset = open_dataset(f"cornell:{write_cornell_fixture(tmp_path / 'c')}")
     data = GraspTargetDataset(dataset, build_eval_transform(64), indices=[2, 0])

@@ -54,34 +54,15 @@ def test_weights_and_positive_weight():
     assert weighted.item() != pytest.approx(plain.item())
 
 
-def test_unknown_pixels_are_left_out_of_the_confidence_loss():
-    """Logits (0, 2) everywhere: -log softmax is log(1 + e^2) for background, log(1 + e^-2) for
-    a grasp pixel. With 13 of the 16 pixels unknown and positive weight 4, the mean over the
-    rest is (2 * 4 * log(1 + e^-2) + 1 * log(1 + e^2)) / (2 * 4 + 1); every pixel unknown: 0."""
-    from sgdn.encoding import UNKNOWN
-
+def test_confidence_loss_is_the_class_weighted_mean():
+    """Logits (0, 2) everywhere, positive weight 4: as ``F.cross_entropy``'s own weighted mean."""
     outputs = _outputs()
     outputs.confidence[:, 1] = 2.0
-    targets = _targets()
-    confidence = torch.full((1, H, W), UNKNOWN, dtype=torch.uint8)
-    confidence[0, 0, 0] = confidence[0, 1, 2] = 1
-    confidence[0, 3, 3] = 0
-    targets["confidence"] = confidence
-    loss = SGDNLoss(LossConfig(positive_weight=4.0), K)
-    expected = (8 * math.log1p(math.exp(-2)) + math.log1p(math.exp(2))) / 9
-    assert loss(outputs, targets)["confidence"].item() == pytest.approx(expected, rel=1e-6)
-    # unknown pixels are not grasp pixels for the angle and width terms either
-    plain = loss(outputs, _targets())
-    for name in ("angle", "width"):
-        assert loss(outputs, targets)[name].item() == pytest.approx(plain[name].item())
-    # without unknown pixels: as F.cross_entropy's own weighted mean
+    plain = SGDNLoss(LossConfig(positive_weight=4.0), K)(outputs, _targets())
     weighted = torch.nn.functional.cross_entropy(
         outputs.confidence, _targets()["confidence"].long(), weight=torch.tensor([1.0, 4.0])
     )
     assert plain["confidence"].item() == pytest.approx(weighted.item(), rel=1e-6)
-    targets["confidence"] = torch.full((1, H, W), UNKNOWN, dtype=torch.uint8)
-    none_known = SGDNLoss(LossConfig(), K)(_outputs(requires_grad=True), targets)["confidence"]
-    assert none_known.item() == 0.0 and none_known.requires_grad
 
 
 def test_correct_angle_class_gives_small_angle_loss():

@@ -135,10 +135,6 @@ class TrainConfig:
     channels_last: bool = True  # memory format on GPU only
     # Wall-clock budget: training stops once it is spent (mid-epoch), then validates and saves
     max_minutes: float | None = None
-    # true: learning-rate milestone m is also passed at m / epochs of train.max_minutes if its
-    # epoch has not come yet (sgdn.train.schedule). Off: on the Cornell folds a run cut at half
-    # its epochs scored lower with the decays than at its first rate (README "Training")
-    budget_schedule: bool = False
     # torch's intra-op threads per process (None: torch's default, one per core). On a CPU
     # shared with other work, 1 avoids threads waiting on each other (several times faster)
     num_threads: int | None = None
@@ -282,10 +278,6 @@ class DataConfig:
     # the opening thick instead; None: every image alike
     region_sparse_opening_fraction: float | None = None
     region_sparse_below: int = 20
-    # On those sparse images, the rest of each rectangle out to this fraction of the opening
-    # along the closing direction is left out of the confidence loss in training (neither grasp
-    # nor background: sgdn.data.labels "Unknown pixels"); None: background
-    region_sparse_unknown_fraction: float | None = None
     # Training images decoded and resized once to the training scale, kept in this folder
     # (keyed by file and scale); None: decode every sample
     cache_dir: str | None = None
@@ -304,11 +296,6 @@ class DataConfig:
         _check(
             sparse is None or (_finite(sparse) and 0 < sparse <= 1),
             f"data.region_sparse_opening_fraction must be in (0, 1] or null, got {sparse}",
-        )
-        unknown = self.region_sparse_unknown_fraction
-        _check(
-            unknown is None or (_finite(unknown) and 0 < unknown <= 1),
-            f"data.region_sparse_unknown_fraction must be in (0, 1] or null, got {unknown}",
         )
         _check(
             self.region_sparse_below >= 1,
@@ -419,7 +406,11 @@ def _from_dict(cls: type, data: dict, where: str) -> Any:
     return cls(**kwargs)
 
 
-LEGACY_KEYS: dict[str, str | None] = {}
+LEGACY_KEYS: dict[str, str | None] = {
+    # removed: measured and not adopted (docs/experiments.md)
+    "train.budget_schedule": None,
+    "data.region_sparse_unknown_fraction": None,
+}
 """Keys of earlier sgdn releases: ``"section.field"`` -> its new ``"section.field"`` (moved), or
 None (removed: docs/experiments.md says what it was and why it left). Checkpoints and shipped
 models written before a change keep loading: :func:`upgrade_config_dict` moves their values and

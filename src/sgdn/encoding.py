@@ -12,8 +12,7 @@ Compact training targets (the contract between the data pipeline and the loss) a
 tensors for a batch of ``B`` images of ``H x W`` pixels:
 
 * ``"image"``: ``uint8 [B, 3, H, W]``, RGB;
-* ``"confidence"``: ``uint8 [B, H, W]``, 1 on grasp pixels, 0 elsewhere, :data:`UNKNOWN` (2) on
-  pixels neither grasp nor background for the loss (``data.region_sparse_unknown_fraction``);
+* ``"confidence"``: ``uint8 [B, H, W]``, 1 on grasp pixels, 0 elsewhere;
 * ``"angles"``: ``float16 [B, S, H, W]``, up to ``S`` label angles per pixel in radians in
   ``[0, 2*pi)``; unused slots are NaN (one direction: 1 slot, two directions: 2 slots, ...);
 * ``"any_angle"``: ``bool [B, H, W]``, pixels where every direction works (round objects);
@@ -39,9 +38,6 @@ WIDTH_SCALE = 150.0
 
 MAX_ANGLES_PER_PIXEL = 4
 """Angle slots ``S`` per pixel in the compact targets."""
-
-UNKNOWN = 2
-"""Target confidence of a pixel left out of the confidence loss (neither grasp nor background)."""
 
 
 def encode_width(width_px):

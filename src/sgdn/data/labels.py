@@ -30,13 +30,6 @@ grasps (Cornell: 2-8 rectangles an image), not exhaustively (Jacquard: 38-186), 
 little further along the closing direction are likely good too; its strips are then
 ``sparse_opening_fraction`` of the opening thick instead (None: every image alike).
 
-**Unknown pixels** (:func:`unknown_band`, ``data.region_sparse_unknown_fraction``): on such a
-sparsely labelled image the rest of a rectangle, out to ``fraction`` of the opening along the
-closing direction (the whole jaw), is not known to be background either: a grasp a little off
-the labelled one may well hold. Those pixels that are not grasp pixels get the target
-:data:`sgdn.encoding.UNKNOWN` and no confidence loss (angle and width losses cover grasp pixels
-only anyway).
-
 **Overflow**: a pixel keeps the first ``S`` distinct angles in rectangle order; further angles
 are dropped and counted (``return_dropped=True`` returns the count).
 """
@@ -51,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from sgdn.data.sample import GraspLabel
-from sgdn.encoding import MAX_ANGLES_PER_PIXEL, UNKNOWN
+from sgdn.encoding import MAX_ANGLES_PER_PIXEL
 from sgdn.geometry import circular_difference, direction, normal, wrap_angle
 from sgdn.io import read_text_file
 
@@ -408,39 +401,17 @@ def label_from_rectangles(
     return (label, builder.num_dropped) if return_dropped else label
 
 
-def unknown_band(
-    rectangles: np.ndarray, shape: tuple[int, int], fraction: float | None,
-    region: RegionRule = RegionRule(),
-) -> np.ndarray | None:  # fmt: skip
-    """``bool [H, W]``: the pixels of ``rectangles``' bands ``fraction`` of the opening thick
-    (the jaw as ``region`` has it) on a sparsely labelled image (fewer than
-    ``region.sparse_below`` rectangles); None without ``fraction``, rectangles, or on a densely
-    labelled image (module docstring, "Unknown pixels")."""
-    rects = np.asarray(rectangles, dtype=np.float64).reshape(-1, 5)
-    if fraction is None or len(rects) == 0 or not region.is_sparse(len(rects)):
-        return None
-    band = replace(region, opening_fraction=float(fraction))
-    mask = np.zeros(shape, bool)
-    for rect in rects:
-        mask[rectangle_region_pixels(rect, shape, band)] = True
-    return mask
-
-
 # --------------------------------------------------------------------------------------------
 # Compact training targets (sgdn.encoding contract) and their decode
 
 
-def label_to_targets(
-    label: GraspLabel, slots: int = MAX_ANGLES_PER_PIXEL, unknown: np.ndarray | None = None
-) -> dict[str, np.ndarray]:
+def label_to_targets(label: GraspLabel, slots: int = MAX_ANGLES_PER_PIXEL) -> dict[str, np.ndarray]:
     """Compact targets of one image: the contract of :mod:`sgdn.encoding` without the batch axis.
 
     Returns ``{"confidence": uint8 [H, W], "angles": float16 [S, H, W] (NaN = empty slot,
     radians in [0, 2*pi)), "any_angle": bool [H, W], "width": float16 [H, W] (pixels)}``. The
     label's slots are padded with NaN or must fit into ``slots`` (a used slot beyond raises).
-    float16 keeps angles to about 0.004 rad and widths below 256 px to 0.125 px. ``unknown``
-    (``bool [H, W]``, :func:`unknown_band`): its pixels that are not grasp pixels get the
-    confidence :data:`~sgdn.encoding.UNKNOWN`.
+    float16 keeps angles to about 0.004 rad and widths below 256 px to 0.125 px.
     """
     angles = label.angles
     if angles.shape[0] > slots:
@@ -459,13 +430,8 @@ def label_to_targets(
     out_angles[:, rows, cols] = angles[:, rows, cols]
     width = np.zeros(label.shape, np.float16)
     width[rows, cols] = label.width[rows, cols]
-    confidence = on.astype(np.uint8)
-    if unknown is not None:
-        if unknown.shape != label.shape:
-            raise ValueError(f"unknown pixels are {unknown.shape}, the label {label.shape}")
-        confidence[unknown & ~on] = UNKNOWN
     return {
-        "confidence": confidence,
+        "confidence": on.astype(np.uint8),
         "angles": out_angles,
         "any_angle": label.any_angle & on,
         "width": width,
@@ -473,8 +439,7 @@ def label_to_targets(
 
 
 def targets_to_label(targets: dict) -> GraspLabel:
-    """Decode compact targets (numpy or torch, without batch axis) back into a label (unknown
-    pixels are not grasp pixels)."""
+    """Decode compact targets (numpy or torch, without batch axis) back into a label."""
 
     def as_numpy(value):
         return value.cpu().numpy() if hasattr(value, "cpu") else np.asarray(value)

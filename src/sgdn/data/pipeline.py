@@ -3,8 +3,8 @@
 An item is a dict of tensors for one image of ``H x W`` network-input pixels:
 
 * ``"image"``: ``uint8 [3, H, W]`` RGB;
-* ``"confidence"``: ``uint8 [H, W]`` (0, 1, or ``UNKNOWN`` on a training item with
-  ``unknown_fraction``); ``"angles"``: ``float16 [S, H, W]`` (NaN = empty slot);
+* ``"confidence"``: ``uint8 [H, W]`` (1 on grasp pixels, else 0); ``"angles"``:
+  ``float16 [S, H, W]`` (NaN = empty slot);
   ``"any_angle"``: ``bool [H, W]``; ``"width"``: ``float16 [H, W]`` in pixels;
 * ``"affine"``: ``float32 [2, 3]``, original pixel ``(x, y)`` -> input pixel;
 * ``"index"``: ``int64`` scalar, the position in the wrapped dataset, so a trainer can look up
@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from sgdn.data.labels import RegionRule, label_from_rectangles, label_to_targets, unknown_band
+from sgdn.data.labels import RegionRule, label_from_rectangles, label_to_targets
 from sgdn.data.sample import Sample
 from sgdn.data.transforms import EvalTransform, TrainTransform
 
@@ -80,18 +80,9 @@ def sample_with_label(sample: Sample, region: RegionRule = DEFAULT_REGION) -> Sa
     return replace(sample, label=label)
 
 
-def sample_to_tensors(
-    sample: Sample, index: int, unknown_fraction: float | None = None,
-    region: RegionRule = DEFAULT_REGION,
-) -> dict[str, torch.Tensor]:  # fmt: skip
-    """The item dict (module docstring) of a transformed, labelled sample. With
-    ``unknown_fraction``, a sparsely labelled parallel-jaw sample (``directional=False``) marks
-    the bands of its rectangles unknown (:func:`sgdn.data.labels.unknown_band`), in the
-    transformed frame."""
-    unknown = None
-    if unknown_fraction is not None and not sample.directional:
-        unknown = unknown_band(sample.rectangles, sample.label.shape, unknown_fraction, region)
-    targets = label_to_targets(sample.label, unknown=unknown)
+def sample_to_tensors(sample: Sample, index: int) -> dict[str, torch.Tensor]:
+    """The item dict (module docstring) of a transformed, labelled sample."""
+    targets = label_to_targets(sample.label)
     image = np.ascontiguousarray(np.asarray(sample.image, np.uint8).transpose(2, 0, 1))
     affine = np.eye(3)[:2] if sample.affine is None else sample.affine
     item = {"image": torch.from_numpy(image)}
@@ -107,8 +98,7 @@ class GraspTargetDataset(torch.utils.data.Dataset):
     ``dataset``: any sgdn dataset (``len``, ``[i] -> Sample``); ``transform``: a train or eval
     transform of :mod:`sgdn.data.transforms` (``transform(sample, rng) -> Sample``);
     ``indices``: the positions to use (a split), all by default; ``region``: how rectangles
-    become region labels; ``unknown_fraction``: the bands of sparsely labelled images left out of
-    the confidence loss (``data.region_sparse_unknown_fraction``; training only).
+    become region labels.
     """
 
     def __init__(
@@ -117,12 +107,10 @@ class GraspTargetDataset(torch.utils.data.Dataset):
         transform: Transform,
         indices: Sequence[int] | None = None,
         region: RegionRule = DEFAULT_REGION,
-        unknown_fraction: float | None = None,
     ) -> None:
         self.dataset = dataset
         self.transform = transform
         self.region = region
-        self.unknown_fraction = unknown_fraction
         self.indices = list(range(len(dataset))) if indices is None else [int(i) for i in indices]
         for i in self.indices:
             if not 0 <= i < len(dataset):
@@ -143,4 +131,4 @@ class GraspTargetDataset(torch.utils.data.Dataset):
             sample = replace(sample, depth=sample.depth if keep_depth else None, mask=None)
         seed = int(torch.randint(0, 2**62, (1,)).item())
         out = self.transform(sample, np.random.default_rng(seed))
-        return sample_to_tensors(out, index, self.unknown_fraction, self.region)
+        return sample_to_tensors(out, index)

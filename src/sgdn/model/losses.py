@@ -1,8 +1,7 @@
 """The SGDN losses (paper section IV-B), one named term each.
 
 * ``confidence``: softmax cross-entropy of the 2-class logits against ``confidence`` (0/1),
-  over every pixel but the unknown ones (:data:`sgdn.encoding.UNKNOWN`), optionally weighting
-  the graspable class by ``positive_weight``;
+  over every pixel, optionally weighting the graspable class by ``positive_weight``;
 * ``angle``: sigmoid (multi-label) cross-entropy of the ``k`` angle logits against the
   multi-hot target expanded on the device by :func:`sgdn.encoding.expand_angle_targets`;
   mean over classes and the covered pixels (``angle_pixels``: grasp pixels or all);
@@ -30,7 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sgdn.config import LossConfig
-from sgdn.encoding import UNKNOWN, encode_width, expand_angle_targets
+from sgdn.encoding import encode_width, expand_angle_targets
 from sgdn.model.sgdn import GraspOutputs
 
 LOSS_TERMS = ("confidence", "angle", "width", "direction", "total")
@@ -81,19 +80,16 @@ class SGDNLoss(nn.Module):
         )
 
     def _confidence_loss(self, logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-        """Class-weighted softmax cross-entropy, its mean over the known pixels (weighted as
-        ``F.cross_entropy`` weighs them); 0 when every pixel is unknown."""
-        losses = F.cross_entropy(
-            logits, labels, weight=self.class_weights, ignore_index=UNKNOWN, reduction="none"
-        )
-        known = labels != UNKNOWN
-        weights = self.class_weights[labels.clamp(max=1)] * known
+        """Class-weighted softmax cross-entropy, its mean over the pixels (weighted as
+        ``F.cross_entropy`` weighs them)."""
+        losses = F.cross_entropy(logits, labels, weight=self.class_weights, reduction="none")
+        weights = self.class_weights[labels]
         return losses.sum() / weights.sum().clamp(min=1e-12)
 
     def forward(
         self, outputs: GraspOutputs, targets: Mapping[str, torch.Tensor]
     ) -> dict[str, torch.Tensor]:
-        labels = targets["confidence"].long()  # 0, 1 or UNKNOWN (no confidence loss)
+        labels = targets["confidence"].long()  # 0 or 1
         grasp = labels == 1
         if outputs.confidence.shape[-2:] != grasp.shape[-2:]:
             raise ValueError(

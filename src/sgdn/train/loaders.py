@@ -57,10 +57,7 @@ def target_datasets(
         cfg.model.input_size, data.eval_crop, augment.scale, augment.long_side
     )
     train_source, train_indices, augment = training_source(cfg, train_source, train_indices, region)
-    train = GraspTargetDataset(
-        train_source, build_train_transform(augment), train_indices, region,
-        unknown_fraction=data.region_sparse_unknown_fraction,
-    )  # fmt: skip
+    train = GraspTargetDataset(train_source, build_train_transform(augment), train_indices, region)
     val = GraspTargetDataset(val_source, eval_transform, val_indices, region)
     return train, val
 

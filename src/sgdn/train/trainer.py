@@ -49,7 +49,7 @@ from sgdn.train.loaders import (
     train_loader,
 )
 from sgdn.train.run_dir import RunDirectory
-from sgdn.train.schedule import MilestoneLR, TimeBudget
+from sgdn.train.schedule import TimeBudget, milestone_schedule
 
 TERMS = LOSS_TERMS
 
@@ -69,12 +69,10 @@ def train_one_epoch(
     budget: TimeBudget | None = None,
     progress: bool = False,
     average: WeightAverage | None = None,
-    scheduler: MilestoneLR | None = None,
 ) -> dict[str, Any]:
     """One pass over ``loader``; returns mean loss terms, samples/s, data-wait share, indices.
     ``average`` (``train.ema_decay``) takes in the weights after every step. With a ``budget``
-    (``train.max_minutes``) the pass stops once it is spent, and ``scheduler`` passes the
-    learning-rate milestones due by time after every step (:mod:`sgdn.train.schedule`).
+    (``train.max_minutes``) the pass stops once it is spent (:mod:`sgdn.train.schedule`).
 
     Stops with ``FloatingPointError`` naming the term when a loss is not finite (checked on
     the values averaged over all ranks, so every rank stops together).
@@ -108,7 +106,7 @@ def train_one_epoch(
         elapsed = time.perf_counter() - start
         if hasattr(bar, "set_postfix"):
             bar.set_postfix(loss=f"{sums[3] / steps:.4f}", samples_s=f"{samples / elapsed:.1f}")
-        if (max_steps and steps >= max_steps) or _spent(budget, scheduler, runtime):
+        if (max_steps and steps >= max_steps) or _spent(budget, runtime):
             break
         fetched = time.perf_counter()
     seconds = time.perf_counter() - start
@@ -179,15 +177,12 @@ def resolve_gripper_base(cfg: ExperimentConfig, dataset) -> ExperimentConfig:
     return dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, gripper_base_px=float(base)))
 
 
-def _spent(budget: TimeBudget | None, scheduler: MilestoneLR | None, runtime: Runtime) -> bool:
-    """After a step: pass the milestones due by time, and whether the budget is spent (every
-    rank reads the largest budget used, so all decay and stop together)."""
+def _spent(budget: TimeBudget | None, runtime: Runtime) -> bool:
+    """After a step: whether the budget is spent (every rank reads the largest budget used, so
+    all stop together)."""
     if budget is None:
         return False
-    used = max_over_ranks(budget.used(), runtime)
-    if scheduler is not None:
-        scheduler.pass_by_time(used)
-    return used > 1
+    return max_over_ranks(budget.used(), runtime) > 1
 
 
 def _progress(loader, epoch: int, enabled: bool):
@@ -217,11 +212,6 @@ def _summary_line(row: dict, epochs: int, budget: str = "") -> str:
 
 # --------------------------------------------------------------------------------------------
 # The whole run
-
-
-def _scheduler(optimizer, cfg: ExperimentConfig) -> MilestoneLR:
-    train = cfg.train
-    return MilestoneLR(optimizer, train.lr_milestones, train.lr_gamma, train.epochs)
 
 
 def _sources(cfg, dataset, train_dataset, val_dataset):
@@ -301,7 +291,7 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
     optimizer = torch.optim.Adam(
         model.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay
     )
-    scheduler = _scheduler(optimizer, cfg)
+    scheduler = milestone_schedule(optimizer, cfg.train.lr_milestones, cfg.train.lr_gamma)
     start_epoch = 0
     average = WeightAverage(model, cfg.train.ema_decay) if cfg.train.ema_decay else None
     say = log if runtime.is_main else (lambda _line: None)  # once, not once a process
@@ -336,8 +326,6 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
             f"{len(val_set)} validation images; gripper base {cfg.data.gripper_base_px:g} px; "
             f"run directory {run.path}"
         )
-        if cfg.train.max_minutes and cfg.train.budget_schedule:
-            log(scheduler.describe(cfg.train.max_minutes))
     budget = TimeBudget.minutes(cfg.train.max_minutes, started)
     decoder = GraspDecoder.from_config(cfg)
     stopped, seen = "epochs", []
@@ -351,7 +339,6 @@ def _run(cfg, runtime, run, resume, progress, log, sources) -> dict[str, Any]:
             train_one_epoch(
                 trained, loss_fn, loader, optimizer, runtime, epoch,
                 cfg.train.max_steps_per_epoch, budget, progress, average,
-                scheduler if cfg.train.budget_schedule else None,
             )
         )  # fmt: skip
         seen.append(row.pop("seen_indices"))
