@@ -27,7 +27,7 @@ from load_serve import decode, in_process, load_images, load_reference, machine,
 
 from sgdn.serve.process import start_server, stop_server
 
-CHOICES = ("threads", "lone_threads", "lanes", "decode_in", "lone_threads_measured_ms",
+CHOICES = ("threads", "lone_threads", "lanes", "lone_threads_measured_ms",
            "lanes_measured_images_per_s")  # fmt: skip
 
 

@@ -45,11 +45,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: 1, or on CPU one a core with one torch thread each when that detected "
         "faster at start-up; /v1/model shows the choice)",
     )  # fmt: skip
-    parser.add_argument(
-        "--decode-in", choices=("pool", "lane"), default="pool",
-        help="where request images are decoded: in a thread each as they arrive (pool, the "
-        "default) or in the inference lane that detects them, before its batch (lane)",
-    )  # fmt: skip
     add_dtype_argument(parser)
     add_opening_argument(parser)
     add_candidate_arguments(parser)
@@ -77,9 +72,8 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.serve.server import ServerSettings, serve
 
     service = ServeSettings(
-        args.max_batch, args.max_wait_ms, args.max_body_mb, args.threads, lanes=args.lanes,
-        decode_in=args.decode_in,
-    )  # fmt: skip
+        args.max_batch, args.max_wait_ms, args.max_body_mb, args.threads, lanes=args.lanes
+    )
     settings = ServerSettings(
         checkpoint=checkpoint_path(args), host=args.host, port=args.port, device=args.device,
         workers=args.workers, dtype=args.dtype, compile=args.compile, service=service,

@@ -5,8 +5,9 @@
   "score"}], "poses": [...] (with depth and intrinsics), "no_grasp", "model", "timing_ms",
   "angles", "image_size", "affine", "pose_errors"}``: the grasp keys of PRED.json, in the
   image's pixels, best first (:meth:`sgdn.detect.detector.Detection.as_dict`); ``timing_ms``:
-  ``read`` (the body, on the event loop), ``decode`` (the image: :data:`DECODE_IN`),
-  ``queue``, ``batch`` (the batch's detection), ``batch_size`` and ``total``;
+  ``read`` (the body, on the event loop), ``decode`` (the image, in a thread of its own as it
+  arrives, so that the network never waits for it), ``queue``, ``batch`` (the batch's
+  detection), ``batch_size`` and ``total``;
 * ``GET /v1/model``: name, k, input size, gripper base, config digest, device, batching, the
   inference threads' torch threads (``threads``; None: torch's default), those of a batch of
   one (``lone_threads``) and, when they were measured at start-up, ``threads_measured_ms`` and
@@ -63,7 +64,6 @@ class ServeSettings:
     threads: int | None = None  # torch CPU threads of the inference thread (None: measured)
     lone_threads: int | None = None  # those of a batch of one, when measured apart (None: threads)
     lanes: int | None = None  # batches run at once, one inference thread each (None: measured)
-    decode_in: str = "pool"  # where images are decoded: DECODE_IN
     model_name: str = ""  # what /v1/model calls the model (default: the config's name)
 
     def __post_init__(self) -> None:
@@ -71,19 +71,8 @@ class ServeSettings:
             raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
         if self.lanes is not None and self.lanes < 1:
             raise ValueError(f"lanes must be >= 1, got {self.lanes}")
-        if self.decode_in not in DECODE_IN:
-            raise ValueError(f"decode_in must be one of {DECODE_IN}, got {self.decode_in!r}")
         if not self.max_body_mb > 0:
             raise ValueError(f"max body must be > 0 MB, got {self.max_body_mb}")
-
-
-DECODE_IN = ("pool", "lane")
-"""Where the service decodes a request's image: ``pool`` (the default), in a thread of its own
-as it arrives, so that the network (a GPU too) never waits for decoding; ``lane``, in the
-inference thread that detects it, just before its batch (each lane decodes its own batch).
-On 2 AMD cores with the demo model (``benchmarks/serve_ab.py``, 2026-12-18) ``lane`` gave
--2 % and +3 % requests/s at concurrency 32 and a p95 at concurrency 1 3-11 ms longer in three
-A/B runs of four: an option, not the default (README "The grasp service")."""
 
 
 def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, Any]:
@@ -116,7 +105,6 @@ def model_info(detector: GraspDetector, settings: ServeSettings) -> dict[str, An
         "threads": settings.threads,
         "lone_threads": settings.lone_threads or settings.threads,
         "lanes": settings.lanes or 1,
-        "decode_in": settings.decode_in,
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "default"),
     }
 
@@ -137,13 +125,10 @@ def create_app(
 
     batcher = None
     info = None
-    in_lane = False
     if detector is not None:
-        in_lane = settings.decode_in == "lane"
         batcher = MicroBatcher(
             detector.detect_requests, settings.max_batch, settings.max_wait_ms, settings.threads,
             executor, lone_threads=settings.lone_threads, lanes=settings.lanes or 1,
-            prepare=decode_fields if in_lane else None,
         )  # fmt: skip
         info = {**model_info(detector, settings), **(facts or {})}
 
@@ -190,10 +175,9 @@ def create_app(
         with batcher.arrival():  # a batch being formed waits for this request
             fields = check_fields(await read_fields(request))  # a 4xx at once when malformed
             read = time.perf_counter()
-            if not in_lane:  # decoded now, in a thread of its own
-                fields = await run_in_threadpool(decode_fields, fields)
+            fields = await run_in_threadpool(decode_fields, fields)  # in a thread of its own
         decoded = time.perf_counter()
-        try:  # in_lane: its image is decoded in the lane that detects it
+        try:
             answer = await until_disconnected(request, batcher.submit(fields))
         except ClientGone:  # nobody reads the answer (a queued request was dropped unrun)
             batcher.abandoned += 1
@@ -205,7 +189,7 @@ def create_app(
             return JSONResponse({"error": message}, status_code=500)
         timing = {
             "read": 1000 * (read - started),
-            "decode": answer.prepare_ms if in_lane else 1000 * (decoded - read),
+            "decode": 1000 * (decoded - read),
             "total": 1000 * (time.perf_counter() - started),
         }
         return JSONResponse(answer_json(answer, info, timing))

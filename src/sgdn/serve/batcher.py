@@ -3,14 +3,13 @@
 Requests wait in a queue; when a lane is free, a single worker takes the first, then every
 request already queued and, while other requests are still being read
 (:meth:`MicroBatcher.arrival`), those that arrive within ``max_wait_ms`` (up to
-``max_batch``), and runs them as one batch in that lane's inference thread: each request
-prepared there when a ``prepare`` is given, then one network pass
+``max_batch``), and runs them as one batch in that lane's inference thread: one network pass
 (:meth:`sgdn.detect.detector.GraspDetector.detect_requests`), so the event loop keeps accepting
 requests meanwhile. With several lanes (:func:`choose_lanes`) batches run side by side. A lone
 request does not wait: with nothing on its way there is nothing to batch it with. Under load
-the queue fills while batches run, so batches form by themselves. A request that cannot be
-prepared, or a batch that fails (retried then one request at a time), fails only the requests
-at fault; a request whose client has gone is dropped from its batch's answers.
+the queue fills while batches run, so batches form by themselves. A batch that fails (retried
+then one request at a time) fails only the requests at fault; a request whose client has gone
+is dropped from its batch's answers.
 """
 
 from __future__ import annotations
@@ -21,30 +20,26 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
 
 from sgdn.detect.detector import Detection, DetectRequest
 
 
 @dataclass
 class _Pending:
-    request: Any  # what submit() was given: a DetectRequest, or what ``prepare`` turns into one
+    request: DetectRequest
     future: asyncio.Future
     queued: float = field(default_factory=time.perf_counter)
-    prepare_ms: float = 0.0  # set in the lane's thread
 
 
 @dataclass(frozen=True)
 class Answer:
-    """A request's detection and how long it waited and ran (milliseconds): ``prepare_ms`` its
-    own preparation in the lane (``sgdn serve --decode-in lane``: decoding its image),
-    ``batch_ms`` the batch's detection."""
+    """A request's detection and how long it waited and ran (milliseconds): ``batch_ms`` the
+    batch's detection."""
 
     detection: Detection
     queue_ms: float
     batch_ms: float
     batch_size: int
-    prepare_ms: float = 0.0
 
 
 def _set_threads(threads: int | None) -> None:
@@ -183,10 +178,7 @@ class MicroBatcher:
     once, each in an inference thread of its own (``executor`` is the first; the model is
     shared, read only): while one lane's batch runs, the next batch forms and runs in another
     (on CPU with one torch thread a lane, no OpenMP thread waits on another:
-    :func:`choose_lanes`). ``prepare`` (default: none) turns what :meth:`submit` was given into
-    a request, in the lane's thread, just before its batch runs (``sgdn serve --decode-in
-    lane`` decodes images there); what it raises goes to that request alone (a 4xx for the
-    service's client)."""
+    :func:`choose_lanes`)."""
 
     def __init__(
         self,
@@ -197,7 +189,6 @@ class MicroBatcher:
         executor: ThreadPoolExecutor | None = None,
         lone_threads: int | None = None,
         lanes: int = 1,
-        prepare: Callable[[Any], DetectRequest] | None = None,
     ) -> None:
         if (
             max_batch < 1
@@ -212,7 +203,6 @@ class MicroBatcher:
                 f"{threads}, {lone_threads}"
             )
         self.detect = detect
-        self.prepare = prepare
         self.max_batch = int(max_batch)
         self.max_wait = float(max_wait_ms) / 1000.0
         self._queue: asyncio.Queue[_Pending] | None = None
@@ -261,7 +251,7 @@ class MicroBatcher:
         for executor in self._executors:
             executor.shutdown(wait=True)
 
-    async def submit(self, request: Any) -> Answer:
+    async def submit(self, request: DetectRequest) -> Answer:
         if self._queue is None:
             raise RuntimeError("the batcher is not running (start it in the app's lifespan)")
         future = asyncio.get_running_loop().create_future()
@@ -303,8 +293,7 @@ class MicroBatcher:
                     pending.future.set_exception(outcome)
                 else:
                     queue_ms = 1000.0 * (started - pending.queued)
-                    answer = Answer(outcome, queue_ms, batch_ms, len(live), pending.prepare_ms)
-                    pending.future.set_result(answer)
+                    pending.future.set_result(Answer(outcome, queue_ms, batch_ms, len(live)))
             self._queue.task_done()
 
     async def _collect(self) -> list[_Pending]:
@@ -341,29 +330,12 @@ class MicroBatcher:
     def _detect_isolated(
         self, lane: int, batch: list[_Pending]
     ) -> tuple[list[Detection | BaseException], float]:
-        """In ``lane``'s thread: the batch's requests prepared, each alone, then their
-        detections and the milliseconds these took; when the batch fails, each request alone,
-        so that only a request that fails by itself gets an error (a 500 for its client)."""
-        outcomes: list[Any] = [None] * len(batch)
-        requests, where = [], []
-        for index, pending in enumerate(batch):
-            start = time.perf_counter()
-            try:
-                prepared = (
-                    pending.request if self.prepare is None else self.prepare(pending.request)
-                )
-            except Exception as error:
-                outcomes[index] = error
-                continue
-            finally:
-                pending.prepare_ms = 1000.0 * (time.perf_counter() - start)
-            requests.append(prepared)
-            where.append(index)
+        """In ``lane``'s thread: the batch's detections and the milliseconds these took; when the
+        batch fails, each request alone, so that only a request that fails by itself gets an
+        error (a 500 for its client)."""
         start = time.perf_counter()
-        if requests:
-            self._use_threads(lane, len(requests))
-            for index, outcome in zip(where, self._detect_each(requests), strict=True):
-                outcomes[index] = outcome
+        self._use_threads(lane, len(batch))
+        outcomes = self._detect_each([pending.request for pending in batch])
         return outcomes, 1000.0 * (time.perf_counter() - start)
 
     def _detect_each(self, requests: list[DetectRequest]) -> list[Detection | BaseException]:
