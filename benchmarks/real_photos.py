@@ -1,68 +1,47 @@
-"""The real-photos results table of the README, by one command.
+"""The real-photos estimates of the README and the model card, by one command.
 
-Trains each recipe (``configs/tabletop_small.yaml`` plus the overrides of one lever) on the
-real samples with whole objects held out, scores the last checkpoint on the held-out objects
-with the peer settings (``--angle-mode symmetric --iou raster --jaw half-opening``, top-1) and
-both label-free crops, and writes ``OUT/results.md`` (the table) and ``OUT/results.json``.
-Every command it runs is printed and kept in the JSON, so each row can be rerun alone.
-A score over several sample sets (``--data joint``) also counts each set apart, as the goals
-are set (``by_source`` in the JSON: ``pcd…`` ids are Cornell's).
+Trains each recipe (``configs/tabletop_small.yaml`` plus the overrides of :data:`RECIPES`) on
+the real samples with whole objects held out, scores the last checkpoint on the held-out
+objects with the peer settings (``--angle-mode symmetric --iou raster --jaw half-opening``,
+top-1) and both label-free crops, and writes ``OUT/results.md`` (the table) and
+``OUT/results.json`` (every row with the commands it ran, so each can be rerun alone). A score
+over several sample sets (``--data joint``) also counts each set apart (``by_source``:
+``pcd…`` ids are Cornell's). No checkpoint is picked on the held-out objects: the last one is
+scored. Recipes are compared at the same number of epochs (``--epochs``), not by wall-clock
+time.
 
 Splits: Cornell samples object-wise with the object ids of
 ``benchmarks/cornell_samples_objects.txt`` (the folder has no z.txt), Jacquard samples
-object-wise by their object hash; ``data.test_fraction`` 0.25, ``data.split_seed`` 0. No
-checkpoint is picked on the held-out objects: the last one is scored.
+object-wise by their object hash. ``--folds K``: each recipe is trained K times, holding out
+fold i (``data.num_folds=K data.fold=i``: whole objects dealt into folds of near-equal image
+counts), and the held-out scores are pooled, so every sample image is scored once by a model
+that never saw its object; ``--parallel N`` runs N folds side by side (one torch thread each);
+``--fold-ids 0,1`` runs only those folds (a partial row). ``--train-seed N`` trains with
+``train.seed=N`` (runs ``...-seedN``), ``--split-seed N`` deals the objects anew
+(``data.split_seed=N``, runs ``...-splitN``): either moves a fold's score by several images.
 
-    python benchmarks/real_photos.py --out runs/real_photos            # every recipe
-    python benchmarks/real_photos.py --out runs/rp --only "base;no pretraining" --data cornell
-    python benchmarks/real_photos.py --out runs/rp --only "base;all stages" --data joint --epochs 30
+Every recipe starts from ImageNet alone (``model.init_weights=null``), not from the config's
+``tabletop-small``, which saw every sample's object. ``--init-weights CKPT|NAME`` starts every
+recipe from a grasp model that never saw the held-out objects (``{fold}`` in the path: fold i
+starts from that path with i in its place; runs ``...-from-X``). ``--data cornell-joint`` /
+``jacquard-joint``: the shipped model's data with only that set's objects dealt into folds.
 
-Recipes are compared at the same number of epochs (``--epochs``), not by wall-clock time.
+``--rescore`` scores the checkpoints an earlier call trained instead of training anew (an
+interrupted one, with fewer than ``--epochs`` epochs, is resumed first), with other decoding
+if asked: ``--sigma``, ``--min-opening``, ``--point-score`` and ``--tta`` pass the same
+``sgdn eval`` flags (default: each checkpoint's own); ``--tag T`` names the eval files
+``eval-CROP-T.json``.
 
-Cross-validation (``--folds K``): each recipe is trained K times, holding out fold i of K
-(``data.num_folds=K data.fold=i``: whole objects dealt into folds of near-equal image counts),
-and the K held-out scores are pooled, so every sample image is scored once by a model that never
-saw its object: 53 Cornell photos instead of 16, and no single lucky split. ``--parallel N``
-runs N folds side by side (each training uses one torch thread).
-
-    python benchmarks/real_photos.py --out runs/cv --folds 4 --parallel 2 --only "base;all stages"
-
-``--rescore`` scores the checkpoints an earlier call trained again instead of training anew
-(a fold without its ``last.pt`` still trains; one whose ``last.pt`` has fewer than ``--epochs``
-epochs, an interrupted run, is resumed first), e.g. with other decoding: ``--sigma S`` passes
-``sgdn eval --sigma S`` (default: each checkpoint's ``train.confidence_sigma``), ``--min-opening
-PX`` passes ``sgdn eval --min-opening PX`` (default: each checkpoint's
-``train.min_opening_px``), ``--point-score P`` passes ``sgdn eval --point-score P`` (default:
-each checkpoint's ``train.point_score``), ``--tta MODE`` passes ``sgdn eval --tta MODE``
-(default none: one pass). ``--tag T`` names the eval files ``eval-CROP-T.json``, so a rescoring keeps the earlier
-ones. ``--fold-ids 0,1`` trains and scores only those folds of the
-K (a partial row, pooled over them and marked so in the table). ``--train-seed N`` trains
-every recipe with ``train.seed=N`` (head init, batch order, augmentation), its runs named
-``...-seedN`` and its rows kept apart: one seed moves a fold's score by several images, so a
-lever is compared with its control over several seeds. ``--split-seed N`` deals the objects
-into folds anew (``data.split_seed=N``; runs ``...-splitN``): how objects fall into folds moves
-a score as much as the training seed does. Every recipe starts from ImageNet
-alone (``model.init_weights=null``), not from the config's ``tabletop-small``: that model saw
-every sample's object, held-out ones too. ``--init-weights CKPT|NAME`` starts
-every recipe from a grasp model (``model.init_weights``: a checkpoint, or a shipped model's
-name), its runs named ``...-from-X`` (X: the checkpoint's run directory, or the name); for an
-honest score that model must never have seen the held-out objects, e.g. one trained without
-any photo of the scored sample set, or (``{fold}`` in the path: fold i starts from that path
-with i in its place) per fold a model that never saw that fold's objects, e.g. the shipped
-recipe trained on everything but them (``--data cornell-joint``: only the Cornell objects are
-dealt into folds, the Jacquard and synthetic scenes train in every fold; the last command
-estimates the config as it is, which starts from the shipped model):
-
-    python benchmarks/real_photos.py --out runs/init --folds 4 --parallel 2 --epochs 30 \
-        --data cornell --only base --init-weights runs/pre/no-cornell/checkpoints/last.pt
+    # the shipped model's estimate on unseen Cornell objects (model card), and its second deal
     python benchmarks/real_photos.py --out runs/st --folds 4 --parallel 2 --epochs 30 \
-        --data cornell-joint --only "scored x2"
+        --data cornell-joint --only "scored x2"            # and --split-seed 1
+    # the 10-minute config on the same folds, each fold started from the fold's start above
     python benchmarks/real_photos.py --out runs/st --folds 4 --parallel 2 --epochs 30 \
         --data cornell --only base \
         --init-weights "runs/st/scored-x2-cornell-joint-fold{fold}of4/checkpoints/last.pt"
-
-    for seed in 0 1 2; do python benchmarks/real_photos.py --out runs/s --folds 4 --parallel 2 \
-        --epochs 30 --only "base;synthetic 30" --train-seed $seed; done
+    # the shipped recipe over both sample sets' objects (4 or 8 folds)
+    python benchmarks/real_photos.py --out runs/cv3 --folds 4 --parallel 2 --epochs 30 \
+        --data joint --only "cornell x2"
 """
 
 from __future__ import annotations
@@ -116,124 +95,20 @@ DATA = {
     ),
 }
 
-# name -> (what changes, overrides of configs/tabletop_small.yaml)
+# name -> (what changes, overrides of configs/tabletop_small.yaml). Only the recipes of the
+# published estimates; those of experiments that were not adopted left with their option
+# (docs/experiments.md keeps each one's figure and verdict)
 RECIPES: dict[str, tuple[str, list[str]]] = {
     "base": ("tabletop_small as shipped: stem and first three backbone stages frozen", []),
-    "before 2026-12-18": ("the config before: the raw grasp map", ["train.confidence_sigma=0"]),
-    "region 0.3": (
-        "region labels twice as thick along the closing direction",
-        ["data.region_opening_fraction=0.3"],
-    ),
-    "region 0.5": (
-        "region labels half the opening thick along the closing direction",
-        ["data.region_opening_fraction=0.5"],
-    ),
-    "all stages": ("every backbone stage fine-tunes", ["model.frozen_stages=0"]),
-    "scale 0.7": ("more pixels per object: 0.7 of the 640 px image", ["data.augment.scale=0.7"]),
-    "base, split seed 1": ("as shipped, other held-out objects", ["data.split_seed=1"]),
-    "all stages, split seed 1": (
-        "every stage fine-tunes, other held-out objects",
-        ["model.frozen_stages=0", "data.split_seed=1"],
-    ),
-    "45 epochs": (
-        "45 epochs, decays after 30 and 39 (the room the 10-minute budget leaves: 30 take 4-5)",
-        ["train.epochs=45", "train.val_every=45", "train.lr_milestones=[30,39]"],
-    ),
-    "frozen-3": ("stem and first two stages frozen", ["model.frozen_stages=3"]),
-    "synthetic 60": (
-        "plus 60 domain-randomised synthetic scenes in training",
-        ["data.extra_train=synth:60:1:480:tabletop"],
-    ),
-    "synthetic 30": (
-        "plus 30 domain-randomised synthetic scenes in training",
-        ["data.extra_train=synth:30:1:480:tabletop"],
-    ),
-    "budget 3 min": (
-        "a 3-minute time budget (train.max_minutes=3): 11-15 of the 30 epochs here with two runs "
-        "side by side, so the run is cut at its first learning rate",
-        ["train.max_minutes=3"],
-    ),
-    "budget 3 min, by time": (
-        "the 3-minute budget, its learning-rate milestones passed by time too "
-        "(train.budget_schedule=true: x 0.3 at 2.0 and 2.6 minutes)",
-        ["train.max_minutes=3", "train.budget_schedule=true"],
-    ),
-    "batch 8": ("batch 8, learning rate 5e-4", ["train.batch_size=8", "train.lr=5e-4"]),
-    "angle weight 4": ("angle loss weight 4", ["loss.angle_weight=4"]),
     "cornell x2": (
-        "joint data only: every Cornell photo twice an epoch (data.train_repeats)",
+        "joint data only: every Cornell photo twice an epoch (data.train_repeats): the shipped "
+        "model's recipe on --data joint",
         ["data.train_repeats=[2,1]"],
     ),
     "scored x2": (
         "every image of --data twice an epoch (data.train_repeats=[2]; data.extra_train once): "
         "the shipped recipe on --data cornell-joint",
         ["data.train_repeats=[2]"],
-    ),
-    "ema 0.99": (
-        "validate and save a moving average of the weights (train.ema_decay=0.99)",
-        ["train.ema_decay=0.99"],
-    ),
-    "cornell x2, ema 0.99": (
-        "joint data only: Cornell photos twice an epoch and the weights' moving average",
-        ["data.train_repeats=[2,1]", "train.ema_decay=0.99"],
-    ),
-    "real x2, ema 0.99": (
-        "joint data only: every real image twice an epoch (the synthetic scenes once) and the "
-        "weights' moving average",
-        ["data.train_repeats=[2,2]", "train.ema_decay=0.99"],
-    ),
-    "cornell x3": (
-        "joint data only: every Cornell photo three times an epoch",
-        ["data.train_repeats=[3,1]"],
-    ),
-    "cornell x2, 45 epochs": (
-        "joint data only: Cornell photos twice an epoch, 45 epochs (decays after 30 and 39)",
-        [
-            "data.train_repeats=[2,1]",
-            "train.epochs=45",
-            "train.val_every=45",
-            "train.lr_milestones=[30,39]",
-        ],
-    ),
-    "cornell x2, hflip": (
-        "joint data only: Cornell photos twice an epoch, and mirrored crops half the time "
-        "(data.augment.hflip: rotations and mirrors, the whole symmetry group of a grasp)",
-        ["data.train_repeats=[2,1]", "data.augment.hflip=true"],
-    ),
-    "cornell x2, frozen-3": (
-        "joint data only: Cornell photos twice an epoch, and the third backbone stage "
-        "fine-tunes too (model.frozen_stages=3: only the stem and the first two stay frozen)",
-        ["data.train_repeats=[2,1]", "model.frozen_stages=3"],
-    ),
-    "cornell x2, seed 1": (
-        "joint data only: the shipped recipe with another training seed (train.seed=1: head "
-        "init, batch order, augmentation), for the spread between two runs of one recipe",
-        ["data.train_repeats=[2,1]", "train.seed=1"],
-    ),
-    "unknown 1.0": (
-        "the rest of each rectangle of a sparsely labelled photo (out to its whole opening) left "
-        "out of the confidence loss (data.region_sparse_unknown_fraction=1.0)",
-        ["data.region_sparse_unknown_fraction=1.0"],
-    ),
-    "unknown 1.0, seed 1": (
-        "as 'unknown 1.0', training seed 1",
-        ["data.region_sparse_unknown_fraction=1.0", "train.seed=1"],
-    ),
-    "cornell x2, unknown 1.0": (
-        "joint data only: Cornell photos twice an epoch, and the rest of each rectangle of a "
-        "sparsely labelled photo (out to its whole opening) left out of the confidence loss "
-        "(data.region_sparse_unknown_fraction=1.0)",
-        ["data.train_repeats=[2,1]", "data.region_sparse_unknown_fraction=1.0"],
-    ),
-    "base, seed 1": (
-        "the config with another training seed (train.seed=1), for the spread of the 10-minute "
-        "recipe's score between two runs",
-        ["train.seed=1"],
-    ),
-    "base, seed 2": ("the config with training seed 2 (train.seed=2)", ["train.seed=2"]),
-    "no pretraining": (
-        "random backbone init, every stage trains",
-        ["model.pretrained=null", "model.frozen_stages=0"],
     ),
 }
 
