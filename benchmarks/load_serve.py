@@ -258,6 +258,9 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--server-args", default="", help="more flags for sgdn serve: --server-args='--flag value'"
     )
+    parser.add_argument(
+        "--warmup", type=float, default=5.0, help="seconds at the largest concurrency first (5)"
+    )
     parser.add_argument("--json", dest="json_out")
     args = parser.parse_args(argv)
     levels = [int(c) for c in args.concurrency.split(",")]
@@ -282,7 +285,7 @@ def main(argv=None) -> int:
         memory_before = resident_mb(process.pid)
         # warm up at the largest concurrency: the working set of full batches is allocated
         # once, before "warm" is read, so growth after it is what the run itself adds
-        asyncio.run(one_level(url, payloads, max(levels), 5.0, 0.0, 0.0, 0))
+        asyncio.run(one_level(url, payloads, max(levels), args.warmup, 0.0, 0.0, 0))
         memory_warm = resident_mb(process.pid)
         levels_out = []
         for index, level in enumerate(levels):

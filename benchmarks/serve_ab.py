@@ -57,6 +57,7 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=4)
     parser.add_argument("--seconds", type=float, default=12.0, help="per level and variant")
     parser.add_argument("--max-batch", type=int, default=8, help="the reference's batch (8)")
+    parser.add_argument("--warmup", type=float, default=4.0, help="seconds a variant first (4)")
     parser.add_argument("--json", dest="json_out")
     args = parser.parse_args(argv)
     variants = {
@@ -79,7 +80,7 @@ def main(argv=None) -> int:
     rounds = []
     try:
         for _, url in servers.values():  # warm-up at the level itself
-            asyncio.run(one_level(url, payloads, args.concurrency, 4.0, 0.0, 0.0, 0))
+            asyncio.run(one_level(url, payloads, args.concurrency, args.warmup, 0.0, 0.0, 0))
         for index in range(args.rounds):
             reference = in_process(detector, arrays, payloads, args.max_batch, repeats=10)
             rate = reference[f"png_batch_{args.max_batch}_images_per_s"]

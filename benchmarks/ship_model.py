@@ -10,8 +10,9 @@ card ``src/sgdn/pretrained/NAME.md`` is written by hand: it holds the measured n
 ``--confidence-sigma S``, ``--min-opening PX`` and ``--point-score P`` store another decoding in
 the shipped config (``train.confidence_sigma``: the smoothing of the grasp-probability map;
 ``train.min_opening_px``: the narrowest opening; ``train.point_score``: what grasp points are
-ranked by); the weights are unchanged. The
-checkpoint may be a shipped model file itself, to re-ship it so.
+ranked by); the weights are unchanged. The checkpoint may be a shipped model file itself, to
+re-ship it so. ``--folder DIR`` writes the model and its registry entry there instead (a
+registry.json is started if the folder has none); ``--json OUT`` writes the entry.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ def main() -> int:
     parser.add_argument("--confidence-sigma", type=float, default=None)
     parser.add_argument("--min-opening", type=float, default=None, metavar="PX")
     parser.add_argument("--point-score", choices=POINT_SCORES, default=None)
+    parser.add_argument("--folder", default=str(FOLDER), help="where shipped models live")
+    parser.add_argument("--json", default=None, metavar="OUT", help="write the entry here")
     args = parser.parse_args()
     from sgdn.pretrained import export_pretrained
 
@@ -42,12 +45,15 @@ def main() -> int:
         train["min_opening_px"] = args.min_opening
     if args.point_score is not None:
         train["point_score"] = args.point_score
-    info = export_pretrained(args.checkpoint, FOLDER / file, train=train)
-    registry_path = FOLDER / "registry.json"
-    registry = json.loads(registry_path.read_text())
+    folder = Path(args.folder)
+    info = export_pretrained(args.checkpoint, folder / file, train=train)
+    registry_path = folder / "registry.json"
+    registry = json.loads(registry_path.read_text()) if registry_path.is_file() else {}
     registry[args.name] = {"file": file, **info, "summary": args.summary}
     registry_path.write_text(json.dumps(registry, indent=2, sort_keys=True) + "\n")
-    print(f"{args.name}: {FOLDER / file}, {info['bytes'] / 2**20:.2f} MiB, sha256 {info['sha256']}")
+    print(f"{args.name}: {folder / file}, {info['bytes'] / 2**20:.2f} MiB, sha256 {info['sha256']}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({args.name: registry[args.name]}, indent=1) + "\n")
     return 0
 
 
