@@ -72,13 +72,9 @@ class RegionRule:
             sparse_below=data.region_sparse_below,
         )
 
-    def is_sparse(self, count: int) -> bool:
-        """Whether an image of ``count`` rectangles is sparsely labelled (module docstring)."""
-        return count < self.sparse_below
-
     def for_count(self, count: int) -> RegionRule:
         """The rule for an image of ``count`` rectangles (sparse labels: module docstring)."""
-        if self.sparse_opening_fraction is None or not self.is_sparse(count):
+        if self.sparse_opening_fraction is None or count >= self.sparse_below:
             return self
         return replace(self, opening_fraction=self.sparse_opening_fraction)
 
@@ -414,20 +410,16 @@ def label_to_targets(label: GraspLabel, slots: int = MAX_ANGLES_PER_PIXEL) -> di
     float16 keeps angles to about 0.004 rad and widths below 256 px to 0.125 px.
     """
     angles = label.angles
-    if angles.shape[0] > slots:
-        if np.isfinite(angles[slots:]).any():
-            raise ValueError(
-                f"label uses {angles.shape[0]} angle slots, more than the {slots} of the targets"
-            )
-        angles = angles[:slots]
-    elif angles.shape[0] < slots:
-        pad = np.full((slots - angles.shape[0], *label.shape), np.nan, angles.dtype)
-        angles = np.concatenate([angles, pad])
+    if angles.shape[0] > slots and np.isfinite(angles[slots:]).any():
+        raise ValueError(
+            f"label uses {angles.shape[0]} angle slots, more than the {slots} of the targets"
+        )
+    used = min(slots, angles.shape[0])  # the slots beyond stay NaN
     on = label.confidence > 0
     # only the grasp pixels carry values: gather them instead of converting whole maps
     rows, cols = np.nonzero(on)
     out_angles = np.full((slots, *label.shape), np.nan, np.float16)
-    out_angles[:, rows, cols] = angles[:, rows, cols]
+    out_angles[:used, rows, cols] = angles[:used, rows, cols]
     width = np.zeros(label.shape, np.float16)
     width[rows, cols] = label.width[rows, cols]
     return {
