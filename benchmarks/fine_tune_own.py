@@ -27,8 +27,8 @@ Fixed beforehand too: the shipped recipe's 30 epochs from ImageNet alone
 nothing tuned.
 
 The images are linked (not copied) into ``OUT/data/foldF/{tune,test,train}``, in the layouts
-the datasets ship in. Writes ``OUT/results.json`` and prints a table; every command is
-printed and kept.
+the datasets ship in. Writes ``OUT/results.json`` (and ``--json FILE``) and prints a table;
+every command is printed and kept.
 
     python benchmarks/fine_tune_own.py --runs runs/cv/cornell-x2-joint --folds 4 --out runs/ft \
         --mixed --parallel 2
@@ -196,12 +196,14 @@ def main() -> int:
     parser.add_argument("--out", default="runs/fine_tune_own")
     parser.add_argument("--mixed", action="store_true", help="also train anew with the photos")
     parser.add_argument("--parallel", type=int, default=1, help="folds trained side by side")
+    parser.add_argument("--json", default=None, metavar="OUT", help="also write the rows here")
     args = parser.parse_args()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     cornell = read_object_ids(CORNELL_OBJECTS)
     with ThreadPoolExecutor(args.parallel) as pool:
         rows = list(pool.map(lambda fold: one_fold(fold, args, cornell), range(args.folds)))
-    (Path(args.out) / "results.json").write_text(json.dumps(rows, indent=1))
+    for path in filter(None, (Path(args.out) / "results.json", args.json)):
+        Path(path).write_text(json.dumps(rows, indent=1))
     print(table(rows))
     return 0
 

@@ -4,7 +4,8 @@ Trains each recipe (``configs/tabletop_small.yaml`` plus the overrides of :data:
 the real samples with whole objects held out, scores the last checkpoint on the held-out
 objects with the peer settings (``--angle-mode symmetric --iou raster --jaw half-opening``,
 top-1) and both label-free crops, and writes ``OUT/results.md`` (the table) and
-``OUT/results.json`` (every row with the commands it ran, so each can be rerun alone). A score
+``OUT/results.json`` (every row with the commands it ran, so each can be rerun alone; also
+``--json FILE``). A score
 over several sample sets (``--data joint``) also counts each set apart (``by_source``:
 ``pcd…`` ids are Cornell's). No checkpoint is picked on the held-out objects: the last one is
 scored. Recipes are compared at the same number of epochs (``--epochs``), not by wall-clock
@@ -362,6 +363,7 @@ def main() -> int:
         help="sgdn eval --point-score (default: each checkpoint's train.point_score)",
     )  # fmt: skip
     parser.add_argument("--tag", default="", help="eval files eval-CROP-TAG.json")
+    parser.add_argument("--json", default=None, metavar="OUT", help="also write results.json here")
     parser.add_argument(
         "--fold-ids", default=None, type=_fold_ids, help="only these folds, e.g. 0,1"
     )
@@ -396,6 +398,8 @@ def main() -> int:
             done = [r for r in done if _key(r) != _key(row)] + [row]
             results.write_text(json.dumps(done, indent=1))
             (Path(args.out) / "results.md").write_text(table(done) + "\n")
+    if args.json:
+        Path(args.json).write_text(json.dumps(done, indent=1))
     print(table(done))
     return 0
 

@@ -125,7 +125,7 @@ def test_real_photos_pools_the_folds_of_a_recipe(tmp_path, monkeypatch):
 
     monkeypatch.setattr(real_photos, "run", run)
     argv = ["real_photos.py", "--out", str(tmp_path), "--folds", "4", "--fold-ids", "0,1",
-            "--data", "joint", "--only", "cornell x2", "--epochs", "3", "--train-seed", "1"]  # fmt: skip
+            "--data", "joint", "--only", "cornell x2", "--epochs", "3", "--train-seed", "1", "--json", str(tmp_path / "rows.json")]  # fmt: skip
     monkeypatch.setattr(sys, "argv", argv)
     assert real_photos.main() == 0
     trains = [c for c in commands if "train" in c]
@@ -133,6 +133,7 @@ def test_real_photos_pools_the_folds_of_a_recipe(tmp_path, monkeypatch):
     assert {"data.train_repeats=[2,1]", "model.init_weights=null", "train.seed=1",
             "data.num_folds=4", "data.fold=1", "train.epochs=3"} <= set(trains[1])  # fmt: skip
     (row,) = json.loads((tmp_path / "results.json").read_text())
+    assert json.loads((tmp_path / "rows.json").read_text()) == [row]
     assert row["object"]["num_correct"] == 2 and row["object"]["num_images"] == 4
     assert row["object"]["by_source"] == {
         "cornell": {"num_correct": 2, "num_images": 2},
