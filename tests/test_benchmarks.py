@@ -125,7 +125,8 @@ def test_real_photos_pools_the_folds_of_a_recipe(tmp_path, monkeypatch):
 
     monkeypatch.setattr(real_photos, "run", run)
     argv = ["real_photos.py", "--out", str(tmp_path), "--folds", "4", "--fold-ids", "0,1",
-            "--data", "joint", "--only", "cornell x2", "--epochs", "3", "--train-seed", "1", "--json", str(tmp_path / "rows.json")]  # fmt: skip
+            "--data", "joint", "--only", "cornell x2", "--epochs", "3", "--train-seed", "1",
+            "--json", str(tmp_path / "rows.json")]  # fmt: skip
     monkeypatch.setattr(sys, "argv", argv)
     assert real_photos.main() == 0
     trains = [c for c in commands if "train" in c]
