@@ -11,6 +11,9 @@ LEGACY_KEYS: dict[str, str | None] = {
     "train.min_opening_px": "detect.min_opening_px",
     "train.point_score": "detect.point_score",
     "data.eval_crop": "detect.crop",
+    # removed: measured and not adopted (docs/experiments.md)
+    "train.budget_schedule": None,
+    "data.region_sparse_unknown_fraction": None,
 }
 """Keys of earlier sgdn releases: ``"section.field"`` -> its new ``"section.field"`` (moved), or
 None (removed: docs/experiments.md says what it was and why it left). Checkpoints and shipped
