@@ -56,8 +56,9 @@ def test_extras_are_the_ones_the_messages_name_and_dev_has_them_all():
     assert {"mujoco", "imageio-ffmpeg"} <= {_requirement_name(r) for r in extras["sim"]}
     assert {"fastapi", "uvicorn", "httpx"} <= {_requirement_name(r) for r in extras["serve"]}
     assert {"onnx", "onnxruntime"} <= {_requirement_name(r) for r in extras["export"]}
-    pulled = [r for r in extras["dev"] if r.startswith("sgdn[")]  # .[dev] runs the whole suite
-    assert len(pulled) == 1 and set(pulled[0][5:-1].split(",")) == set(EXTRAS) - {"dev"}
+    # all: every feature (what sgdn 0.1.0 installed); .[dev] has it, so it runs the whole suite
+    assert extras["all"] == ["sgdn[" + ",".join(e for e in EXTRAS if e not in ("all", "dev")) + "]"]
+    assert [r for r in extras["dev"] if r.startswith("sgdn[")] == ["sgdn[all]"]
 
 
 def test_constraints_pin_the_tested_torch_and_make_installs_with_them():

@@ -21,7 +21,7 @@ import importlib
 import importlib.util
 from types import ModuleType
 
-EXTRAS = ("serve", "sim", "export", "tensorboard", "dev")
+EXTRAS = ("serve", "sim", "export", "tensorboard", "all", "dev")
 """The optional-dependency groups of pyproject.toml."""
 
 
