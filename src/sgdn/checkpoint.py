@@ -192,9 +192,9 @@ def _dataset_key(part: str) -> tuple[str, str]:
     """A dataset spec part as (format, what names its images): a folder by its name, as the
     same folder is written by other relative paths from elsewhere; in-memory synthetic scenes
     (``synth:N:SEED:...``) by their whole spec."""
-    from sgdn.data.spec import parse_spec
+    from sgdn.data.spec import parse_spec, split_pixel_scale
 
-    fmt, path = parse_spec(part)
+    fmt, path = parse_spec(split_pixel_scale(part)[0])
     if fmt == "synth" and not Path(path).is_dir():
         return fmt, path
     return fmt, Path(path.rstrip("/\\")).name

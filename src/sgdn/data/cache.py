@@ -50,7 +50,7 @@ def resize_sample(sample: Sample, factor: float) -> Sample:
 
 class ResizedCache:
     """``dataset`` (a :class:`~sgdn.data.dataset.GraspDataset`) with every sample resized by
-    ``image_scale(shape, scale, long_side)``, cached in ``folder`` (module docstring). With
+    ``image_scale(shape, scale, long_side, sample.pixel_scale)``, cached in ``folder`` (module docstring). With
     ``region`` (:class:`~sgdn.data.labels.RegionRule`), samples without a region label get
     theirs from their rectangles before they are stored (Jacquard's thousands of rectangles
     per scene then cost once, not at every epoch)."""
@@ -98,7 +98,8 @@ class ResizedCache:
             except (OSError, ValueError, KeyError):  # a damaged entry: make it again
                 entry.unlink(missing_ok=True)
         sample = self.dataset[index]
-        resized = resize_sample(sample, image_scale(sample.image.shape, self.scale, self.long_side))
+        factor = image_scale(sample.image.shape, self.scale, self.long_side, sample.pixel_scale)
+        resized = replace(resize_sample(sample, factor), pixel_scale=None)  # at the training size
         if self.region is not None and resized.label is None:  # made once, not every epoch
             label = label_from_rectangles(
                 resized.rectangles, resized.image.shape[:2], resized.directional, self.region

@@ -293,11 +293,20 @@ def clamp_center(center, image_shape, size, scale) -> tuple[float, float]:
     return out[0], out[1]
 
 
-def image_scale(shape, scale: float = 1.0, long_side: int | None = None) -> float:
+def image_scale(
+    shape, scale: float = 1.0, long_side: int | None = None, pixel_scale: float | None = None
+) -> float:
     """The resize factor of an image of ``shape`` (``(H, W, ...)``): ``scale``, times
     ``long_side / max(H, W)`` when ``long_side`` is given (so images of any size show objects
     at about the pixels of a ``long_side`` image: 640 for Cornell's 640 x 480, which then turns
-    1024 px Jacquard scenes into 0.625 of their pixels)."""
+    1024 px Jacquard scenes into 0.625 of their pixels). An image whose ``pixel_scale`` is
+    known (objects at that many times their size in a 640 x 480 Cornell photo,
+    :attr:`sgdn.data.sample.Sample.pixel_scale`) is brought to the reference instead:
+    ``scale / pixel_scale``, whatever ``long_side`` says."""
+    if pixel_scale is not None:
+        if not pixel_scale > 0:
+            raise ValueError(f"pixel_scale must be > 0 (e.g. @scale=0.7), got {pixel_scale}")
+        return float(scale) / float(pixel_scale)
     if long_side is None:
         return float(scale)
     return float(scale) * float(long_side) / float(max(shape[:2]))
@@ -312,17 +321,18 @@ def eval_affine(
     depth: np.ndarray | None = None,
     long_side: int | None = None,
     foreground: TableForeground | None = None,
+    pixel_scale: float | None = None,
 ) -> np.ndarray:
     """The evaluation affine (original pixel -> network-input pixel) for ``image``.
 
     ``crop``: ``"center"`` (image centre), ``"object"`` (:func:`object_center` of the image,
     and of ``depth`` where given: no label) or ``"label"`` (mean of the labelled pixels of
     ``sample``: only on explicit request, it uses the ground truth). The image is resized by
-    :func:`image_scale` ``(image.shape, scale, long_side)`` before cropping (e.g. 0.3125 for
-    1024 px Jacquard images into 320). No rotation, zoom or flip. ``foreground``: the depth's
+    :func:`image_scale` ``(image.shape, scale, long_side, pixel_scale)`` before cropping (e.g.
+    0.3125 for 1024 px Jacquard images into 320; ``pixel_scale``: the image's, when known). No rotation, zoom or flip. ``foreground``: the depth's
     :func:`table_foreground` when the caller has found it already.
     """
-    scale = image_scale(image.shape, scale, long_side)
+    scale = image_scale(image.shape, scale, long_side, pixel_scale)
     if crop == "center":
         center = ((image.shape[1] - 1) / 2.0, (image.shape[0] - 1) / 2.0)
     elif crop == "object":

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -162,6 +163,38 @@ class ConcatDataset:
 
     def object_id(self, image_id: str) -> str | None:
         return self._owner[image_id].object_id(image_id)
+
+
+class PixelScaled:
+    """``dataset`` with every sample's ``pixel_scale`` set to ``pixel_scale`` (a spec's
+    ``@scale=S``: objects at S times their size in a 640 x 480 Cornell photo), a
+    :class:`GraspDataset`; labels and ground truth stay in the images' own pixels."""
+
+    def __init__(self, dataset: GraspDataset, pixel_scale: float) -> None:
+        if not pixel_scale > 0:
+            raise ValueError(f"@scale must be > 0 (e.g. @scale=0.7), got {pixel_scale}")
+        self.dataset = dataset
+        self.pixel_scale = float(pixel_scale)
+        self.image_ids = dataset.image_ids
+        self.name = dataset.name
+        self.gripper_base_px = dataset.gripper_base_px
+        self.num_dropped_rectangles = dataset.num_dropped_rectangles
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, index: int) -> Sample:
+        return replace(self.dataset[index], pixel_scale=self.pixel_scale)
+
+    def cache_key(self, index: int) -> str | None:
+        key = cache_key(self.dataset, index)
+        return None if key is None else f"{key}|pixel_scale={self.pixel_scale}"
+
+    def ground_truth(self, image_id: str) -> GroundTruth:
+        return self.dataset.ground_truth(image_id)
+
+    def object_id(self, image_id: str) -> str | None:
+        return self.dataset.object_id(image_id)
 
 
 def cache_key(dataset: GraspDataset, index: int) -> str | None:

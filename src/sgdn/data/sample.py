@@ -100,6 +100,11 @@ class Sample:
     * ``source``: the file the sample was read from, for messages.
     * ``affine``: ``float64 [2, 3]`` mapping the original image's pixel ``(x, y)`` to this
       sample's pixels after a transform (:mod:`sgdn.data.transforms`), or None (untransformed).
+    * ``pixel_scale``: objects in ``image`` appear at this many times their size in the
+      reference image (a 640 x 480 Cornell photo), e.g. 0.7 for crops published at 0.7 of the
+      photo's pixels (a spec's ``@scale=S``, :mod:`sgdn.data.spec`); training and evaluation
+      then resize by ``1 / pixel_scale`` in place of ``data.augment.long_side``. None: not
+      stated (``long_side`` applies).
     """
 
     image_id: str
@@ -113,6 +118,7 @@ class Sample:
     object_id: str | None = None
     source: str = ""
     affine: np.ndarray | None = None
+    pixel_scale: float | None = None
 
     def ground_truth(self) -> GroundTruth:
         return GroundTruth(self.rectangles, self.directional, self.label)

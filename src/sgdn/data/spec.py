@@ -3,6 +3,12 @@
 Known formats are the keys of :data:`DATASET_FORMATS`; an unknown one raises an error listing
 them. Every dataset follows :class:`sgdn.data.dataset.GraspDataset` (``image_ids``, ``len()``,
 ``[i] -> Sample``, ``ground_truth(image_id)``, ``object_id(image_id)``, ...).
+
+A part may end in ``@scale=S``: its objects appear at S times their size in the reference, a
+640 x 480 Cornell photo (``cornell:DIR@scale=0.7`` for crops published at 0.7 of the photo's
+pixels). Every sample then carries ``pixel_scale=S`` and training, validation, ``sgdn eval``
+and the cache resize it by ``1 / S`` in place of ``data.augment.long_side``
+(:func:`sgdn.data.crops.image_scale`), so joined sources train at one object size.
 """
 
 from __future__ import annotations
@@ -115,13 +121,40 @@ def split_specs(spec: str) -> list[str]:
     return re.split(rf"\+(?=(?:{formats}):)", spec)
 
 
+_SCALE_SUFFIX = re.compile(r"@scale=([^@+]*)$")
+
+
+def split_pixel_scale(spec: str) -> tuple[str, float | None]:
+    """``("cornell:DIR", 0.7)`` from ``"cornell:DIR@scale=0.7"``; ``(spec, None)`` without
+    the suffix (module docstring)."""
+    match = _SCALE_SUFFIX.search(spec)
+    if match is None:
+        return spec, None
+    try:
+        value = float(match.group(1))
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise ValueError(
+            f"dataset spec {spec!r}: @scale must be a number > 0, the size of its objects "
+            f"relative to a 640 x 480 Cornell photo (e.g. @scale=0.7), got {match.group(1)!r}"
+        )
+    return spec[: match.start()], value
+
+
 def open_dataset(spec: str, **kwargs):
-    """Open the dataset a ``FORMAT:PATH`` spec names; ``SPEC+SPEC+...`` joins several
+    """Open the dataset a ``FORMAT:PATH[@scale=S]`` spec names; ``SPEC+SPEC+...`` joins several
     (:class:`sgdn.data.dataset.ConcatDataset`, their image ids must differ)."""
     parts = split_specs(spec)
     if len(parts) > 1:
         from sgdn.data.dataset import ConcatDataset
 
         return ConcatDataset([open_dataset(part, **kwargs) for part in parts])
+    spec, pixel_scale = split_pixel_scale(spec)
     fmt, path = parse_spec(spec)
-    return DATASET_FORMATS[fmt](path, **kwargs)
+    dataset = DATASET_FORMATS[fmt](path, **kwargs)
+    if pixel_scale is None:
+        return dataset
+    from sgdn.data.dataset import PixelScaled
+
+    return PixelScaled(dataset, pixel_scale)

@@ -74,7 +74,7 @@ class TrainTransform:
         zoom = float(rng.uniform(*cfg.zoom_range))
         flip = bool(cfg.hflip and rng.random() < 0.5)
         out_center = ((cfg.crop_size - 1) / 2.0, (cfg.crop_size - 1) / 2.0)
-        scale = image_scale(image.shape, cfg.scale, cfg.long_side)
+        scale = image_scale(image.shape, cfg.scale, cfg.long_side, sample.pixel_scale)
         return similarity_affine(center, out_center, angle, zoom * scale, flip)
 
     def __call__(self, sample: Sample, rng: np.random.Generator | None = None) -> Sample:
@@ -101,7 +101,7 @@ class EvalTransform:
     def __call__(self, sample: Sample, rng: np.random.Generator | None = None) -> Sample:
         affine = eval_affine(
             sample.image, self.size, self.crop, self.scale, sample=sample, depth=sample.depth,
-            long_side=self.long_side,
+            long_side=self.long_side, pixel_scale=sample.pixel_scale,
         )  # fmt: skip
         return apply_affine(sample, affine, self.size)
 

@@ -228,11 +228,13 @@ class GraspDetector:
         images: Sequence[np.ndarray],
         depths: Sequence[np.ndarray | None] | None = None,
         foregrounds: Sequence[Any] | None = None,
+        pixel_scales: Sequence[float | None] | None = None,
     ) -> tuple[torch.Tensor, list[np.ndarray]]:
         """Crop/resize RGB uint8 images to a float batch ``[B, 3, S, S]`` in [0, 1] on the
         device, and the affines (original -> input pixels): :func:`~sgdn.detect.preprocess.
         network_inputs`."""
-        return network_inputs(images, self.input_crop, self.device, depths, foregrounds)
+        crop = self.input_crop
+        return network_inputs(images, crop, self.device, depths, foregrounds, pixel_scales)
 
     def network(self, batch: torch.Tensor) -> Any:
         """The model's ``GraspOutputs`` for an input batch (:class:`~sgdn.detect.network.
@@ -254,13 +256,16 @@ class GraspDetector:
         camera_to_world: np.ndarray | None = None,
         top_down: bool = False,
         return_maps: bool = False,
+        pixel_scale: float | Sequence[float | None] | None = None,
     ) -> Detection | list[Detection]:
         """Detect grasps in one image (array or path) or a batch (list, or ``[B, H, W, 3]``).
 
         Returns one :class:`Detection` for one image, a list for a batch. ``depth`` (``float
         [H, W]`` metres, one per image) helps the ``"object"`` crop find the table; with
         ``intrinsics`` too (``(fx, fy, cx, cy)`` of the original image), every grasp also gets
-        a 7D pose (:func:`sgdn.pose.grasp_to_pose`).
+        a 7D pose (:func:`sgdn.pose.grasp_to_pose`). ``pixel_scale`` (one number, or one per
+        image): objects at that many times their size in a 640 x 480 Cornell photo, so the
+        image is brought to that size in place of ``data.augment.long_side``.
         """
         single = isinstance(rgb, str | Path) or (isinstance(rgb, np.ndarray) and rgb.ndim == 3)
         if single:
@@ -279,12 +284,17 @@ class GraspDetector:
             raise ValueError("7D poses need both depth and intrinsics (got only the intrinsics)")
         depths = depth_list(depth, len(images), single)
         intr = parse_intrinsics(intrinsics) if intrinsics is not None else None
+        scales = (
+            pixel_scale if isinstance(pixel_scale, list | tuple) else [pixel_scale] * len(images)
+        )
+        if len(scales) != len(images):
+            raise ValueError(f"a batch of {len(images)} images needs {len(images)} pixel scales")
         requests = [
             DetectRequest(
                 image, d, intr if d is not None else None, top_k, None, camera_to_world,
-                top_down, return_maps,
+                top_down, return_maps, s,
             )
-            for image, d in zip(images, depths, strict=True)
+            for image, d, s in zip(images, depths, scales, strict=True)
         ]  # fmt: skip
         results = self.detect_requests(requests)
         return results[0] if single else results
@@ -297,8 +307,9 @@ class GraspDetector:
         crop = self.input_crop.crop
         foregrounds = [request_foreground(r, crop) for r in requests]  # reused for openings
         batch, affines = self.preprocess(
-            [r.rgb for r in requests], [r.depth for r in requests], foregrounds
-        )
+            [r.rgb for r in requests], [r.depth for r in requests], foregrounds,
+            [r.pixel_scale for r in requests],
+        )  # fmt: skip
         outputs = self.network(batch)
         found = self._decode_requests(requests, outputs)
         return [

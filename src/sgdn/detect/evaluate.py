@@ -47,7 +47,8 @@ def detect_dataset(
         images = [s.image for s in samples]
         depths = [s.depth for s in samples] if uses_depth else None
         begin = time.perf_counter()
-        results = detector.detect(images, depth=depths, top_k=top_k)
+        scales = [s.pixel_scale for s in samples]  # a spec's @scale=S, else None
+        results = detector.detect(images, depth=depths, top_k=top_k, pixel_scale=scales)
         seconds += time.perf_counter() - begin
         for image_id, result in zip(chunk, results, strict=True):
             predictions[image_id] = result.grasps

@@ -43,13 +43,14 @@ class InputCrop:
         size, long_side = cfg.model.input_size, cfg.data.augment.long_side
         return cls(int(size), cfg.detect.crop, eval_scale(cfg), long_side)
 
-    def affine(self, image: np.ndarray, depth=None, foreground=None) -> np.ndarray:
+    def affine(self, image: np.ndarray, depth=None, foreground=None, pixel_scale=None):
         """The ``2 x 3`` float64 map of ``image``'s pixels to the network input; ``depth``
         (metres) helps the ``"object"`` crop find the table, ``foreground`` is its
-        :func:`~sgdn.data.crops.table_foreground` where the caller has found it already."""
+        :func:`~sgdn.data.crops.table_foreground` where the caller has found it already;
+        ``pixel_scale`` the image's, when known (:func:`~sgdn.data.crops.image_scale`)."""
         affine = eval_affine(
             image, self.size, self.crop, self.scale, depth=depth, long_side=self.long_side,
-            foreground=foreground,
+            foreground=foreground, pixel_scale=pixel_scale,
         )  # fmt: skip
         return np.asarray(affine, np.float64)
 
@@ -60,14 +61,16 @@ def network_inputs(
     device: torch.device,
     depths: Sequence[np.ndarray | None] | None = None,
     foregrounds: Sequence[TableForeground | None] | None = None,
+    pixel_scales: Sequence[float | None] | None = None,
 ) -> tuple[torch.Tensor, list[np.ndarray]]:
     """RGB ``uint8 [H, W, 3]`` images as a float batch ``[B, 3, S, S]`` in [0, 1] on
     ``device``, and their affines (original -> input pixels, :meth:`InputCrop.affine`)."""
     depths = [None] * len(images) if depths is None else list(depths)
     foregrounds = [None] * len(images) if foregrounds is None else list(foregrounds)
+    scales = [None] * len(images) if pixel_scales is None else list(pixel_scales)
     affines, warped = [], []
-    for image, depth, found in zip(images, depths, foregrounds, strict=True):
-        affine = crop.affine(image, depth, found)
+    for image, depth, found, pixel_scale in zip(images, depths, foregrounds, scales, strict=True):
+        affine = crop.affine(image, depth, found, pixel_scale)
         affines.append(affine)
         warped.append(warp_image(image, affine, crop.size))
     batch = torch.from_numpy(np.stack(warped)).to(device).permute(0, 3, 1, 2)

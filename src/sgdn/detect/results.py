@@ -78,7 +78,9 @@ class DetectRequest:
     """One image to detect in, with its own settings (see :meth:`GraspDetector.detect`).
 
     ``rgb`` is ``uint8 [H, W, 3]``; ``depth`` ``float [H, W]`` metres and ``intrinsics``
-    ``(fx, fy, cx, cy)`` give 7D poses; ``confidence_threshold`` None keeps the model's.
+    ``(fx, fy, cx, cy)`` give 7D poses; ``confidence_threshold`` None keeps the model's;
+    ``pixel_scale`` the image's object size relative to a 640 x 480 Cornell photo when known
+    (:attr:`sgdn.data.sample.Sample.pixel_scale`; it then replaces ``data.augment.long_side``).
     """
 
     rgb: np.ndarray
@@ -89,3 +91,4 @@ class DetectRequest:
     camera_to_world: np.ndarray | None = None
     top_down: bool = False
     return_maps: bool = False
+    pixel_scale: float | None = None
