@@ -25,6 +25,7 @@ SMOKE = {  # script -> the test of its tiny run (beside --help)
     "fine_tune_own.py": "test_fine_tune_own_splits_each_object_in_halves",
     "load_serve.py": "test_load_serve_and_serve_ab_measure_the_in_process_reference",
     "real_photos.py": "test_real_photos_pools_the_folds_of_a_recipe",
+    "scale_sweep.py": "test_scale_sweep_scores_each_scale_and_records_it",
     "serve_ab.py": "test_load_serve_and_serve_ab_measure_the_in_process_reference",
     "ship_model.py": "test_ship_model_writes_a_model_and_its_entry",
     "sim_one_way.py": "test_sim_one_way_writes_its_figures",
@@ -79,6 +80,41 @@ def test_cpu_speed_writes_its_figures(tmp_path):
     figures = json.loads(out.read_text())
     assert figures["model"] == "tabletop-small" and figures["num_images"] == 4
     assert figures["images_per_cpu_s"] > 0 and figures["crop_images_per_cpu_s"] > 0
+
+
+def test_scale_sweep_scores_each_scale_and_records_it(tmp_path, checkpoint):
+    from test_data_pipeline import write_cornell_fixture
+
+    photos = write_cornell_fixture(tmp_path / "cornell", num=4)
+    out, results = tmp_path / "sweep.json", tmp_path / "accuracy.json"
+    bench("scale_sweep.py", "--checkpoint", str(checkpoint), "--data", f"cornell:{photos}@scale=0.5",
+          "--json", str(out), "--record", "tiny", "--data-name", "four bars",
+          "--results", str(results))  # fmt: skip
+    report = json.loads(out.read_text())
+    assert [row["scale"] for row in report["rows"]] == [0.5, 1.0, 2.0]
+    assert all(row["total"] == 4 and 0 <= row["wilson95"][0] <= row["wilson95"][1] <= 1
+               for row in report["rows"])  # fmt: skip
+    command = report["command"]
+    assert "cornell:CORNELL@scale=0.5" in command and str(tmp_path) not in command
+    records = json.loads(results.read_text())["records"]
+    assert [r["id"] for r in records] == ["tiny-x0.5", "tiny-x1", "tiny-x2"]
+
+
+def test_scale_sweep_maps_rectangles_with_the_photo():
+    import numpy as np
+
+    from sgdn.data.sample import Sample
+
+    sweep = _module("scale_sweep")
+    image = np.full((100, 200, 3), 80, np.uint8)
+    rects = np.array([[99.5, 49.5, 0.3, 20.0, 10.0], [190.0, 50.0, 0.0, 16.0, 8.0]])
+    sample = Sample("a", image, rects, depth=np.ones((100, 200), np.float32))
+    near, lost = sweep.scaled_sample(sample, 2.0)
+    assert lost == 1 and near.depth is None  # the one near the edge leaves the image
+    np.testing.assert_allclose(near.rectangles, [[99.5, 49.5, 0.3, 40.0, 20.0]])
+    far, lost = sweep.scaled_sample(sample, 0.5)
+    assert lost == 0 and (far.image[0, 0] == 80).all()  # padded with the table colour
+    np.testing.assert_allclose(far.rectangles[1], [144.75, 49.75, 0.0, 8.0, 4.0])
 
 
 def test_ship_model_writes_a_model_and_its_entry(tmp_path):
