@@ -1,6 +1,6 @@
 """How a model holds when the camera moves: top-1 accuracy with the objects at several sizes.
 
-Scores a model (``--model NAME`` or ``--checkpoint PATH``) zero-shot on a data spec
+Scores a model (``--model NAME`` or ``--checkpoint PATH``) as it is (no training) on a data spec
 (``FORMAT:PATH[@scale=S]``, :mod:`sgdn.data.spec`) with each photo shown at ``--scales``
 (default 0.5, 1, 2) of its objects' size, as if the camera stood twice as far (0.5) or twice
 as near (2). The model is not told: the detector brings each photo to the reference size by
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import platform
 import shlex
 import sys
 from dataclasses import replace
@@ -49,7 +48,7 @@ from sgdn.metric import MetricSettings
 ROOT = Path(__file__).resolve().parents[1]
 PEER = MetricSettings(angle_mode="symmetric", iou="raster", jaw="half-opening")
 PROTOCOL = (
-    "zero-shot, every photo; top-1, symmetric angle, raster IoU, half-opening jaw (30 deg, "
+    "no training on the scaled photos; top-1, symmetric angle, raster IoU, half-opening jaw (30 deg, "
     "IoU 0.25), object crop, RGB only; 0.5x = photo halved on its table colour, 2x = centre "
     "half enlarged twice (rectangles leaving the image dropped)"
 )
@@ -123,14 +122,13 @@ def sweep(detector, dataset, scales, limit=None, batch_size: int = 8) -> list[di
 
 
 def machine() -> str:
-    """The CPU model from /proc/cpuinfo (the platform's processor elsewhere)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    """The CPU model (:func:`sgdn.runtime.cpu_capabilities`) and the cores this process may use."""
+    import os
+
+    from sgdn.runtime import cpu_capabilities
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return f"{cpu_capabilities()['name']}, {cores} cores"
 
 
 def recorded_command(argv: list[str], data: str) -> str:
@@ -168,7 +166,7 @@ def records(args, rows: list[dict], command: str, cpu: str, date: str) -> list[d
     return [
         {
             "id": f"{args.record}-x{row['scale']:g}",
-            "topic": f"{model}: objects at other sizes (camera nearer or farther), zero-shot",
+            "topic": f"{model}: objects at other sizes (camera nearer or farther)",
             "model": model,
             "data": f"{args.data_name}, objects at {row['scale']:g}x",
             "protocol": PROTOCOL,
