@@ -206,6 +206,8 @@ BAD = [
     ("not base64", {"json": {"image": "!!!"}}, 400),
     ("JSON not an object", {"json": [1, 2]}, 422),
     ("wrong content type", {"content": b"abc", "headers": {"content-type": "text/plain"}}, 415),
+    ("1x1 image", {"files": {"image": ("a.png", png(np.zeros((1, 1, 3), np.uint8)), "image/png")}}, 422),
+    ("0 x W depth", {"files": {"image": ("a.png", png(image()), "image/png"), "depth": ("d.npy", npy(np.ones((0, W), np.float32)), "x")}, "data": {"intrinsics": json.dumps(dict(zip("fx fy cx cy".split(), INTRINSICS, strict=True)))}}, 422),
     ("depth not a depth", {"files": {"image": ("a.png", png(image()), "image/png"), "depth": ("d.png", png(image()), "image/png")}, "data": {"intrinsics": "[[1,0,1],[0,1,1],[0,0,1]]"}}, 422),
 ]  # fmt: skip
 

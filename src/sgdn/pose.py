@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -138,14 +139,35 @@ def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
 
 
 def check_intrinsics(intrinsics: Sequence[float]) -> tuple[float, float, float, float]:
+    """``(fx, fy, cx, cy)`` as floats, each finite and the focal lengths > 0; a ValueError
+    naming the first value that is not."""
     values = tuple(float(v) for v in np.asarray(intrinsics, dtype=np.float64).reshape(-1))
-    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+    if len(values) != 4:
         raise ValueError(
             f"intrinsics must be 4 finite numbers (fx, fy, cx, cy), got {intrinsics!r}"
         )
-    if values[0] <= 0 or values[1] <= 0:
-        raise ValueError(f"focal lengths fx, fy must be > 0, got {values[:2]}")
+    for key, value in zip(("fx", "fy", "cx", "cy"), values, strict=True):
+        if not math.isfinite(value):
+            raise ValueError(f"intrinsics {key} must be a finite number (pixels), got {value}")
+    for key, value in zip(("fx", "fy"), values[:2], strict=True):
+        if value <= 0:
+            raise ValueError(f"intrinsics {key} (a focal length) must be > 0, got {value}")
     return values  # type: ignore[return-value]
+
+
+def check_camera_to_world(transform: Any) -> np.ndarray:
+    """``camera_to_world`` as a finite ``4 x 4`` float64 transform; a ValueError otherwise."""
+    try:
+        matrix = np.asarray(transform, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"camera_to_world must be a 4x4 transform of numbers, got {transform!r}"
+        ) from None
+    if matrix.shape != (4, 4):
+        raise ValueError(f"camera_to_world must be a 4x4 transform, got shape {matrix.shape}")
+    if not np.isfinite(matrix).all():
+        raise ValueError("camera_to_world must be finite, got NaN or infinite entries")
+    return matrix
 
 
 def pixel_rays(cols: np.ndarray, rows: np.ndarray, intrinsics: Sequence[float]) -> np.ndarray:
@@ -270,10 +292,7 @@ def grasp_to_pose(
 
     cam_from_world = None
     if camera_to_world is not None:
-        transform = np.asarray(camera_to_world, dtype=np.float64)
-        if transform.shape != (4, 4):
-            raise ValueError(f"camera_to_world must be a 4x4 transform, got {transform.shape}")
-        cam_from_world = transform[:3, :3].T
+        cam_from_world = check_camera_to_world(camera_to_world)[:3, :3].T
     if top_down:
         up = cam_from_world @ np.array([0.0, 0.0, 1.0]) if cam_from_world is not None else None
         normal, normal_source = (up if up is not None else np.array([0.0, 0.0, -1.0])), "table"

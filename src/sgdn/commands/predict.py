@@ -57,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("give images, or --video / --camera, not both")
     if video is None and not args.inputs:
         raise ValueError("give images or folders to detect in, or --video FILE / --camera INDEX")
+    if args.top_k < 1:
+        raise ValueError(f"--top-k must be >= 1 (grasps per image), got {args.top_k}")
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
     if video is not None:

@@ -2,7 +2,9 @@
 
 Layout: ``PATH/**/pcdXXXXr.png`` (RGB, 640 x 480) beside ``pcdXXXXcpos.txt`` and
 ``pcdXXXXcneg.txt``, 4 lines ``x y`` per rectangle (x = column, y = row; vertex 0 -> 1 is the
-opening). Rectangles with NaN coordinates are dropped and counted in ``num_dropped_rectangles``.
+opening). Rectangles with NaN coordinates, of zero area or wholly outside the image are dropped
+and counted in ``num_dropped_rectangles``; photos without their ``cpos`` file are left out and
+listed in ``images_without_labels`` (one warning each, :mod:`sgdn.data.unusable`).
 The image id is the file prefix, e.g. ``pcd0100``.
 
 Depth (metres, float32) comes from ``pcdXXXXd.tiff`` when present, else from the point cloud
@@ -17,16 +19,18 @@ approximation (:mod:`sgdn.data.splits`).
 from __future__ import annotations
 
 import re
-import warnings
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from sgdn.data.sample import GroundTruth, Sample
+from sgdn.data.unusable import image_size_of, usable_rectangles, warn_dropped
 from sgdn.geometry import GraspRectangle
 from sgdn.io import read_number_lines, read_text_file
 
 _ID_PATTERN = re.compile(r"^(pcd\d{4})cpos\.txt$")
+_IMAGE = re.compile(r"^(pcd\d{4})r\.png$")
 
 
 def read_cornell_rectangles(path: str | Path) -> tuple[np.ndarray, int]:
@@ -75,18 +79,23 @@ class CornellDataset:
                 "01/pcd0100cpos.txt beside 01/pcd0100r.png"
             )
         self.image_ids = list(self._pos_files)
-        self.num_dropped_rectangles = 0
         self._ground_truth: dict[str, GroundTruth] = {}
+        counts: Counter = Counter()
         for image_id, path in self._pos_files.items():
-            rects, dropped = read_cornell_rectangles(path)
-            self.num_dropped_rectangles += dropped
+            rects, with_nan = read_cornell_rectangles(path)
+            counts["with NaN coordinates"] += with_nan
+            size = image_size_of(path.with_name(f"{image_id}r.png"))
+            rects = usable_rectangles(rects, size, counts)
             self._ground_truth[image_id] = GroundTruth(rects, directional=False)
         self._objects = read_z_file(z_path) if z_path else self._find_z_file()
-        if self.num_dropped_rectangles:
-            warnings.warn(
-                f"{self.root}: dropped {self.num_dropped_rectangles} rectangles with NaN coordinates",
-                stacklevel=2,
-            )
+        self.num_dropped_rectangles = sum(counts.values())
+        self.images_without_labels = self._unlabelled_images()
+        warn_dropped(self.root, counts, self.images_without_labels, "pcdXXXXcpos.txt")
+
+    def _unlabelled_images(self) -> list[str]:
+        """Cornell photos ``pcdXXXXr.png`` with no ``pcdXXXXcpos.txt`` (left out of the set)."""
+        found = (p for p in sorted(self.root.rglob("pcd*r.png")) if _IMAGE.match(p.name))
+        return [str(p) for p in found if _IMAGE.match(p.name).group(1) not in self._pos_files]
 
     def _find_z_file(self) -> dict[str, str]:
         for candidate in (self.root / "z.txt", self.root / "processedData" / "z.txt"):

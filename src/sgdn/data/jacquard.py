@@ -6,17 +6,21 @@ Layout: ``PATH/**/<hash>/<k>_<hash>_RGB.png`` beside ``<k>_<hash>_perfect_depth.
 in degrees, clockwise on screen, so it is negated; consecutive lines with the same centre and
 angle are one grasp with several jaw sizes: they are kept as separate rectangles, which the
 rectangle metric treats as alternatives). The image id is ``<k>_<hash>``, the object id the
-hash. Grasps are parallel-jaw (``directional=False``).
+hash. Grasps are parallel-jaw (``directional=False``). Rectangles of zero area or wholly outside
+the image are dropped (``num_dropped_rectangles``), scenes without ``grasps.txt`` left out
+(``images_without_labels``), with one warning each (:mod:`sgdn.data.unusable`).
 """
 
 from __future__ import annotations
 
 import re
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from sgdn.data.sample import GroundTruth, Sample
+from sgdn.data.unusable import image_size_of, usable_rectangles, warn_dropped
 from sgdn.geometry import GraspRectangle
 from sgdn.io import read_number_lines
 
@@ -79,10 +83,21 @@ class JacquardDataset:
                 "beside <k>_<hash>_RGB.png"
             )
         self.image_ids = list(self._grasp_files)
-        self.num_dropped_rectangles = 0
+        counts: Counter = Counter()
         self._truth = {
-            i: GroundTruth(read_jacquard_grasps(p)) for i, p in self._grasp_files.items()
+            i: GroundTruth(
+                usable_rectangles(
+                    read_jacquard_grasps(p), image_size_of(self._file(i, "RGB.png")), counts
+                )
+            )
+            for i, p in self._grasp_files.items()
         }
+        self.num_dropped_rectangles = sum(counts.values())
+        self.images_without_labels = [
+            str(p) for p in sorted(self.root.rglob("*_RGB.png"))
+            if p.name[: -len("_RGB.png")] not in self._grasp_files
+        ]  # fmt: skip
+        warn_dropped(self.root, counts, self.images_without_labels, "<id>_grasps.txt")
 
     def __len__(self) -> int:
         return len(self.image_ids)
@@ -114,7 +129,7 @@ class JacquardDataset:
         bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise FileNotFoundError(f"cannot read Jacquard image {rgb_path}")
-        depth = None
+        depth, depth_path = None, None
         if self.depth_kind != "none":
             depth_path = self._file(image_id, f"{self.depth_kind}_depth.tiff")
             depth = read_depth_tiff(depth_path) if depth_path.exists() else None
@@ -125,6 +140,12 @@ class JacquardDataset:
             if raw is None:
                 raise FileNotFoundError(f"cannot read Jacquard mask {mask_path}")
             mask = (raw > 127).astype(np.uint8)
+        for name, found, path in (("depth", depth, depth_path), ("mask", mask, mask_path)):
+            if found is not None and found.shape[:2] != bgr.shape[:2]:
+                raise ValueError(
+                    f"{path}: the {name} is {found.shape[1]} x {found.shape[0]} but the image is "
+                    f"{bgr.shape[1]} x {bgr.shape[0]}: replace it with the scene's own {name}"
+                )
         return Sample(
             image_id=image_id,
             image=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),

@@ -294,6 +294,8 @@ class GraspDetector:
         service batches concurrent requests this way); images are ``uint8 [H, W, 3]`` RGB."""
         if not requests:
             return []
+        for request in requests:
+            request.check()
         crop = self.input_crop.crop
         foregrounds = [request_foreground(r, crop) for r in requests]  # reused for openings
         batch, affines = self.preprocess(

@@ -19,6 +19,10 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 MAX_IMAGE_PIXELS = 50_000_000
 """The largest image the service and the web app decode (50 MP: 150 MB as RGB); a larger one,
 however well it compresses, is refused before decoding with :func:`check_image_pixels`."""
+MIN_IMAGE_SIDE = 16
+"""The shortest image side detected in (pixels; :func:`check_image_side`): the backbone's output
+stride, below which the whole image is under one cell of its coarsest map and every grasp would
+be made up from the padding around it."""
 
 
 class ImageTooLarge(ValueError):
@@ -68,12 +72,18 @@ def load_rgb(image: ImageInput) -> np.ndarray:
         import cv2
 
         path = Path(image)
+        if path.is_dir():
+            raise IsADirectoryError(
+                f"{path} is a folder, not an image file: pass an image file (PNG, JPEG, BMP), "
+                "a list of them, or collect_images([folder]) for every image in it"
+            )
         if not path.is_file():
             raise FileNotFoundError(f"image file {path} does not exist")
         _check_decodable(path, "image (expected PNG, JPEG, BMP)")
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise ValueError(f"{path}: not an image OpenCV can read (expected PNG, JPEG, ...)")
+        check_image_side(*bgr.shape[:2], str(path))
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     if not isinstance(image, np.ndarray):
         raise TypeError(
@@ -87,24 +97,55 @@ def load_rgb(image: ImageInput) -> np.ndarray:
             f"expected a uint8 RGB image (values 0-255), got dtype {image.dtype}; "
             "convert with (image * 255).round().astype(np.uint8) if it is in [0, 1]"
         )
+    check_image_side(*image.shape[:2])
     return image
 
 
+def check_image_side(height: int, width: int, what: str = "the image") -> None:
+    """ValueError when a side of an image is under :data:`MIN_IMAGE_SIDE` pixels, saying its
+    size and the limit (0 x W images included)."""
+    if min(height, width) < MIN_IMAGE_SIDE:
+        raise ValueError(
+            f"{what} is {width} x {height} px, too small to detect grasps in: each side must be "
+            f"at least {MIN_IMAGE_SIDE} px (the network's coarsest cell)"
+        )
+
+
 def parse_intrinsics(intrinsics: Any) -> tuple[float, float, float, float]:
-    """``(fx, fy, cx, cy)`` from 4 numbers, a 3x3 camera matrix or a dict with those keys."""
+    """``(fx, fy, cx, cy)`` in pixels from 4 numbers, a 3x3 camera matrix or a dict with those
+    keys; each finite and ``fx, fy > 0`` (:func:`sgdn.pose.check_intrinsics`), else a
+    ValueError naming the value and what was expected."""
+    from sgdn.pose import check_intrinsics
+
     if isinstance(intrinsics, dict):
         missing = [k for k in ("fx", "fy", "cx", "cy") if k not in intrinsics]
         if missing:
             raise ValueError(f"intrinsics dict lacks {missing}; expected fx, fy, cx, cy")
-        return tuple(float(intrinsics[k]) for k in ("fx", "fy", "cx", "cy"))  # type: ignore[return-value]
-    values = np.asarray(intrinsics, dtype=np.float64)
+        for key in ("fx", "fy", "cx", "cy"):
+            _number(intrinsics[key], f"intrinsics {key}")
+        return check_intrinsics([intrinsics[k] for k in ("fx", "fy", "cx", "cy")])
+    expected = "(fx, fy, cx, cy), a 3x3 camera matrix or a dict with fx, fy, cx, cy"
+    if isinstance(intrinsics, str | bytes):
+        raise ValueError(f"intrinsics must be {expected}, got the text {intrinsics!r}")
+    try:
+        values = np.asarray(intrinsics, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"intrinsics must be {expected} of numbers, got {intrinsics!r}") from None
     if values.shape == (3, 3):
-        return (values[0, 0], values[1, 1], values[0, 2], values[1, 2])
+        return check_intrinsics((values[0, 0], values[1, 1], values[0, 2], values[1, 2]))
     if values.shape == (4,):
-        return tuple(float(v) for v in values)  # type: ignore[return-value]
-    raise ValueError(
-        f"intrinsics must be (fx, fy, cx, cy), a 3x3 camera matrix or a dict, got shape {values.shape}"
-    )
+        return check_intrinsics(values)
+    raise ValueError(f"intrinsics must be {expected}, got shape {values.shape}")
+
+
+def _number(value: Any, name: str) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` (booleans refused)."""
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number (pixels), got {value!r}") from None
 
 
 def collect_images(inputs: list[str]) -> list[Path]:
@@ -220,9 +261,12 @@ def read_camera_file(path: str | Path) -> dict:
         raise ValueError(f"{path}: {error}") from None
     transform = data.get("camera_to_world")
     if transform is not None:
-        transform = np.asarray(transform, np.float64)
-        if transform.shape != (4, 4):
-            raise ValueError(f"{path}: camera_to_world must be 4x4, got {transform.shape}")
+        from sgdn.pose import check_camera_to_world
+
+        try:
+            transform = check_camera_to_world(transform)
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from None
     return {
         "intrinsics": intrinsics,
         "camera_to_world": transform,

@@ -89,3 +89,50 @@ class DetectRequest:
     camera_to_world: np.ndarray | None = None
     top_down: bool = False
     return_maps: bool = False
+
+    def check(self) -> DetectRequest:
+        """This request, its settings checked: a ValueError saying what was expected for an
+        image under :data:`~sgdn.detect.inputs.MIN_IMAGE_SIDE` px a side, a depth map that is
+        not ``[H, W]`` of the image's size, ``top_k`` that is not a whole number >= 1,
+        intrinsics that are not finite with ``fx, fy > 0``, or a non-finite ``camera_to_world``
+        or ``confidence_threshold``."""
+        from sgdn.detect.inputs import check_image_side, parse_intrinsics
+        from sgdn.pose import check_camera_to_world
+
+        check_image_side(*np.shape(self.rgb)[:2])
+        _check_top_k(self.top_k)
+        if self.depth is not None:
+            _check_depth(np.asarray(self.depth), np.shape(self.rgb)[:2])
+        if self.intrinsics is not None:
+            parse_intrinsics(self.intrinsics)
+        if self.camera_to_world is not None:
+            check_camera_to_world(self.camera_to_world)
+        threshold = self.confidence_threshold
+        if threshold is not None and not (
+            isinstance(threshold, int | float) and 0 <= threshold < 1
+        ):
+            raise ValueError(f"confidence_threshold must be a number in [0, 1), got {threshold!r}")
+        return self
+
+
+def _check_top_k(top_k: Any) -> None:
+    whole = isinstance(top_k, int | np.integer) and not isinstance(top_k, bool)
+    if not whole or top_k < 1:
+        raise ValueError(f"top_k must be a whole number >= 1 (grasps per image), got {top_k!r}")
+
+
+def _check_depth(depth: np.ndarray, image_shape: tuple[int, ...]) -> None:
+    if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.number):
+        raise ValueError(
+            f"depth must be a float [H, W] map in metres, got {depth.dtype} of shape {depth.shape}"
+            + (
+                "; for an [H, W, 3] array pass one channel, depth[..., 0]"
+                if depth.ndim == 3
+                else ""
+            )
+        )
+    if depth.shape != tuple(image_shape):
+        raise ValueError(
+            f"depth is {depth.shape[1]} x {depth.shape[0]} but the image is {image_shape[1]} x "
+            f"{image_shape[0]}: give the depth map of this image, at its size"
+        )

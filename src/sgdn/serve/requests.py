@@ -30,7 +30,12 @@ from typing import Any
 import numpy as np
 
 from sgdn.detect.detector import DetectRequest
-from sgdn.detect.inputs import ImageTooLarge, check_image_pixels, image_header_size
+from sgdn.detect.inputs import (
+    ImageTooLarge,
+    check_image_pixels,
+    check_image_side,
+    image_header_size,
+)
 
 FIELDS = ("image", "depth", "intrinsics", "top_k", "threshold", "maps")
 MAX_TOP_K = 100
@@ -135,6 +140,10 @@ def decode_image(data: bytes) -> np.ndarray:
         raise RequestError(
             422, f"'image' must be 8-bit, got {decoded.dtype} (send depth as 'depth')"
         )
+    try:
+        check_image_side(*decoded.shape[:2], "'image'")
+    except ValueError as error:
+        raise RequestError(422, str(error)) from None
     return cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB)  # 0.04 ms; a numpy flip copy took 1.6
 
 

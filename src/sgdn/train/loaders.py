@@ -37,6 +37,32 @@ def split_indices(dataset, cfg: ExperimentConfig) -> tuple[list[int], list[int]]
     return split_of(dataset, cfg.data).indices(dataset)
 
 
+def warn_if_unlabelled(dataset, indices: list[int] | None) -> int:
+    """Warn when no training image of ``dataset`` (at ``indices``, None = all) has a grasp in
+    its ground truth: the network would learn that nothing is graspable. Returns how many
+    images have one (datasets without ``ground_truth`` are not checked: -1)."""
+    if not hasattr(dataset, "ground_truth") or not hasattr(dataset, "image_ids"):
+        return -1
+    indices = range(len(dataset)) if indices is None else indices
+    labelled = sum(_has_grasp(dataset.ground_truth(dataset.image_ids[i])) for i in indices)
+    if indices and not labelled:
+        import warnings
+
+        warnings.warn(
+            f"none of the {len(indices)} training image(s) has a grasp in its labels (every "
+            "rectangle or label is empty): the model would learn that nothing is graspable; "
+            "check the label files",
+            stacklevel=2,
+        )
+    return labelled
+
+
+def _has_grasp(truth) -> bool:
+    if len(truth.rectangles):
+        return True
+    return truth.label is not None and bool(truth.label.confidence.any())
+
+
 def target_datasets(
     cfg: ExperimentConfig, train_source, val_source, train_indices, val_indices
 ) -> tuple[Dataset, Dataset]:

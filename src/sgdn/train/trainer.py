@@ -47,6 +47,7 @@ from sgdn.train.loaders import (
     target_datasets,
     to_device,
     train_loader,
+    warn_if_unlabelled,
 )
 from sgdn.train.run_dir import RunDirectory
 from sgdn.train.schedule import TimeBudget, milestone_schedule
@@ -227,6 +228,7 @@ def _sources(cfg, dataset, train_dataset, val_dataset):
 
         dataset = open_dataset(cfg.data.spec)
     train_idx, val_idx = split_indices(dataset, cfg)
+    warn_if_unlabelled(dataset, train_idx)
     return dataset, dataset, train_idx, val_idx
 
 
