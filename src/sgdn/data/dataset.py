@@ -21,8 +21,8 @@ class GraspDataset(Protocol):
 
     * ``name``: the format (``"cornell"``, ``"jacquard"``, ``"sgdn"``, ``"synth"``, ...);
     * ``image_ids``: one id per position (prediction files and split lists use them);
-    * ``num_dropped_rectangles``: ground-truth records the loader skipped (Cornell's NaN
-      rectangles), reported beside every score;
+    * ``num_dropped_rectangles``: ground-truth records the loader skipped (NaN, zero-area or
+      wholly outside the image: :mod:`sgdn.data.unusable`), reported beside every score;
     * ``gripper_base_px``: the triangle base ``d`` of the gripper its images are labelled for,
       in image pixels, or None when the dataset does not say (training then uses the paper's
       40 px; see :func:`sgdn.train.trainer.resolve_gripper_base`);
