@@ -109,7 +109,7 @@ def test_cornell_reads_hand_written_rectangle(tmp_path):
     import cv2
 
     (tmp_path / "01").mkdir()
-    cv2.imwrite(str(tmp_path / "01" / "pcd0100r.png"), np.zeros((8, 8, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / "01" / "pcd0100r.png"), np.zeros((48, 64, 3), np.uint8))
     # opening along +x from (10, 20) to (40, 20), jaw 10 px down: angle 0, centre (25, 25)
     (tmp_path / "01" / "pcd0100cpos.txt").write_text("10 20 \n40 20\n40 30\n10 30\n")
     rect = open_dataset(f"cornell:{tmp_path}").ground_truth("pcd0100").rectangles
