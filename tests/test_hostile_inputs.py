@@ -238,7 +238,7 @@ class EmptyLabels:
 
 def test_training_on_labels_that_are_all_empty_warns():
     with pytest.warns(UserWarning, match="none of the 2 training image"):
-        assert warn_if_unlabelled(EmptyLabels(), [0, 2]) == 0
+        assert warn_if_unlabelled(EmptyLabels(), [0, 2]) is False
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert warn_if_unlabelled(object(), None) == -1  # nothing to check
+        assert warn_if_unlabelled(object(), None) is None  # nothing to check

@@ -37,15 +37,15 @@ def split_indices(dataset, cfg: ExperimentConfig) -> tuple[list[int], list[int]]
     return split_of(dataset, cfg.data).indices(dataset)
 
 
-def warn_if_unlabelled(dataset, indices: list[int] | None) -> int:
+def warn_if_unlabelled(dataset, indices: list[int] | None) -> bool | None:
     """Warn when no training image of ``dataset`` (at ``indices``, None = all) has a grasp in
-    its ground truth: the network would learn that nothing is graspable. Returns how many
-    images have one (datasets without ``ground_truth`` are not checked: -1)."""
+    its ground truth: the network would learn that nothing is graspable. Returns whether one
+    has (the search stops at the first); None for datasets without ``ground_truth``."""
     if not hasattr(dataset, "ground_truth") or not hasattr(dataset, "image_ids"):
-        return -1
+        return None
     indices = range(len(dataset)) if indices is None else indices
-    labelled = sum(_has_grasp(dataset.ground_truth(dataset.image_ids[i])) for i in indices)
-    if indices and not labelled:
+    labelled = any(_has_grasp(dataset.ground_truth(dataset.image_ids[i])) for i in indices)
+    if len(indices) and not labelled:
         import warnings
 
         warnings.warn(
