@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -126,3 +127,26 @@ def read_number_lines(
         except ValueError:
             raise ValueError(f"{path}:{line_no}: expected {expected}, got {text!r}") from None
     return records
+
+
+MAX_JSON_DEPTH = 200
+"""How deep JSON that sgdn reads may nest (prediction files, label documents, request bodies):
+far deeper than any of its formats, far shallower than what exhausts the parser's recursion."""
+_JSON_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"?')
+
+
+def loads_json(text: str | bytes, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """``json.loads(text)`` after checking, without recursion, that it nests at most
+    ``max_depth`` arrays / objects deep; raises ``ValueError`` (``json.JSONDecodeError``,
+    ``UnicodeDecodeError`` or one naming the limit), never ``RecursionError``."""
+    import numpy as np
+
+    if isinstance(text, bytes | bytearray):
+        text = bytes(text).decode("utf-8")
+    brackets = _JSON_STRING.sub("", text).encode("utf-8", "surrogatepass")
+    codes = np.frombuffer(brackets, np.uint8)
+    steps = np.isin(codes, (ord("["), ord("{"))).astype(np.int64)
+    steps -= np.isin(codes, (ord("]"), ord("}")))
+    if steps.size and int(np.cumsum(steps).max()) > max_depth:
+        raise ValueError(f"JSON nested deeper than {max_depth} levels (the limit)")
+    return json.loads(text)

@@ -11,14 +11,13 @@ Format (grasps in the image's original pixel coordinates; see :mod:`sgdn.geometr
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from sgdn.geometry import TriangleGrasp
-from sgdn.io import atomic_write_json
+from sgdn.io import atomic_write_json, loads_json
 
 
 def read_predictions(path: str | Path) -> tuple[dict[str, list[TriangleGrasp]], int]:
@@ -31,8 +30,8 @@ def read_predictions(path: str | Path) -> tuple[dict[str, list[TriangleGrasp]], 
     """
     path = Path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        data = loads_json(path.read_bytes())
+    except ValueError as error:
         raise ValueError(f"{path}: not valid JSON ({error})") from None
     if not isinstance(data, dict) or not isinstance(data.get("images"), list):
         raise ValueError(f'{path}: expected {{"images": [{{"id": ..., "grasps": [...]}}]}}')

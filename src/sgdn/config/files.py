@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import dataclasses
+import reprlib
 import typing
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ import yaml
 
 from sgdn.config.legacy import upgrade_config_dict
 from sgdn.config.sections import ExperimentConfig
+from sgdn.io import read_text_file
 
 
 def config_to_dict(cfg: Any) -> dict:
@@ -32,16 +34,25 @@ def config_to_dict(cfg: Any) -> dict:
     return plain(cfg)
 
 
+def _short(value: Any) -> str:
+    """``repr(value)`` cut to a readable length for an error message (a value can be huge)."""
+    shown = reprlib.Repr()
+    shown.maxstring = shown.maxother = 80
+    return shown.repr(value)
+
+
 def _coerce(value: Any, hint: Any, where: str) -> Any:
     """Convert a plain value to the field's type (lists to tuples, nested dicts to dataclasses)."""
     if dataclasses.is_dataclass(hint):
         if not isinstance(value, dict):
-            raise ValueError(f"{where} must be a mapping of {hint.__name__} fields, got {value!r}")
+            raise ValueError(
+                f"{where} must be a mapping of {hint.__name__} fields, got {_short(value)}"
+            )
         return _from_dict(hint, value, where)
     origin = typing.get_origin(hint)
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
-            raise ValueError(f"{where} must be a list, got {value!r}")
+            raise ValueError(f"{where} must be a list, got {_short(value)}")
         args = typing.get_args(hint)
         item = args[0] if args else Any
         return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
@@ -60,11 +71,11 @@ def _coerce(value: Any, hint: Any, where: str) -> Any:
             pass
     if hint is str and isinstance(value, bool):
         raise ValueError(
-            f"{where} must be str, got {value!r} (YAML reads off/on/no/yes as booleans: "
+            f"{where} must be str, got {_short(value)} (YAML reads off/on/no/yes as booleans: "
             f'quote the value, e.g. "off")'
         )
     if hint in (int, float, str, bool) and not isinstance(value, hint):
-        raise ValueError(f"{where} must be {hint.__name__}, got {value!r}")
+        raise ValueError(f"{where} must be {hint.__name__}, got {_short(value)}")
     return value
 
 
@@ -138,22 +149,71 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+MAX_CONFIG_BYTES = 1_000_000
+"""The largest config file read (the shipped ones are under 4 kB)."""
+MAX_CONFIG_NODES = 100_000
+"""The most values a config may hold once its YAML aliases are expanded (an alias bomb of a
+few lines expands to billions)."""
+
+
+def read_config_file(path: str | Path) -> dict:
+    """The mapping of an experiment YAML file; ``ValueError`` naming the file when it is empty,
+    over :data:`MAX_CONFIG_BYTES`, not YAML, not a mapping, or expands past
+    :data:`MAX_CONFIG_NODES` values."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {path} does not exist")
+    size = path.stat().st_size
+    if size > MAX_CONFIG_BYTES:
+        raise ValueError(f"{path}: {size:,} bytes, over the limit of {MAX_CONFIG_BYTES:,} bytes")
+    text = read_text_file(path, "YAML config")
+    loader = _UniqueKeyLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None or (isinstance(node, yaml.ScalarNode) and node.value == ""):
+            raise ValueError(
+                f"{path} is empty; give model/loss/train/data/detect sections, or leave out "
+                "--config for the defaults"
+            )
+        _check_expanded_size(node, path)
+        data = loader.construct_document(node)
+    except yaml.YAMLError as error:
+        raise ValueError(f"{path}: not valid YAML: {error}") from None
+    finally:
+        loader.dispose()
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping with model/loss/train/data/detect sections")
+    return data
+
+
+def _check_expanded_size(root: yaml.Node, path: Path) -> None:
+    """Refuse a document whose aliases expand past :data:`MAX_CONFIG_NODES` values (counted on
+    the node graph, each shared node once per use, without expanding it)."""
+    sizes: dict[int, int] = {}
+
+    def size(node: yaml.Node, depth: int) -> int:
+        if id(node) in sizes:
+            return sizes[id(node)]
+        if depth > 100:
+            raise ValueError(f"{path}: nested deeper than 100 levels")
+        sizes[id(node)] = 1  # a node that contains itself counts once
+        children = node.value if isinstance(node, yaml.SequenceNode) else []
+        if isinstance(node, yaml.MappingNode):
+            children = [child for pair in node.value for child in pair]
+        total = 1 + sum(size(child, depth + 1) for child in children)
+        sizes[id(node)] = min(total, MAX_CONFIG_NODES + 1)
+        return sizes[id(node)]
+
+    if size(root, 0) > MAX_CONFIG_NODES:
+        raise ValueError(
+            f"{path}: its aliases (*name) expand to over {MAX_CONFIG_NODES:,} values, the "
+            "limit; write the values out or use fewer aliases"
+        )
+
+
 def load_config(path: str | Path | None, overrides: typing.Sequence[str] = ()) -> ExperimentConfig:
     """Read an experiment YAML file (``None``: the defaults) and apply ``overrides``."""
-    data: dict = {}
-    if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"config file {path} does not exist")
-        with open(path, encoding="utf-8") as handle:
-            try:
-                data = yaml.load(handle, Loader=_UniqueKeyLoader) or {}
-            except yaml.YAMLError as error:
-                raise ValueError(f"{path}: not valid YAML: {error}") from error
-        if not isinstance(data, dict):
-            raise ValueError(
-                f"{path}: expected a mapping with model/loss/train/data/detect sections"
-            )
+    data: dict = read_config_file(path) if path is not None else {}
     data = apply_overrides(data, overrides)
     try:
         return config_from_dict(data, strict=True)

@@ -8,6 +8,9 @@ from dataclasses import dataclass, field
 from sgdn.config._checks import _check, _finite
 from sgdn.config.detect import DetectConfig
 
+MAX_LR = 10.0
+"""The largest ``train.lr`` accepted: past it Adam's and SGD's updates overflow float32."""
+
 
 @dataclass
 class ModelConfig:
@@ -110,7 +113,10 @@ class TrainConfig:
             raise ValueError(f"train.amp must be 'auto', 'bf16' or 'off', got {self.amp!r}")
         if self.batch_size < 1 or self.epochs < 1:
             raise ValueError("train.batch_size and train.epochs must be >= 1")
-        _check(_finite(self.lr) and self.lr > 0, f"train.lr must be > 0, got {self.lr}")
+        _check(
+            _finite(self.lr) and 0 < self.lr <= MAX_LR,
+            f"train.lr must be in (0, {MAX_LR:g}], got {self.lr} (the paper's is 1e-4)",
+        )
         _check(
             _finite(self.lr_gamma) and self.lr_gamma > 0,
             f"train.lr_gamma must be > 0, got {self.lr_gamma}",

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import json
 import threading
 import time
 from dataclasses import dataclass
@@ -39,7 +38,7 @@ from typing import Any
 
 from sgdn.data.labels import RegionRule, read_label_file
 from sgdn.gripper import PAPER_GRIPPER, GripperPixels
-from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, read_text_file
+from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, loads_json, read_text_file
 from sgdn.label.assist import files_beside, geometric_proposal, model_proposal
 from sgdn.label.document import (
     DocumentError,
@@ -278,7 +277,7 @@ class LabelSession:
                 return self._unreadable(entry, str(error), messages)
         if entry.document_path.exists():
             try:
-                stored = json.loads(read_text_file(entry.document_path, "JSON"))
+                stored = loads_json(read_text_file(entry.document_path, "JSON"))
                 digest = stored.pop("label_sha256", None)
                 for key in ("image", "image_size", "gripper_base_px"):
                     stored.pop(key, None)

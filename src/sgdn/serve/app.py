@@ -42,6 +42,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 
 from sgdn.detect.detector import GraspDetector
+from sgdn.io import loads_json
 from sgdn.serve.batcher import Answer, MicroBatcher
 from sgdn.serve.requests import (
     FIELDS,
@@ -302,9 +303,9 @@ async def read_fields(request: Request) -> dict[str, Any]:
         return fields
     if kind == "application/json":
         try:
-            body = json.loads(await request.body())
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise RequestError(400, "the body is not valid JSON") from None
+            body = loads_json(await request.body())
+        except ValueError as error:
+            raise RequestError(400, f"the body is not valid JSON ({error})") from None
         if not isinstance(body, dict):
             raise RequestError(422, f"the JSON body must be an object with {list(FIELDS)}")
         for key in FILE_FIELDS:

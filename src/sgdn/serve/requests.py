@@ -22,7 +22,6 @@ from __future__ import annotations
 import base64
 import binascii
 import io
-import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -31,6 +30,7 @@ import numpy as np
 
 from sgdn.detect.detector import DetectRequest
 from sgdn.detect.inputs import ImageTooLarge, check_image_pixels, image_header_size
+from sgdn.io import loads_json
 
 FIELDS = ("image", "depth", "intrinsics", "top_k", "threshold", "maps")
 MAX_TOP_K = 100
@@ -178,8 +178,8 @@ def parse_intrinsics(value: Any) -> tuple[float, float, float, float]:
         value = value.decode("utf-8", "replace")
     if isinstance(value, str):
         try:
-            value = json.loads(value)
-        except json.JSONDecodeError:
+            value = loads_json(value)
+        except ValueError:
             raise RequestError(400, "'intrinsics' is not JSON") from None
     from sgdn.detect.inputs import parse_intrinsics as parse
     from sgdn.pose import check_intrinsics

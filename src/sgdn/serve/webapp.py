@@ -20,7 +20,6 @@ Errors are ``{"error": message}`` with a 4xx status, as in the rest of the servi
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 from sgdn.detect.inputs import MAX_IMAGE_PIXELS
+from sgdn.io import loads_json
 from sgdn.label.errors import LabelError
 from sgdn.label.session import LabelSession
 from sgdn.serve.requests import RequestError
@@ -81,9 +81,11 @@ def add_label_routes(app: FastAPI, session: LabelSession) -> None:
     @app.put("/v1/label/images/{index}")
     async def save(index: int, request: Request) -> dict:
         try:
-            data = json.loads(await request.body())
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise RequestError(400, "not saved: the body is not a JSON document") from None
+            data = loads_json(await request.body())
+        except ValueError as error:
+            raise RequestError(
+                400, f"not saved: the body is not a JSON document ({error})"
+            ) from None
         return await run_in_threadpool(session.save, index, data)
 
     @app.post("/v1/label/images/{index}/assist")
