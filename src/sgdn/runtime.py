@@ -72,11 +72,29 @@ def resolve_dtype(name: str, device: torch.device) -> str:
     return "bf16" if cpu_capabilities()["native_bf16"] else "fp32"
 
 
+DEVICE_NAMES = ("auto", "cpu", "cuda", "cuda:N", "mps")
+"""The device names sgdn takes (``--device``, ``train.device``)."""
+
+
+def check_device_name(name: object) -> str:
+    """``name`` when it is one of :data:`DEVICE_NAMES` (``cuda:N`` with a number), else a
+    ``ValueError`` listing them; checks the spelling only, not that the device is there."""
+    text = str(name).strip().lower() if isinstance(name, str) else ""
+    kind, colon, index = text.partition(":")
+    if kind in ("auto", "cpu", "cuda", "mps") and (not colon or kind == "cuda" and index.isdigit()):
+        return text
+    raise ValueError(f"device must be one of {', '.join(DEVICE_NAMES)}, got {name!r}")
+
+
 def resolve_device(name: str = "auto") -> torch.device:
-    """``"auto"``: CUDA when available (the local rank's GPU under torchrun), else CPU."""
+    """``"auto"``: CUDA when available (the local rank's GPU under torchrun), else CPU; a name
+    not in :data:`DEVICE_NAMES` is a ``ValueError`` listing them."""
+    name = check_device_name(name)
     if name == "auto":
         name = "cuda" if torch.cuda.is_available() else "cpu"
     device = torch.device(name)
+    if device.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError("device 'mps' was asked for but no Apple GPU (MPS) is available")
     if device.type == "cuda":
         if not torch.cuda.is_available():
             raise ValueError(f"device {name!r} was asked for but no CUDA device is available")

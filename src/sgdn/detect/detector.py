@@ -93,7 +93,7 @@ class GraspDetector:
         settings = config.detect
         check_angle_bins(settings.tta, config.model.num_angle_bins)
         self.config = config
-        self.device = torch.device(device)
+        self.device = device if isinstance(device, torch.device) else resolve_device(device)
         self._network = NetworkStage(
             model, self.device, settings.dtype, settings.tta, channels_last, compile
         )
@@ -158,7 +158,10 @@ class GraspDetector:
         network = OnnxNetwork(path)
         if CONFIG_KEY not in network.metadata:
             raise ValueError(f"{path}: no sgdn config in its metadata (export it with sgdn export)")
-        cfg = config_from_dict(json.loads(network.metadata[CONFIG_KEY]))
+        try:
+            cfg = config_from_dict(json.loads(network.metadata[CONFIG_KEY]))
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{path}: its sgdn config metadata is unusable ({error})") from None
         return cls.from_config(cfg, network, device=device, **options)
 
     @classmethod

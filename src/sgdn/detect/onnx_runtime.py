@@ -32,9 +32,17 @@ class OnnxNetwork(nn.Module):
         if threads:
             options.intra_op_num_threads = int(threads)
         self.path = Path(path)
-        self.session = onnxruntime.InferenceSession(
-            str(self.path), options, providers=["CPUExecutionProvider"]
-        )
+        with open(self.path, "rb"):  # unreadable: the OSError names the file
+            pass
+        try:
+            self.session = onnxruntime.InferenceSession(
+                str(self.path), options, providers=["CPUExecutionProvider"]
+            )
+        except Exception as error:  # ONNX Runtime's own errors derive from Exception alone
+            raise ValueError(
+                f"{self.path}: not an ONNX model ONNX Runtime can load ({_first_line(error)}); "
+                "give a file written by sgdn export, or a .pt checkpoint"
+            ) from None
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
 
     def forward(self, images: torch.Tensor):
@@ -48,3 +56,9 @@ class OnnxNetwork(nn.Module):
     def dtype(self) -> str:
         """``"int8"`` for a quantised file, else ``"fp32"``."""
         return self.metadata.get(QUANTIZED_KEY, "fp32")
+
+
+def _first_line(error: Exception) -> str:
+    """The first line of an error's message, at most 200 characters."""
+    text = str(error).strip().splitlines()
+    return (text[0] if text else type(error).__name__)[:200]

@@ -70,8 +70,10 @@ class ServeSettings:
     def __post_init__(self) -> None:
         if self.max_batch < 1 or not self.max_wait_ms >= 0:
             raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
-        if self.lanes is not None and self.lanes < 1:
-            raise ValueError(f"lanes must be >= 1, got {self.lanes}")
+        for name in ("threads", "lone_threads", "lanes"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be >= 1 (or left out: measured), got {value}")
         if not self.max_body_mb > 0:
             raise ValueError(f"max body must be > 0 MB, got {self.max_body_mb}")
 

@@ -2,17 +2,23 @@
 
 ``workers > 1`` starts that many processes (uvicorn's own process manager), each loading the
 model once; they share the port. SIGTERM / Ctrl-C stop accepting new connections and finish
-the requests in flight (up to ``graceful_seconds``) before the process exits.
+the requests in flight (up to ``graceful_seconds``) before the process exits: with status 0
+after SIGTERM, 130 after Ctrl-C. The address is checked before the model loads.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
+import socket
+import threading
 from dataclasses import asdict, dataclass, field, replace
 
 from sgdn.extras import require
 from sgdn.label.session import LabelSettings
+from sgdn.runtime import check_device_name
 from sgdn.serve.app import ServeSettings, create_app
 
 ENVIRONMENT = "SGDN_SERVE"  # the worker processes' settings, as JSON
@@ -41,6 +47,7 @@ class ServerSettings:
             raise ValueError(f"port must be in [0, 65535], got {self.port}")
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
+        check_device_name(self.device)
         http, loop = ("auto", *PROTOCOLS["http"]), ("auto", *PROTOCOLS["loop"])
         if self.http not in http or self.loop not in loop:
             raise ValueError(
@@ -165,17 +172,73 @@ def limit_malloc_arenas(arenas: int = 2) -> bool:
         return False
 
 
+def check_address(host: str, port: int) -> None:
+    """Raise ``ValueError`` now, before the model loads, when the service could not listen on
+    ``host:port``: an address that is no interface of this machine, or a port in use."""
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    except (socket.gaierror, UnicodeError) as error:
+        raise ValueError(
+            f"--host {host}: not an address to listen on ({error}); e.g. 127.0.0.1 or 0.0.0.0"
+        ) from None
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+        try:
+            probe.bind(address)
+        except OSError as error:
+            raise ValueError(
+                f"cannot listen on {host}:{port} ({error.strerror}); another server may hold "
+                "the port: stop it or choose another with --port"
+            ) from None
+
+
+def _recording(handle_exit, signals: list[int]):
+    """uvicorn's signal handler, also noting each signal in ``signals``."""
+
+    def handle(signum, frame) -> None:
+        signals.append(signum)
+        handle_exit(signum, frame)
+
+    return handle
+
+
+@contextlib.contextmanager
+def _sigterm_returns():
+    """After uvicorn's graceful shutdown it raises the signal that stopped it again: SIGTERM
+    then returns (exit 0) instead of killing the process; SIGINT stays ``KeyboardInterrupt``."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: None)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def serve(settings: ServerSettings) -> None:
-    """Run until SIGTERM / Ctrl-C (module docstring)."""
+    """Run until SIGTERM / Ctrl-C (module docstring); Ctrl-C ends in ``KeyboardInterrupt``
+    once the requests in flight are answered (the command's exit code 130); SIGTERM returns."""
     uvicorn = require("serve", "uvicorn")
 
+    check_address(settings.host, settings.port)
     limit_malloc_arenas()
     options = {
         "host": settings.host, "port": settings.port, "log_level": "info",
         "timeout_graceful_shutdown": settings.graceful_seconds, **protocols(settings),
     }  # fmt: skip
     if settings.workers == 1:
-        uvicorn.run(build_app(settings), **options)
+        server = uvicorn.Server(uvicorn.Config(build_app(settings), **options))
+        signals: list[int] = []
+        server.handle_exit = _recording(server.handle_exit, signals)
+        with _sigterm_returns():
+            try:
+                server.run()
+            except SystemExit:  # uvicorn's start-up failure (e.g. the port taken meanwhile)
+                message = f"the service could not start on {settings.host}:{settings.port}"
+                raise OSError(message) from None
+        if signal.SIGINT in signals:  # shut down gracefully, then the exit code of Ctrl-C
+            raise KeyboardInterrupt
         return
     os.environ[ENVIRONMENT] = json.dumps(asdict(settings))
     uvicorn.run(
@@ -201,7 +264,6 @@ def serve_label(
     label: LabelSettings, host: str = "127.0.0.1", port: int = 8000, open_browser: bool = True
 ) -> None:
     """Run the labelling app until Ctrl-C; every change is already saved when it stops."""
-    import threading
     import webbrowser
 
     uvicorn = require("serve", "uvicorn")
