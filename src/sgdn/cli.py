@@ -13,6 +13,7 @@ Modules are discovered, so adding a command never edits this file.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import pkgutil
@@ -47,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_FAILED = 1
+"""Exit code of work that failed part way (some inputs unreadable, the disk full)."""
 EXIT_ERROR = 2
 """Exit code of a command stopped by bad input, an unusable file or a non-finite training loss."""
 EXIT_INTERRUPTED = 130
@@ -88,9 +91,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         # an optional dependency is not installed: one line naming the extra, no traceback
         print(f"sgdn {args.command} {missing}", file=sys.stderr)
         return EXIT_ERROR
-    except (OSError, ValueError, FloatingPointError) as error:
-        # bad input, files that cannot be read or written (the message names the path), or a
-        # training run stopped on a non-finite loss (the message names the term)
+    except OSError as error:
+        # a file that cannot be read or written (the message names it); a full disk is work
+        # that failed part way (1), the rest is input refused (2)
+        print(f"sgdn {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_FAILED if error.errno == errno.ENOSPC else EXIT_ERROR
+    except (ValueError, FloatingPointError) as error:
+        # bad input, or a training run stopped on a non-finite loss (the message names the term)
         print(f"sgdn {args.command}: error: {error}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:

@@ -65,14 +65,21 @@ class DemoSettings:
         counts = (self.train_scenes, self.val_scenes, self.test_scenes)
         if min(counts) < 1:
             raise ValueError(f"scene counts must be >= 1, got {counts}")
+        if self.sim_trials < 0 or self.overlays < 0:
+            raise ValueError(
+                f"--sim-trials and --overlays must be >= 0 (0: none), got {self.sim_trials} "
+                f"and {self.overlays}"
+            )
 
 
 def default_config_path() -> Path | None:
     """``cpu_small.yaml`` shipped inside the package (``configs/`` of the source tree links there)."""
-    import sgdn
+    from sgdn.config import packaged_config
 
-    candidate = Path(sgdn.__file__).resolve().parent / "configs" / "cpu_small.yaml"
-    return candidate if candidate.is_file() else None
+    try:
+        return packaged_config("cpu_small")
+    except FileNotFoundError:
+        return None
 
 
 def demo_config(settings: DemoSettings):

@@ -30,10 +30,26 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
             os.fsync(handle.fileno())
         os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as error:
         Path(tmp).unlink(missing_ok=True)
-        raise
+        cause = _os_error_behind(error)
+        if cause is None:
+            raise
+        raise OSError(cause.errno, cause.strerror or str(cause), str(path)) from None
     return path
+
+
+def _os_error_behind(error: BaseException) -> OSError | None:
+    """The ``OSError`` (a full disk, say) behind a writer's failure, when the writer reported it
+    as another error (``torch.save`` raises ``RuntimeError`` from inside its C++ writer)."""
+    seen: BaseException | None = error
+    for _ in range(8):
+        if seen is None or isinstance(seen, KeyboardInterrupt | SystemExit):
+            return None
+        if isinstance(seen, OSError) and seen.errno is not None:
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
 
 
 def current_umask() -> int:

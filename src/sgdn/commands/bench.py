@@ -52,6 +52,19 @@ def _ints(text: str, sep: str, what: str) -> list[int]:
     return values
 
 
+def _check_batch_pixels(height: int, width: int, batch: int) -> None:
+    """Refuse, before any allocation, a largest batch of images over the pixel limit of one
+    image the service takes (:data:`sgdn.detect.inputs.MAX_IMAGE_PIXELS`)."""
+    from sgdn.detect.inputs import MAX_IMAGE_PIXELS
+
+    if height * width * batch > MAX_IMAGE_PIXELS:
+        raise ValueError(
+            f"--image-size {height}x{width} at batch {batch} is {height * width * batch:,} "
+            f"pixels, over the limit of {MAX_IMAGE_PIXELS:,}: give a smaller --image-size or "
+            "--batch-sizes"
+        )
+
+
 def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     """``{dtype: GraspDetector}`` for ``--dtype`` (every supported one for ``all``)."""
     import torch
@@ -140,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
             f"--image-size must be HEIGHTxWIDTH, e.g. 480x640, got {args.image_size!r}"
         )
     height, width = size
+    _check_batch_pixels(height, width, max(batch_sizes))
     if args.iterations < 1 or args.warmup < 0:
         raise ValueError("--iterations must be >= 1 and --warmup >= 0")
     if args.json_out:

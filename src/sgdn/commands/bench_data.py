@@ -22,8 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "and from the decode-and-resize cache",
     )  # fmt: skip
     parser.add_argument(
-        "--config", default="configs/tabletop_small.yaml",
-        help="experiment whose training pipeline --data is measured with",
+        "--config", default=None,
+        help="experiment whose training pipeline --data is measured with (default: the "
+        "packaged configs/tabletop_small.yaml)",
     )  # fmt: skip
 
 
@@ -32,9 +33,10 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.io import atomic_write_json
 
     if args.data:
-        from sgdn.config import load_config
+        from sgdn.config import load_config, packaged_config
 
-        result = benchmark_real_data(args.data, load_config(args.config), args.repeat)
+        config = args.config or packaged_config("tabletop_small")
+        result = benchmark_real_data(args.data, load_config(config), args.repeat)
     else:
         result = benchmark_data(args.num, args.size, args.bins, args.repeat)
     if args.json_out:

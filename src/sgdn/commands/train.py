@@ -12,6 +12,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 import time
 from pathlib import Path
@@ -80,6 +81,14 @@ def resolve_config(args: argparse.Namespace):
     return load_config(path, overrides + list(args.overrides))
 
 
+def _kept(out: Path) -> str:
+    """What a full disk left of the run ``out``, and how to go on."""
+    last = out / "checkpoints" / "last.pt"
+    if last.is_file():
+        return f"{last} (the last complete checkpoint) is kept: free space, then sgdn train --resume {out}"
+    return "no checkpoint was complete yet: free space and start again"
+
+
 def run(args: argparse.Namespace) -> int:
     from sgdn.train import fit
     from sgdn.train.trainer import describe_run
@@ -97,6 +106,11 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except KeyboardInterrupt:
         print(f"interrupted; resume with: sgdn train --resume {out}", file=sys.stderr)
+        raise
+    except OSError as error:
+        if error.errno == errno.ENOSPC:
+            print(f"sgdn train: error: {error}; {_kept(Path(out))}", file=sys.stderr)
+            return 1
         raise
     if summary["rank"] == 0:
         print(describe_run(summary, cfg, out))

@@ -32,6 +32,7 @@ from sgdn.config.files import (
     config_to_dict,
     dump_config,
     load_config,
+    packaged_config,
 )
 from sgdn.config.legacy import LEGACY_KEYS, upgrade_config_dict
 from sgdn.config.sections import (
@@ -64,5 +65,6 @@ __all__ = [
     "dump_config",
     "load_config",
     "override_detect",
+    "packaged_config",
     "upgrade_config_dict",
 ]

@@ -149,6 +149,15 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def packaged_config(name: str) -> Path:
+    """The experiment file ``NAME.yaml`` that ships inside the package (``configs/`` of the
+    source tree links there), found wherever sgdn runs from."""
+    path = Path(__file__).resolve().parent.parent / "configs" / f"{name}.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"no packaged config {name}.yaml in {path.parent}")
+    return path
+
+
 MAX_CONFIG_BYTES = 1_000_000
 """The largest config file read (the shipped ones are under 4 kB)."""
 MAX_CONFIG_NODES = 100_000

@@ -119,8 +119,9 @@ def object_wise_split(
             unknown = sum(o is None for o in objects)
             raise ValueError(
                 f"{unknown} of {len(ids)} images have no object id, so a true object-wise split "
-                "is impossible (for Cornell, provide z.txt). Ask for the contiguous "
-                "approximation explicitly (--contiguous) if that is what you want."
+                "is impossible: for Cornell provide z.txt, or name each image's object with "
+                "data.object_ids=FILE (lines '<image id> <object id>'), or split by image "
+                "(data.split=image-wise)"
             )
         if fold is not None:
             raise ValueError("folds need every image's object id (no contiguous approximation)")
