@@ -138,6 +138,10 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         seen: dict = {}
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
+            if not isinstance(key, typing.Hashable):
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"a key must be a name, got {_short(key)}", key_node.start_mark
+                )
             if key in seen:
                 raise yaml.constructor.ConstructorError(
                     None, None,
@@ -175,7 +179,19 @@ def read_config_file(path: str | Path) -> dict:
     size = path.stat().st_size
     if size > MAX_CONFIG_BYTES:
         raise ValueError(f"{path}: {size:,} bytes, over the limit of {MAX_CONFIG_BYTES:,} bytes")
-    text = read_text_file(path, "YAML config")
+    try:
+        data = _parse_yaml(read_text_file(path, "YAML config"), path)
+    except yaml.YAMLError as error:
+        raise ValueError(f"{path}: not valid YAML: {error}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: nested too deep to be a config") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping with model/loss/train/data/detect sections")
+    return data
+
+
+def _parse_yaml(text: str, path: Path) -> Any:
+    """The document of ``text``, refused when empty or when its aliases expand too far."""
     loader = _UniqueKeyLoader(text)
     try:
         node = loader.get_single_node()
@@ -185,14 +201,12 @@ def read_config_file(path: str | Path) -> dict:
                 "--config for the defaults"
             )
         _check_expanded_size(node, path)
-        data = loader.construct_document(node)
-    except yaml.YAMLError as error:
-        raise ValueError(f"{path}: not valid YAML: {error}") from None
+        try:
+            return loader.construct_document(node)
+        except (ValueError, TypeError, OverflowError) as error:  # e.g. a date 2001-13-45
+            raise ValueError(f"{path}: a value YAML cannot read ({error})") from None
     finally:
         loader.dispose()
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping with model/loss/train/data/detect sections")
-    return data
 
 
 def _check_expanded_size(root: yaml.Node, path: Path) -> None:
