@@ -82,7 +82,7 @@ def test_an_empty_config_file_is_refused_not_the_paper_model(tmp_path, capsys, t
 @pytest.mark.parametrize("lr", ["1e38", "11", "0", "-1e-4", "nan"])
 def test_the_learning_rate_is_bounded(capsys, lr):
     err = error_of(capsys, "model-summary", "--config", CPU_SMALL, f"train.lr={lr}")
-    assert "train.lr must be in (0, 10]" in err
+    assert "train.lr must be > 0 and <= 10" in err
 
 
 def test_a_predictions_json_nested_100000_deep(tmp_path, capsys):

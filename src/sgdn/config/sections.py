@@ -115,7 +115,7 @@ class TrainConfig:
             raise ValueError("train.batch_size and train.epochs must be >= 1")
         _check(
             _finite(self.lr) and 0 < self.lr <= MAX_LR,
-            f"train.lr must be in (0, {MAX_LR:g}], got {self.lr} (the paper's is 1e-4)",
+            f"train.lr must be > 0 and <= {MAX_LR:g}, got {self.lr} (the paper's is 1e-4)",
         )
         _check(
             _finite(self.lr_gamma) and self.lr_gamma > 0,
