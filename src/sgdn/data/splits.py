@@ -121,7 +121,8 @@ def object_wise_split(
                 f"{unknown} of {len(ids)} images have no object id, so a true object-wise split "
                 "is impossible: for Cornell provide z.txt, or name each image's object with "
                 "data.object_ids=FILE (lines '<image id> <object id>'), or split by image "
-                "(data.split=image-wise)"
+                "(data.split=image-wise); from Python, make_split(..., contiguous=True) gives "
+                "the contiguous approximation"
             )
         if fold is not None:
             raise ValueError("folds need every image's object id (no contiguous approximation)")
