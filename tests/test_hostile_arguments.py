@@ -205,6 +205,20 @@ def test_serve_checks_host_and_port_before_loading(capsys, checkpoint, monkeypat
     assert f"cannot listen on 127.0.0.1:{port}" in err and "--port" in err
 
 
+def test_label_checks_its_port_before_opening_the_images(tmp_path, capsys, monkeypatch):
+    import sgdn.serve.server as server
+
+    monkeypatch.setattr(server, "build_label_app", lambda *a: pytest.fail("opened first"))
+    (tmp_path / "images").mkdir()
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        err = error_of(capsys, "label", "--images", tmp_path / "images", "--out",
+                       tmp_path / "out", "--port", port, "--no-browser")  # fmt: skip
+    assert f"cannot listen on 127.0.0.1:{port}" in err
+
+
 def test_serve_exits_130_on_ctrl_c_and_0_on_sigterm(checkpoint):
     from sgdn.serve import process as serve_process
 

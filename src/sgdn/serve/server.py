@@ -268,6 +268,7 @@ def serve_label(
 
     uvicorn = require("serve", "uvicorn")
 
+    check_address(host, port)
     app, session = build_label_app(label)
     url = f"http://{host}:{port}/label"
     print(
