@@ -73,10 +73,21 @@ def test_train_refuses_a_finished_run_unless_resume_or_overwrite(tmp_path, capsy
     assert not set(events) & set((out / "tensorboard").iterdir())  # old events gone
 
 
-def test_a_diverging_run_stops_and_writes_no_non_finite_checkpoint(tmp_path, capsys):
+def test_a_diverging_run_stops_and_writes_no_non_finite_checkpoint(tmp_path, capsys, monkeypatch):
+    step = torch.optim.Adam.step
+
+    def blow_up(self, *args, **kwargs):  # weights that grow past float32 (train.lr <= 10 here)
+        result = step(self, *args, **kwargs)
+        with torch.no_grad():
+            for group in self.param_groups:
+                for param in group["params"]:
+                    param.mul_(1e30)
+        return result
+
+    monkeypatch.setattr(torch.optim.Adam, "step", blow_up)
     out = tmp_path / "run"
     args = ["train", "--data", "synth:6:0:64", "--out", out, *TINY_TRAIN]
-    err = error_of(capsys, *args, "train.lr=1e12", "train.epochs=3", "train.max_steps_per_epoch=2")
+    err = error_of(capsys, *args, "train.epochs=3", "train.max_steps_per_epoch=2")
     assert "non-finite" in err
     for path in (out / "checkpoints").glob("*.pt"):
         state = torch.load(path, weights_only=True)
