@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -29,10 +30,26 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
             os.fsync(handle.fileno())
         os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as error:
         Path(tmp).unlink(missing_ok=True)
-        raise
+        cause = _os_error_behind(error)
+        if cause is None:
+            raise
+        raise OSError(cause.errno, cause.strerror or str(cause), str(path)) from None
     return path
+
+
+def _os_error_behind(error: BaseException) -> OSError | None:
+    """The ``OSError`` (a full disk, say) behind a writer's failure, when the writer reported it
+    as another error (``torch.save`` raises ``RuntimeError`` from inside its C++ writer)."""
+    seen: BaseException | None = error
+    for _ in range(8):
+        if seen is None or isinstance(seen, KeyboardInterrupt | SystemExit):
+            return None
+        if isinstance(seen, OSError) and seen.errno is not None:
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
 
 
 def current_umask() -> int:
@@ -126,3 +143,26 @@ def read_number_lines(
         except ValueError:
             raise ValueError(f"{path}:{line_no}: expected {expected}, got {text!r}") from None
     return records
+
+
+MAX_JSON_DEPTH = 200
+"""How deep JSON that sgdn reads may nest (prediction files, label documents, request bodies):
+far deeper than any of its formats, far shallower than what exhausts the parser's recursion."""
+_JSON_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"?')
+
+
+def loads_json(text: str | bytes, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """``json.loads(text)`` after checking, without recursion, that it nests at most
+    ``max_depth`` arrays / objects deep; raises ``ValueError`` (``json.JSONDecodeError``,
+    ``UnicodeDecodeError`` or one naming the limit), never ``RecursionError``."""
+    import numpy as np
+
+    if isinstance(text, bytes | bytearray):
+        text = bytes(text).decode("utf-8")
+    brackets = _JSON_STRING.sub("", text).encode("utf-8", "surrogatepass")
+    codes = np.frombuffer(brackets, np.uint8)
+    steps = np.isin(codes, (ord("["), ord("{"))).astype(np.int64)
+    steps -= np.isin(codes, (ord("]"), ord("}")))
+    if steps.size and int(np.cumsum(steps).max()) > max_depth:
+        raise ValueError(f"JSON nested deeper than {max_depth} levels (the limit)")
+    return json.loads(text)

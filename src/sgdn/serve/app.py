@@ -42,6 +42,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 
 from sgdn.detect.detector import GraspDetector
+from sgdn.io import loads_json
 from sgdn.serve.batcher import Answer, MicroBatcher
 from sgdn.serve.requests import (
     FIELDS,
@@ -69,8 +70,10 @@ class ServeSettings:
     def __post_init__(self) -> None:
         if self.max_batch < 1 or not self.max_wait_ms >= 0:
             raise ValueError("max batch must be >= 1 and max wait >= 0 ms")
-        if self.lanes is not None and self.lanes < 1:
-            raise ValueError(f"lanes must be >= 1, got {self.lanes}")
+        for name in ("threads", "lone_threads", "lanes"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be >= 1 (or left out: measured), got {value}")
         if not self.max_body_mb > 0:
             raise ValueError(f"max body must be > 0 MB, got {self.max_body_mb}")
 
@@ -302,9 +305,9 @@ async def read_fields(request: Request) -> dict[str, Any]:
         return fields
     if kind == "application/json":
         try:
-            body = json.loads(await request.body())
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise RequestError(400, "the body is not valid JSON") from None
+            body = loads_json(await request.body())
+        except ValueError as error:
+            raise RequestError(400, f"the body is not valid JSON ({error})") from None
         if not isinstance(body, dict):
             raise RequestError(422, f"the JSON body must be an object with {list(FIELDS)}")
         for key in FILE_FIELDS:
