@@ -54,7 +54,9 @@ def run(args: argparse.Namespace) -> int:
         finger_radius_px=args.finger_radius_px,
     )
     relabelled = RelabelledDataset(open_dataset(args.data), args.source, gripper, args.limit)
+    # the list is filled while the samples are written, before synth.json is
     meta = {"relabelled_from": args.data, "source": args.source}
+    meta["empty_labels"] = relabelled.empty_labels
     skipped: list[str] = []
     out = write_dataset(relabelled, args.out, "sgdn", meta=meta, skipped=skipped)
     written = len(relabelled) - len(skipped)
@@ -63,4 +65,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"  skipped {line}", file=sys.stderr)
     if skipped:
         print(f"skipped {len(skipped)} unreadable image(s), named in {out}/synth.json")
-    return 1 if skipped else 0  # finished, but not every image could be read
+    empty = relabelled.empty_labels
+    if empty:
+        print(
+            f"warning: {len(empty)} of {written} image(s) got no grasp pixel from --source "
+            f"{args.source} ({', '.join(empty[:5])}{', ...' if len(empty) > 5 else ''}; all "
+            f"named in {out}/synth.json): they train as empty targets",
+            file=sys.stderr,
+        )
+    return 1 if skipped or empty else 0  # finished, but not every image got a label

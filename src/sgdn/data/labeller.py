@@ -191,7 +191,7 @@ def occupancy_from(mask: np.ndarray | None, depth: np.ndarray | None, min_height
     """Occupancy map from an object mask (ids, or 255 for one object) and/or depth.
 
     Depth pixels nearer to the camera than the table by ``min_height_m`` and outside the mask
-    become OBSTACLE; with no mask, depth blobs become object 1. The table is the plane fitted
+    become OBSTACLE; with no mask, depth blobs become object 1. The table is the surface fitted
     to the depth off the mask (a tilted camera, as in Jacquard, sees a depth ramp; a flat
     table gives the median depth); raised pixels within 2 px of the mask are its edge.
     """
@@ -219,20 +219,30 @@ def occupancy_from(mask: np.ndarray | None, depth: np.ndarray | None, min_height
 
 
 def _table_plane(depth: np.ndarray, table: np.ndarray) -> np.ndarray:
-    """Depth of the plane ``a * col + b * row + c`` fitted to ``depth[table]`` (twice: the
-    second fit drops pixels more than 3 median deviations off the first), at every pixel."""
+    """Depth of the table surface fitted to ``depth[table]``, at every pixel: a quadratic in
+    (col, row), so that a tilted camera's ramp and a range map's bowl (Cornell's depth is the
+    Euclidean range, which grows off the optical axis) both fit; a plane was off by
+    centimetres on Cornell and raised half of every photo above the table. Fitted three times,
+    each dropping pixels more than 3 median deviations off the last fit."""
     rows, cols = np.nonzero(table)
     step = max(1, rows.size // 20000)
     rows, cols = rows[::step], cols[::step]
     values = depth[rows, cols].astype(np.float64)
-    design = np.stack([cols, rows, np.ones_like(rows)], axis=1).astype(np.float64)
+    design = _surface_terms(cols, rows, depth.shape)
     keep = np.ones(values.size, bool)
-    for _ in range(2):
+    for _ in range(3):
         coef = np.linalg.lstsq(design[keep], values[keep], rcond=None)[0]
         residual = np.abs(design @ coef - values)
-        keep = residual <= 3 * np.median(residual) + 1e-6
+        keep = residual <= 3 * np.median(residual[keep]) + 1e-6
     grid_r, grid_c = np.indices(depth.shape)
-    return coef[0] * grid_c + coef[1] * grid_r + coef[2]
+    return _surface_terms(grid_c, grid_r, depth.shape) @ coef
+
+
+def _surface_terms(cols: np.ndarray, rows: np.ndarray, shape) -> np.ndarray:
+    """``(..., 6)`` terms ``c^2, r^2, c*r, c, r, 1`` of pixel coordinates scaled to [-0.5, 0.5]."""
+    c = np.asarray(cols, np.float64) / shape[1] - 0.5
+    r = np.asarray(rows, np.float64) / shape[0] - 0.5
+    return np.stack([c * c, r * r, c * r, c, r, np.ones_like(c)], axis=-1)
 
 
 def label_from_mask(

@@ -52,7 +52,8 @@ def relabel_sample(sample: Sample, source: str = "auto", gripper: GripperPixels 
 class RelabelledDataset:
     """The first ``limit`` samples of ``dataset`` (all when None), relabelled on access by
     :func:`relabel_sample`: a :class:`~sgdn.data.dataset.GraspDataset` whose gripper base is the
-    labeller's."""
+    labeller's. ``empty_labels`` collects the ids of the samples read so far whose new label has
+    no grasp pixel (each once), for the caller to report."""
 
     def __init__(
         self,
@@ -72,6 +73,7 @@ class RelabelledDataset:
         self.name = dataset.name
         self.num_dropped_rectangles = dataset.num_dropped_rectangles
         self.gripper_base_px = float(self.gripper.base_px)
+        self.empty_labels: list[str] = []
 
     def __len__(self) -> int:
         return len(self.image_ids)
@@ -79,7 +81,10 @@ class RelabelledDataset:
     def __getitem__(self, index: int) -> Sample:
         if not 0 <= index < len(self):
             raise IndexError(f"sample {index} of a relabelled dataset of {len(self)}")
-        return relabel_sample(self.dataset[index], self.source, self.gripper)
+        sample = relabel_sample(self.dataset[index], self.source, self.gripper)
+        if sample.label.num_pixels == 0 and sample.image_id not in self.empty_labels:
+            self.empty_labels.append(sample.image_id)
+        return sample
 
     def ground_truth(self, image_id: str) -> GroundTruth:
         return self[self.image_ids.index(image_id)].ground_truth()

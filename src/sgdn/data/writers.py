@@ -26,6 +26,7 @@ import math
 import os
 import shutil
 import tempfile
+import warnings
 from dataclasses import asdict
 from pathlib import Path
 
@@ -87,7 +88,8 @@ def write_dataset(
 
     The folder appears complete or not at all: everything is written into a hidden sibling
     ``.<name>.partial-*`` that is renamed to ``out_dir`` at the end (and deleted on failure),
-    so a crash never leaves a folder that loads as a smaller dataset. With a ``skipped`` list,
+    so a crash never leaves a folder that loads as a smaller dataset (the hidden folder of a
+    killed write is deleted by the next write to ``out_dir``). With a ``skipped`` list,
     a sample that cannot be read is left out and named there (``"<image id>: <why>"``, also
     in ``synth.json``) instead of stopping the write.
     """
@@ -100,9 +102,12 @@ def write_dataset(
             "(files already there would be read back with the new ones)"
         )
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    _remove_unfinished(out)
+    partial = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.parent))
     try:
         count = _write_all(dataset, partial, fmt, meta, skipped)
+        if count == 0:  # refused before the rename: no folder that looks finished
+            raise ValueError(f"{out}: no sample could be written ({len(skipped or [])} skipped)")
         if out.exists():
             out.rmdir()  # empty, checked above
         os.replace(partial, out)
@@ -110,9 +115,30 @@ def write_dataset(
         shutil.rmtree(partial, ignore_errors=True)
         raise
     os.chmod(out, 0o777 & ~current_umask())
-    if count == 0:
-        raise ValueError(f"{out}: no sample could be written ({len(skipped or [])} skipped)")
     return out
+
+
+def _remove_unfinished(out: Path) -> None:
+    """Delete the ``.<name>.partial-<pid>-*`` folders of earlier writes to ``out`` whose process
+    is gone (killed: ``kill -9``, a crash of the machine), saying so; a running one is kept."""
+    for partial in sorted(out.parent.glob(f".{out.name}.partial-*")):
+        pid = partial.name.removeprefix(f".{out.name}.partial-").split("-")[0]
+        if not partial.is_dir() or (pid.isdigit() and _process_alive(int(pid))):
+            continue
+        shutil.rmtree(partial, ignore_errors=True)
+        warnings.warn(
+            f"removed {partial}, the unfinished folder of an interrupted write", stacklevel=3
+        )
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's process
+    return pid != 0
 
 
 def _write_all(dataset, out: Path, fmt: str, meta, skipped) -> int:
