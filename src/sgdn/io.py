@@ -9,10 +9,13 @@ file's ``0600``. A process killed mid-write leaves only such a temporary file, w
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import tempfile
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -53,10 +56,46 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
     return stale
 
 
+def new_partial_folder(out: str | Path) -> Path:
+    """A new hidden folder ``.<name>.partial-<pid>-*`` beside ``out``, to build ``out`` in and
+    rename at the end; the ones of earlier writes whose process is gone (``kill -9``, a crash)
+    are deleted first, with a warning naming each."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in sorted(out.parent.glob(f".{out.name}.partial-*")):
+        pid = stale.name.removeprefix(f".{out.name}.partial-").split("-")[0]
+        if stale.is_dir() and not (pid.isdigit() and _process_alive(int(pid))):
+            shutil.rmtree(stale, ignore_errors=True)
+            warnings.warn(f"removed {stale}, left by an interrupted write of {out}", stacklevel=2)
+    return Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.parent))
+
+
+@contextlib.contextmanager
+def partial_folder(out: str | Path) -> Iterator[Path]:
+    """:func:`new_partial_folder` for the files that make ``out``, deleted on leaving (move the
+    finished file out of it with ``os.replace``: the same filesystem, so atomic)."""
+    folder = new_partial_folder(out)
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return pid > 0
+
+
 def check_writable(path: str | Path) -> Path:
     """Raise a clear error now, before any work, if ``path`` cannot be written later.
 
-    Creates the missing parent folders; refuses a path that is a folder or lies under a file.
+    Creates the missing parent folders; refuses a path that is a folder or lies under a file,
+    and a folder where a file cannot be made (tried: a temporary file, deleted at once).
     """
     path = Path(path)
     if path.is_dir():
@@ -67,9 +106,16 @@ def check_writable(path: str | Path) -> Path:
             if not ancestor.is_dir():
                 raise NotADirectoryError(f"cannot write {path}: {ancestor} is a file, not a folder")
             break
-    parent.mkdir(parents=True, exist_ok=True)
-    if not os.access(parent, os.W_OK):
-        raise PermissionError(f"cannot write {path}: the folder {parent} is not writable")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(parent, os.W_OK):
+            raise PermissionError
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+        os.close(fd)  # a file really made: os.access says yes to root on a read-only mount
+        os.unlink(probe)
+    except OSError as error:
+        why = error.strerror or "not writable"
+        raise PermissionError(f"cannot write {path}: the folder {parent}: {why}") from None
     return path
 
 

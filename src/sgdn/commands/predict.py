@@ -11,6 +11,7 @@ float metres; 16-bit ``.png`` millimetres. ``--intrinsics FILE`` is JSON or YAML
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from sgdn.commands._options import add_detect_arguments, add_model_arguments, detector_from_args
 
@@ -28,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-frames", type=int, default=None, help="stop after this many video frames"
     )
     parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument(
+        "--overwrite", action="store_true",
+        help="replace the files of an earlier run in --out (refused without it)",
+    )  # fmt: skip
     parser.add_argument(
         "--depth", nargs="+", default=None, help="depth files (one per image) or one folder"
     )
@@ -50,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sgdn.detect.inputs import collect_images, depth_files_for, read_camera_file
-    from sgdn.detect.predict import predict_files
+    from sgdn.detect.predict import plan_outputs, predict_files
 
     video = args.video if args.video is not None else args.camera
     if video is not None and args.inputs:
@@ -61,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--max-frames must be >= 1, got {args.max_frames}")
     if video is not None:
         return _video(args, video)
-    images = collect_images(args.inputs)
+    images = plan_outputs(collect_images(args.inputs), Path(args.out), args.overwrite)
     depth_files = depth_files_for(args.depth, images)
     camera = read_camera_file(args.intrinsics) if args.intrinsics else None
     if args.depth and camera is None:
@@ -76,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     detector = detector_from_args(args, **kwargs)
     _, skipped = predict_files(
         detector, images, args.out, depth_files, camera, args.top_k, args.top_down,
-        overlays=not args.no_overlay,
+        overlays=not args.no_overlay, overwrite=args.overwrite,
     )  # fmt: skip
     return 1 if skipped else 0  # finished, but not every image could be read
 

@@ -25,8 +25,6 @@ import json
 import math
 import os
 import shutil
-import tempfile
-import warnings
 from dataclasses import asdict
 from pathlib import Path
 
@@ -34,7 +32,13 @@ import numpy as np
 
 from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.geometry import GraspRectangle, circular_difference
-from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, current_umask
+from sgdn.io import (
+    atomic_write,
+    atomic_write_json,
+    atomic_write_text,
+    current_umask,
+    new_partial_folder,
+)
 
 WRITE_FORMATS = ("sgdn", "cornell", "jacquard")
 
@@ -102,8 +106,7 @@ def write_dataset(
             "(files already there would be read back with the new ones)"
         )
     out.parent.mkdir(parents=True, exist_ok=True)
-    _remove_unfinished(out)
-    partial = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.parent))
+    partial = new_partial_folder(out)
     try:
         count = _write_all(dataset, partial, fmt, meta, skipped)
         if count == 0:  # refused before the rename: no folder that looks finished
@@ -116,29 +119,6 @@ def write_dataset(
         raise
     os.chmod(out, 0o777 & ~current_umask())
     return out
-
-
-def _remove_unfinished(out: Path) -> None:
-    """Delete the ``.<name>.partial-<pid>-*`` folders of earlier writes to ``out`` whose process
-    is gone (killed: ``kill -9``, a crash of the machine), saying so; a running one is kept."""
-    for partial in sorted(out.parent.glob(f".{out.name}.partial-*")):
-        pid = partial.name.removeprefix(f".{out.name}.partial-").split("-")[0]
-        if not partial.is_dir() or (pid.isdigit() and _process_alive(int(pid))):
-            continue
-        shutil.rmtree(partial, ignore_errors=True)
-        warnings.warn(
-            f"removed {partial}, the unfinished folder of an interrupted write", stacklevel=3
-        )
-
-
-def _process_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # someone else's process
-    return pid != 0
 
 
 def _write_all(dataset, out: Path, fmt: str, meta, skipped) -> int:

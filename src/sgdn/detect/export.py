@@ -15,6 +15,7 @@ a dataset seen through the model's evaluation crop.
 
 from __future__ import annotations
 
+import os
 import warnings
 from pathlib import Path
 
@@ -42,31 +43,37 @@ class TupleOutputs(nn.Module):
 def export_onnx(
     model: nn.Module, input_size: int, path: str | Path, opset: int = 18, dynamo: bool = True
 ) -> Path:
-    """Write ``model`` as ONNX (``images`` -> ``confidence, angle, width``, dynamic batch).
+    """Write ``model`` as ONNX (``images`` -> ``confidence, angle, width``, dynamic batch), one
+    self-contained file, atomically: the exporter writes into a hidden folder beside ``path``
+    (with its weights as a ``.data`` file there), which is then read back whole.
 
     ``dynamo=True`` uses ``torch.export`` (the current exporter); ``False`` the TorchScript-based
     legacy exporter.
     """
     require("export", "onnxscript" if dynamo else "onnx")
+    onnx = require("export", "onnx")
+    from sgdn.io import atomic_write, partial_folder
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     wrapped = TupleOutputs(model).eval()
     example = torch.rand(2, 3, input_size, input_size, device=next(model.parameters()).device)
-    with warnings.catch_warnings():
+    with partial_folder(path) as folder, warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        staged = str(folder / "model.onnx")
         if dynamo:
             torch.onnx.export(
-                wrapped, (example,), str(path), input_names=INPUT_NAMES,
+                wrapped, (example,), staged, input_names=INPUT_NAMES,
                 output_names=OUTPUT_NAMES, opset_version=opset, dynamo=True,
                 dynamic_shapes={"images": {0: torch.export.Dim("batch")}},
             )  # fmt: skip
         else:
             axes = {name: {0: "batch"} for name in INPUT_NAMES + OUTPUT_NAMES}
             torch.onnx.export(
-                wrapped, (example,), str(path), input_names=INPUT_NAMES,
+                wrapped, (example,), staged, input_names=INPUT_NAMES,
                 output_names=OUTPUT_NAMES, opset_version=opset, dynamic_axes=axes, dynamo=False,
             )  # fmt: skip
-    wrapped.eval()
+        whole = onnx.load(staged)  # the external weights too
+        atomic_write(path, lambda f: f.write(whole.SerializeToString()))
     return path
 
 
@@ -250,7 +257,7 @@ def export_checkpoint(
 
     from sgdn.checkpoint import load_model
     from sgdn.config import config_to_dict
-    from sgdn.io import check_writable
+    from sgdn.io import check_writable, current_umask, partial_folder
 
     if quantize not in (None, "int8"):
         raise ValueError(f"--quantize must be int8, got {quantize!r}")
@@ -260,6 +267,7 @@ def export_checkpoint(
         raise ValueError(
             f"--float-heads must be one of {', '.join(FLOAT_HEADS)}, got {float_heads!r}"
         )
+    check_opset(opset, dynamo and fmt == "onnx")
     check_writable(out)  # before the export, not after it
     model, cfg = load_model(checkpoint, device="cpu")
     size = cfg.model.input_size
@@ -267,16 +275,34 @@ def export_checkpoint(
     if fmt == "torchscript":
         export_torchscript(model, size, out)
         return report
-    target = Path(out)
-    float_path = target if not quantize else target.with_name(f".{target.stem}.fp32.onnx")
-    export_onnx(model, size, float_path, opset=opset, dynamo=dynamo)
-    write_metadata(float_path, {CONFIG_KEY: json.dumps(config_to_dict(cfg))})
-    if check:
-        report["max_abs_difference_fp32"] = check_onnx(float_path, model, size)
-    if quantize:
-        inputs = calibration_inputs(cfg, model, calibration, num_calibration)
-        quantize_int8(float_path, target, inputs, num_calibration, float_heads)
-        float_path.unlink()
-        report["calibration_images"] = min(num_calibration, len(calibration))
-        report["float_heads"] = float_heads
+    with partial_folder(out) as folder:  # the target is replaced only by a finished file
+        float_path = folder / "fp32.onnx"
+        export_onnx(model, size, float_path, opset=opset, dynamo=dynamo)
+        write_metadata(float_path, {CONFIG_KEY: json.dumps(config_to_dict(cfg))})
+        if check:
+            report["max_abs_difference_fp32"] = check_onnx(float_path, model, size)
+        finished = float_path
+        if quantize:
+            inputs = calibration_inputs(cfg, model, calibration, num_calibration)
+            finished = quantize_int8(float_path, folder / "int8.onnx", inputs, num_calibration,
+                                     float_heads)  # fmt: skip
+            report["calibration_images"] = min(num_calibration, len(calibration))
+            report["float_heads"] = float_heads
+        os.chmod(finished, 0o666 & ~current_umask())
+        os.replace(finished, out)
     return report
+
+
+ONNX_OPSETS = {True: (18, 23), False: (11, 20)}
+"""The opsets each ONNX exporter writes, ``{dynamo: (lowest, highest)}``: ``torch.export``'s
+from 18 (lower ones it writes as 18 after a failed conversion), the legacy exporter's up to 20
+(11: the first with the decoder's bilinear upsampling)."""
+
+
+def check_opset(opset: int, dynamo: bool) -> None:
+    """Refuse, before any work, an opset the chosen exporter cannot write."""
+    low, high = ONNX_OPSETS[dynamo]
+    if not low <= opset <= high:
+        exporter = "the default exporter" if dynamo else "--legacy-onnx"
+        other = " (--legacy-onnx writes 11 to 20)" if dynamo and opset < low else ""
+        raise ValueError(f"--opset {opset}: {exporter} writes opsets {low} to {high}{other}")

@@ -10,6 +10,13 @@ Cornell's ``pcd0100r.png``), so the file scores against the dataset it came from
 
 An image (or depth map) that cannot be read is skipped, named and counted; the others are
 written all the same.
+
+Nothing is overwritten unasked (:func:`plan_outputs`, before any detection): an ``OUT`` that
+holds any of these files (an earlier run's results, or a user's ``cam.json`` beside
+``cam.png``) is refused unless ``overwrite``, since merging would mix two runs' settings in one
+``predictions.json``; with ``overwrite``, inputs that are outputs of this run (the overlays of
+an earlier run into the image folder) are left out, not detected on. An image whose own JSON
+would be the combined file (``predictions.png``) is refused: rename it.
 """
 
 from __future__ import annotations
@@ -36,12 +43,13 @@ def predict_files(
     top_down: bool = False,
     overlays: bool = True,
     log=print,
+    overwrite: bool = False,
 ) -> tuple[dict[str, list[TriangleGrasp]], dict[str, str]]:
     """Detect grasps in every image file and write the outputs of the module docstring.
 
     ``depth_files`` (one per image, or None) need ``camera`` (:func:`sgdn.detect.inputs.
     read_camera_file`) for 7D poses. Returns ``({image id: grasps}, {file: why it was
-    skipped})``; ``predictions.json`` holds the first.
+    skipped})``; ``predictions.json`` holds the first. ``overwrite``: see the module docstring.
     """
     from sgdn.detect.drawing import overlay_panel, save_png
     from sgdn.io import atomic_write_json
@@ -51,6 +59,7 @@ def predict_files(
     if any(d is not None for d in depth_files) and camera is None:
         raise ValueError("depth maps need the camera intrinsics to compute 7D poses")
     out = Path(out)
+    images = plan_outputs(images, out, overwrite, log)
     predictions, skipped = {}, {}
     for image_path, depth_path in zip(images, depth_files, strict=True):
         try:
@@ -62,18 +71,61 @@ def predict_files(
             continue
         image_id = image_id_of_file(image_path)
         record = {"image": str(image_path), "id": image_id, **result.as_dict()}
-        atomic_write_json(out / f"{image_path.stem}.json", record)
+        json_name, overlay_name = output_names(image_path)
+        atomic_write_json(out / json_name, record)
         if overlays:
             zoom = float(max(1, round(256 / rgb.shape[0])))  # enlarge small images
             panel = overlay_panel(rgb, result.grasps, result.maps, zoom=zoom)
-            save_png(out / f"{image_path.stem}_overlay.png", panel)
+            save_png(out / overlay_name, panel)
         predictions[image_id] = result.grasps
         log(f"{image_path.name}: {len(result.grasps)} grasp(s); best {describe(result.best)}")
-    write_predictions(out / "predictions.json", predictions)
+    write_predictions(out / COMBINED, predictions)
     log(f"wrote {len(predictions)} result(s) to {out}")
     if skipped:
         log(f"skipped {len(skipped)} of {len(images)} image(s) that could not be read")
     return predictions, skipped
+
+
+COMBINED = "predictions.json"
+
+
+def output_names(image: Path) -> tuple[str, str]:
+    """The per-image outputs' file names: ``<stem>.json`` and ``<stem>_overlay.png``."""
+    return f"{image.stem}.json", f"{image.stem}_overlay.png"
+
+
+def plan_outputs(images: Sequence[Path], out: Path, overwrite: bool, log=print) -> list[Path]:
+    """The images to detect on, once every output of the run is known to lose nothing (module
+    docstring); raises ``ValueError`` (exit 2) before any work otherwise, and
+    ``PermissionError`` when ``out`` cannot be written."""
+    from sgdn.io import check_writable
+
+    images = [Path(p) for p in images]
+    for image in images:
+        if output_names(image)[0] == COMBINED:
+            raise ValueError(
+                f"{image}: its grasps would be written to {COMBINED}, the file of all images; "
+                "rename the image"
+            )
+    outputs = {out / COMBINED} | {out / name for image in images for name in output_names(image)}
+    resolved = {p.resolve() for p in outputs}
+    own = [p for p in images if p.resolve() in resolved]
+    existing = sorted(p for p in outputs if p.exists())
+    if existing and not overwrite:
+        names = ", ".join(p.name for p in existing[:3]) + (", ..." if len(existing) > 3 else "")
+        raise ValueError(
+            f"{out} already holds {len(existing)} file(s) this run would replace ({names}): "
+            "pass --overwrite to replace them, or choose another --out"
+        )
+    if own:
+        log(f"left out {len(own)} image(s) in {out} that are outputs of sgdn predict")
+        images = [p for p in images if p not in own]
+    if not images:
+        raise ValueError(
+            f"no image to detect in: every input is an output of sgdn predict in {out}"
+        )
+    check_writable(out / COMBINED)  # before the work, not after it
+    return images
 
 
 def _detect_one(detector, rgb, depth_path, camera, top_k, top_down, maps) -> Detection:
