@@ -119,6 +119,16 @@ def check_writable(path: str | Path) -> Path:
     return path
 
 
+def check_writable_folder(path: str | Path) -> Path:
+    """:func:`check_writable` for an output folder: made now when missing; refused when it is a
+    file or no file can be made in it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise NotADirectoryError(f"{path} is a file; give a folder to write into")
+    check_writable(path / "output")
+    return path
+
+
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     return atomic_write(path, lambda f: f.write(text.encode("utf-8")))

@@ -29,8 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sgdn.data.benchmark import benchmark_data, benchmark_real_data
-    from sgdn.io import atomic_write_json
+    from sgdn.io import atomic_write_json, check_writable
 
+    if args.json_out:
+        check_writable(args.json_out)  # before the work, not after it
     if args.data:
         from sgdn.config import load_config
 

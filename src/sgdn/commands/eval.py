@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from sgdn.data import open_dataset
     from sgdn.data.splits import held_out_ids
     from sgdn.detect.evaluate import evaluate_detector, format_table, write_failures
-    from sgdn.io import atomic_write_json, check_writable
+    from sgdn.io import atomic_write_json, check_writable, check_writable_folder
     from sgdn.metric import format_result, result_warnings
     from sgdn.predictions import write_predictions
 
@@ -54,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
     for path in (args.json_out, args.predictions_out):
         if path:
             check_writable(path)  # before the work, not after it
+    if args.failures:
+        check_writable_folder(args.failures)
     detector = detector_from_args(args)
     dataset = open_dataset(args.data)
     ids = held_out_ids(dataset, detector.config.data, args.split)

@@ -21,9 +21,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from sgdn.config import load_config
-    from sgdn.io import atomic_write_json
+    from sgdn.io import atomic_write_json, check_writable
     from sgdn.model.summary import summarize
 
+    if args.json:
+        check_writable(args.json)  # before the network is built, not after it
     cfg = load_config(args.config, args.overrides)
     summary = summarize(cfg.model, args.input_size)
     print(f"SGDN {summary['backbone']}, k = {summary['num_angle_bins']}")

@@ -40,12 +40,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sgdn.io import atomic_write_json
+    from sgdn.io import atomic_write_json, check_writable, check_writable_folder
     from sgdn.sim.backend import RenderingUnavailable
     from sgdn.sim.report import format_summary
     from sgdn.sim.runner import run_trials
     from sgdn.sim.settings import SimSettings
 
+    if args.json:
+        check_writable(args.json)  # before the trials, not after them
+    if args.video:
+        check_writable_folder(args.video)
     settings = SimSettings().with_overrides(
         gripper={"kind": args.gripper}, scene={"kind": args.scenes}
     )

@@ -25,7 +25,7 @@ from typing import Any
 from sgdn.checkpoint import load_checkpoint, save_checkpoint, set_rng_state, unwrap_model
 from sgdn.config import ExperimentConfig, dump_config
 from sgdn.extras import MissingExtra, require
-from sgdn.io import atomic_write, atomic_write_text, remove_stale_temporaries
+from sgdn.io import atomic_write, atomic_write_text, check_writable, remove_stale_temporaries
 from sgdn.model.losses import LOSS_TERMS
 from sgdn.train.averaging import TRAIN_WEIGHTS, averaged_or_trained
 
@@ -88,6 +88,12 @@ class RunDirectory:
                 shutil.rmtree(target)
             elif target.exists():
                 target.unlink()
+
+    def check_writable(self) -> None:
+        """Refuse, before any training, a run folder or ``checkpoints/`` that cannot be written
+        (a resumed run's too)."""
+        for path in (self.path / "config.yaml", self.last_checkpoint):
+            check_writable(path)
 
     def prepare(self, cfg: ExperimentConfig, train_ids: list[str], val_ids: list[str]) -> None:
         """Write the resolved config and the split lists; clear temporary files a killed

@@ -254,6 +254,7 @@ def fit(
     run = RunDirectory(out_dir)
     if not resume:
         run.claim(overwrite)  # before any work: never mix with or replace an earlier run
+    run.check_writable()  # and never train an epoch it cannot save
     runtime = make_runtime(cfg.train)
     sources = _sources(cfg, dataset, train_dataset, val_dataset)
     with _flush_denormals(runtime.device):
