@@ -112,10 +112,15 @@ def check_writable(path: str | Path) -> Path:
             raise PermissionError
         fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
         os.close(fd)  # a file really made: os.access says yes to root on a read-only mount
-        os.unlink(probe)
+        try:
+            os.chmod(probe, 0o666 & ~current_umask())  # as atomic_write will (EPERM on some)
+        finally:
+            os.unlink(probe)
     except OSError as error:
         why = error.strerror or "not writable"
-        raise PermissionError(f"cannot write {path}: the folder {parent}: {why}") from None
+        raise PermissionError(
+            f"cannot write {path}: {why} in the folder {parent}; write somewhere else"
+        ) from None
     return path
 
 

@@ -209,7 +209,9 @@ def quantize_int8(
             return {INPUT_NAMES[0]: np.ascontiguousarray(batch, np.float32)}
 
     out = Path(out)
-    with tempfile.TemporaryDirectory() as tmp:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # beside out, not in /tmp: the final rename must not cross filesystems
+    with tempfile.TemporaryDirectory(prefix=f".{out.name}.", dir=out.parent) as tmp:
         prepared = Path(tmp) / "prepared.onnx"
         quant_pre_process(str(source), str(prepared))
         partial = Path(tmp) / "int8.onnx"
@@ -220,7 +222,6 @@ def quantize_int8(
         )  # fmt: skip
         metadata = read_metadata(source)
         write_metadata(partial, {**metadata, QUANTIZED_KEY: "int8"})
-        out.parent.mkdir(parents=True, exist_ok=True)
         partial.replace(out)
     return out
 
