@@ -222,17 +222,17 @@ def test_relabel_without_depth_for_masks_leaves_no_folder(tmp_path, capsys):
         depth.unlink()
     code, _, err = run(capsys, "relabel", "--data", f"cornell:{data}", "--out", tmp_path / "R",
                        "--source", "masks")  # fmt: skip
-    assert code == 2 and "no sample could be written" in err
+    assert code == 2 and "no sample could be written" in err and "needs a mask or depth" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]  # no R, no .R.partial-*
 
 
-def test_the_hidden_folder_of_a_killed_write_is_removed_by_the_next(tmp_path):
+def test_the_hidden_folder_of_a_killed_write_is_removed_by_the_next(tmp_path, capsys):
     from sgdn.data.synth import SynthConfig, SynthDataset
     from sgdn.data.writers import write_dataset
 
     stale = tmp_path / ".out.partial-999999999-abc"
     (stale / "01").mkdir(parents=True)
     (stale / "01" / "big.png").write_bytes(b"x" * 1000)
-    with pytest.warns(UserWarning, match="left by an interrupted write"):
-        write_dataset(SynthDataset(1, 0, SynthConfig(image_size=64)), tmp_path / "out")
+    write_dataset(SynthDataset(1, 0, SynthConfig(image_size=64)), tmp_path / "out")
+    assert f"note: removed {stale}, left by an interrupted write" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

@@ -13,8 +13,8 @@ import contextlib
 import json
 import os
 import shutil
+import sys
 import tempfile
-import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -56,17 +56,17 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
     return stale
 
 
-def new_partial_folder(out: str | Path) -> Path:
+def new_partial_folder(out: str | Path, log: Callable[[str], Any] | None = None) -> Path:
     """A new hidden folder ``.<name>.partial-<pid>-*`` beside ``out``, to build ``out`` in and
     rename at the end; the ones of earlier writes whose process is gone (``kill -9``, a crash)
-    are deleted first, with a warning naming each."""
+    are deleted first, each named to ``log`` (default: a line on stderr)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     for stale in sorted(out.parent.glob(f".{out.name}.partial-*")):
         pid = stale.name.removeprefix(f".{out.name}.partial-").split("-")[0]
         if stale.is_dir() and not (pid.isdigit() and _process_alive(int(pid))):
             shutil.rmtree(stale, ignore_errors=True)
-            warnings.warn(f"removed {stale}, left by an interrupted write of {out}", stacklevel=2)
+            (log or _note)(f"removed {stale}, left by an interrupted write of {out}")
     return Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.parent))
 
 
@@ -79,6 +79,10 @@ def partial_folder(out: str | Path) -> Iterator[Path]:
         yield folder
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def _note(line: str) -> None:
+    print(f"note: {line}", file=sys.stderr)
 
 
 def _process_alive(pid: int) -> bool:

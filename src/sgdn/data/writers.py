@@ -110,7 +110,10 @@ def write_dataset(
     try:
         count = _write_all(dataset, partial, fmt, meta, skipped)
         if count == 0:  # refused before the rename: no folder that looks finished
-            raise ValueError(f"{out}: no sample could be written ({len(skipped or [])} skipped)")
+            first = f"; the first: {skipped[0]}" if skipped else ""
+            raise ValueError(
+                f"{out}: no sample could be written ({len(skipped or [])} skipped{first})"
+            )
         if out.exists():
             out.rmdir()  # empty, checked above
         os.replace(partial, out)
