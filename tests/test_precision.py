@@ -60,6 +60,7 @@ def test_int8_onnx_export_runs_with_the_same_api(checkpoint, images, tmp_path, c
             "--quantize", "int8", "--calibration", "synth:8:3:96", "--calibration-images", "8"]  # fmt: skip
     assert main([str(a) for a in args]) == 0
     assert "calibrated on 8 images" in capsys.readouterr().out
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]  # no hidden fp32 model, no .data
     int8 = GraspDetector.from_checkpoint(out)
     fp32 = GraspDetector.from_checkpoint(checkpoint, dtype="fp32")
     assert (int8.backend, int8.dtype) == ("onnxruntime", "int8")
