@@ -9,11 +9,14 @@ file's ``0600``. A process killed mid-write leaves only such a temporary file, w
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
+import shutil
+import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -70,10 +73,50 @@ def remove_stale_temporaries(folder: str | Path) -> list[Path]:
     return stale
 
 
+def new_partial_folder(out: str | Path, log: Callable[[str], Any] | None = None) -> Path:
+    """A new hidden folder ``.<name>.partial-<pid>-*`` beside ``out``, to build ``out`` in and
+    rename at the end; the ones of earlier writes whose process is gone (``kill -9``, a crash)
+    are deleted first, each named to ``log`` (default: a line on stderr)."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in sorted(out.parent.glob(f".{out.name}.partial-*")):
+        pid = stale.name.removeprefix(f".{out.name}.partial-").split("-")[0]
+        if stale.is_dir() and not (pid.isdigit() and _process_alive(int(pid))):
+            shutil.rmtree(stale, ignore_errors=True)
+            (log or _note)(f"removed {stale}, left by an interrupted write of {out}")
+    return Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.parent))
+
+
+@contextlib.contextmanager
+def partial_folder(out: str | Path) -> Iterator[Path]:
+    """:func:`new_partial_folder` for the files that make ``out``, deleted on leaving (move the
+    finished file out of it with ``os.replace``: the same filesystem, so atomic)."""
+    folder = new_partial_folder(out)
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _note(line: str) -> None:
+    print(f"note: {line}", file=sys.stderr)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return pid > 0
+
+
 def check_writable(path: str | Path) -> Path:
     """Raise a clear error now, before any work, if ``path`` cannot be written later.
 
-    Creates the missing parent folders; refuses a path that is a folder or lies under a file.
+    Creates the missing parent folders; refuses a path that is a folder or lies under a file,
+    and a folder where a file cannot be made (tried: a temporary file, deleted at once).
     """
     path = Path(path)
     if path.is_dir():
@@ -84,9 +127,31 @@ def check_writable(path: str | Path) -> Path:
             if not ancestor.is_dir():
                 raise NotADirectoryError(f"cannot write {path}: {ancestor} is a file, not a folder")
             break
-    parent.mkdir(parents=True, exist_ok=True)
-    if not os.access(parent, os.W_OK):
-        raise PermissionError(f"cannot write {path}: the folder {parent} is not writable")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(parent, os.W_OK):
+            raise PermissionError
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
+        os.close(fd)  # a file really made: os.access says yes to root on a read-only mount
+        try:
+            os.chmod(probe, 0o666 & ~current_umask())  # as atomic_write will (EPERM on some)
+        finally:
+            os.unlink(probe)
+    except OSError as error:
+        why = error.strerror or "not writable"
+        raise PermissionError(
+            f"cannot write {path}: {why} in the folder {parent}; write somewhere else"
+        ) from None
+    return path
+
+
+def check_writable_folder(path: str | Path) -> Path:
+    """:func:`check_writable` for an output folder: made now when missing; refused when it is a
+    file or no file can be made in it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise NotADirectoryError(f"{path} is a file; give a folder to write into")
+    check_writable(path / "output")
     return path
 
 

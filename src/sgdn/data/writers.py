@@ -25,7 +25,6 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
@@ -33,7 +32,13 @@ import numpy as np
 
 from sgdn.data.synth import SynthConfig, SynthDataset
 from sgdn.geometry import GraspRectangle, circular_difference
-from sgdn.io import atomic_write, atomic_write_json, atomic_write_text, current_umask
+from sgdn.io import (
+    atomic_write,
+    atomic_write_json,
+    atomic_write_text,
+    current_umask,
+    new_partial_folder,
+)
 
 WRITE_FORMATS = ("sgdn", "cornell", "jacquard")
 
@@ -87,7 +92,8 @@ def write_dataset(
 
     The folder appears complete or not at all: everything is written into a hidden sibling
     ``.<name>.partial-*`` that is renamed to ``out_dir`` at the end (and deleted on failure),
-    so a crash never leaves a folder that loads as a smaller dataset. With a ``skipped`` list,
+    so a crash never leaves a folder that loads as a smaller dataset (the hidden folder of a
+    killed write is deleted by the next write to ``out_dir``). With a ``skipped`` list,
     a sample that cannot be read is left out and named there (``"<image id>: <why>"``, also
     in ``synth.json``) instead of stopping the write.
     """
@@ -100,9 +106,14 @@ def write_dataset(
             "(files already there would be read back with the new ones)"
         )
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    partial = new_partial_folder(out)
     try:
         count = _write_all(dataset, partial, fmt, meta, skipped)
+        if count == 0:  # refused before the rename: no folder that looks finished
+            first = f"; the first: {skipped[0]}" if skipped else ""
+            raise ValueError(
+                f"{out}: no sample could be written ({len(skipped or [])} skipped{first})"
+            )
         if out.exists():
             out.rmdir()  # empty, checked above
         os.replace(partial, out)
@@ -110,8 +121,6 @@ def write_dataset(
         shutil.rmtree(partial, ignore_errors=True)
         raise
     os.chmod(out, 0o777 & ~current_umask())
-    if count == 0:
-        raise ValueError(f"{out}: no sample could be written ({len(skipped or [])} skipped)")
     return out
 
 
