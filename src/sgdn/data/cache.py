@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from sgdn.data.crops import image_scale
-from sgdn.data.dataset import GraspDataset, cache_key
+from sgdn.data.dataset import DatasetView, GraspDataset, cache_key
 from sgdn.data.labels import RegionRule, label_from_rectangles
-from sgdn.data.sample import GraspLabel, GroundTruth, Sample
+from sgdn.data.sample import GraspLabel, Sample
 from sgdn.data.warp import apply_affine
 
 _LABEL_FIELDS = ("confidence", "angles", "any_angle", "width")
@@ -48,7 +48,7 @@ def resize_sample(sample: Sample, factor: float) -> Sample:
     return replace(out, image=image)
 
 
-class ResizedCache:
+class ResizedCache(DatasetView):
     """``dataset`` (a :class:`~sgdn.data.dataset.GraspDataset`) with every sample resized by
     ``image_scale(shape, scale, long_side, sample.pixel_scale)``, cached in ``folder`` (module docstring). With
     ``region`` (:class:`~sgdn.data.labels.RegionRule`), samples without a region label get
@@ -63,24 +63,11 @@ class ResizedCache:
         long_side: int | None,
         region: RegionRule | None = None,
     ) -> None:
-        self.dataset = dataset
+        super().__init__(dataset)
         self.region = region
         self.folder = Path(folder).expanduser()
         self.folder.mkdir(parents=True, exist_ok=True)
         self.scale, self.long_side = float(scale), long_side
-        self.image_ids = dataset.image_ids
-        self.name = dataset.name
-        self.gripper_base_px = dataset.gripper_base_px
-        self.num_dropped_rectangles = dataset.num_dropped_rectangles
-
-    def __len__(self) -> int:
-        return len(self.dataset)
-
-    def ground_truth(self, image_id: str) -> GroundTruth:
-        return self.dataset.ground_truth(image_id)
-
-    def object_id(self, image_id: str) -> str | None:
-        return self.dataset.object_id(image_id)
 
     def entry(self, index: int) -> Path | None:
         """The cache file of sample ``index`` (None when its dataset gives it no key)."""

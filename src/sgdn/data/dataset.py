@@ -93,31 +93,43 @@ class InMemoryDataset:
         return self.samples[self._index[image_id]].object_id
 
 
-class Subset:
-    """The samples of ``dataset`` at ``indices``, in that order (a :class:`GraspDataset`)."""
+class DatasetView:
+    """A :class:`GraspDataset` that wraps ``dataset``: its ids, name, gripper base, dropped
+    count, ground truth and object ids are the wrapped one's; subclasses change the samples."""
 
-    def __init__(self, dataset: GraspDataset, indices: Sequence[int]) -> None:
+    def __init__(self, dataset: GraspDataset) -> None:
         self.dataset = dataset
-        self.indices = [int(i) for i in indices]
-        self.image_ids = [dataset.image_ids[i] for i in self.indices]
+        self.image_ids = dataset.image_ids
         self.name = dataset.name
         self.gripper_base_px = dataset.gripper_base_px
         self.num_dropped_rectangles = dataset.num_dropped_rectangles
 
     def __len__(self) -> int:
-        return len(self.indices)
+        return len(self.image_ids)
 
     def __getitem__(self, index: int) -> Sample:
-        return self.dataset[self.indices[index]]
-
-    def cache_key(self, index: int) -> str | None:
-        return cache_key(self.dataset, self.indices[index])
+        return self.dataset[index]
 
     def ground_truth(self, image_id: str) -> GroundTruth:
         return self.dataset.ground_truth(image_id)
 
     def object_id(self, image_id: str) -> str | None:
         return self.dataset.object_id(image_id)
+
+
+class Subset(DatasetView):
+    """The samples of ``dataset`` at ``indices``, in that order (a :class:`GraspDataset`)."""
+
+    def __init__(self, dataset: GraspDataset, indices: Sequence[int]) -> None:
+        super().__init__(dataset)
+        self.indices = [int(i) for i in indices]
+        self.image_ids = [dataset.image_ids[i] for i in self.indices]
+
+    def __getitem__(self, index: int) -> Sample:
+        return self.dataset[self.indices[index]]
+
+    def cache_key(self, index: int) -> str | None:
+        return cache_key(self.dataset, self.indices[index])
 
 
 class ConcatDataset:
@@ -165,7 +177,7 @@ class ConcatDataset:
         return self._owner[image_id].object_id(image_id)
 
 
-class PixelScaled:
+class PixelScaled(DatasetView):
     """``dataset`` with every sample's ``pixel_scale`` set to ``pixel_scale`` (a spec's
     ``@scale=S``: objects at S times their size in a 640 x 480 Cornell photo), a
     :class:`GraspDataset`; labels and ground truth stay in the images' own pixels."""
@@ -173,15 +185,8 @@ class PixelScaled:
     def __init__(self, dataset: GraspDataset, pixel_scale: float) -> None:
         if not pixel_scale > 0:
             raise ValueError(f"@scale must be > 0 (e.g. @scale=0.7), got {pixel_scale}")
-        self.dataset = dataset
+        super().__init__(dataset)
         self.pixel_scale = float(pixel_scale)
-        self.image_ids = dataset.image_ids
-        self.name = dataset.name
-        self.gripper_base_px = dataset.gripper_base_px
-        self.num_dropped_rectangles = dataset.num_dropped_rectangles
-
-    def __len__(self) -> int:
-        return len(self.dataset)
 
     def __getitem__(self, index: int) -> Sample:
         return replace(self.dataset[index], pixel_scale=self.pixel_scale)
@@ -189,12 +194,6 @@ class PixelScaled:
     def cache_key(self, index: int) -> str | None:
         key = cache_key(self.dataset, index)
         return None if key is None else f"{key}|pixel_scale={self.pixel_scale}"
-
-    def ground_truth(self, image_id: str) -> GroundTruth:
-        return self.dataset.ground_truth(image_id)
-
-    def object_id(self, image_id: str) -> str | None:
-        return self.dataset.object_id(image_id)
 
 
 def cache_key(dataset: GraspDataset, index: int) -> str | None:
