@@ -194,7 +194,7 @@ def test_non_finite_loss_stops_naming_the_term(tmp_path):
     data = dict(train_dataset=HugeWidths(4), val_dataset=FakeScenes(2))
     with pytest.raises(FloatingPointError, match="non-finite width loss"):
         fit(tiny_config(epochs=1), tmp_path / "r", progress=False, log=lambda s: None, **data)
-    assert not (tmp_path / "r" / "checkpoints").exists()
+    assert not list((tmp_path / "r").rglob("*.pt"))  # no checkpoint of the non-finite model
 
 
 def test_input_size_and_crop_must_agree(tmp_path):

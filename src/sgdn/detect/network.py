@@ -73,8 +73,10 @@ class NetworkStage:
 
     @torch.inference_mode()
     def __call__(self, batch: torch.Tensor) -> Any:
-        """The model's ``GraspOutputs`` for an input batch, averaged over :attr:`tta`'s copies."""
-        return self._averaged(batch)
+        """The model's ``GraspOutputs`` for an input batch, averaged over :attr:`tta`'s copies;
+        fp32 whatever precision the network ran in (one pass or several alike)."""
+        outputs = self._averaged(batch)
+        return type(outputs)(*(field.float() for field in outputs))
 
     def _forward(self, batch: torch.Tensor) -> Any:
         if self.channels_last:

@@ -254,10 +254,11 @@ def fit(
     a summary dict (history, best, the resolved ``config``, the trained ``model``).
     """
     run = RunDirectory(out_dir)
-    if not resume:
-        run.claim(overwrite)  # before any work: never mix with or replace an earlier run
-    run.check_writable()  # and never train an epoch it cannot save
     runtime = make_runtime(cfg.train)
+    if runtime.is_main:  # the process that writes the run (the others would see its files)
+        if not resume:
+            run.claim(overwrite)  # before any work: never mix with or replace an earlier run
+        run.check_writable()  # and never train an epoch it cannot save
     sources = _sources(cfg, dataset, train_dataset, val_dataset)
     with _flush_denormals(runtime.device):
         return _run(cfg, runtime, run, resume, progress, log, sources)
