@@ -219,16 +219,35 @@ def test_label_checks_its_port_before_opening_the_images(tmp_path, capsys, monke
     assert f"cannot listen on 127.0.0.1:{port}" in err
 
 
-def test_serve_exits_130_on_ctrl_c_and_0_on_sigterm(checkpoint):
+def assert_ctrl_c_exits_130_and_sigterm_0(*arguments: str) -> None:
+    """Start ``sgdn ARGUMENTS`` (a command that serves: ``--port`` is added), wait until it
+    answers, stop it with each signal and check the exit code."""
     from sgdn.serve import process as serve_process
 
     for sent, expected in ((signal.SIGINT, 130), (signal.SIGTERM, 0)):
-        process, url = serve_process.launch(
-            "serve", "--checkpoint", str(checkpoint), "--threads", "1", quiet=True
-        )
+        process, url = serve_process.launch(*arguments, quiet=True)
         serve_process.wait_until_up(process, url)
         process.send_signal(sent)
-        assert process.wait(timeout=60) == expected, sent
+        assert process.wait(timeout=60) == expected, (arguments[0], sent)
+
+
+def test_serve_exits_130_on_ctrl_c_and_0_on_sigterm(checkpoint):
+    assert_ctrl_c_exits_130_and_sigterm_0(
+        "serve", "--checkpoint", str(checkpoint), "--threads", "1"
+    )
+
+
+def test_label_exits_130_on_ctrl_c_and_0_on_sigterm(tmp_path):
+    import cv2
+    import numpy as np
+
+    (tmp_path / "images").mkdir()
+    cv2.imwrite(str(tmp_path / "images" / "a.png"), np.full((48, 64, 3), 128, np.uint8))
+    assert_ctrl_c_exits_130_and_sigterm_0(
+        "label", "--images", str(tmp_path / "images"), "--out", str(tmp_path / "out"),
+        "--no-browser",
+    )  # fmt: skip
+    assert (tmp_path / "out").is_dir()
 
 
 def test_bench_and_model_summary_sizes_are_bounded(capsys, checkpoint):

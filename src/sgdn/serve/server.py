@@ -216,6 +216,21 @@ def _sigterm_returns():
         signal.signal(signal.SIGTERM, previous)
 
 
+def run_until_stopped(server) -> None:
+    """Run one uvicorn ``server`` until SIGTERM (returns) or Ctrl-C (``KeyboardInterrupt``,
+    the command's exit code 130), both after the requests in flight are answered."""
+    signals: list[int] = []
+    server.handle_exit = _recording(server.handle_exit, signals)
+    with _sigterm_returns():
+        try:
+            server.run()
+        except SystemExit:  # uvicorn's start-up failure (e.g. the port taken meanwhile)
+            where = f"{server.config.host}:{server.config.port}"
+            raise OSError(f"the service could not start on {where}") from None
+    if signal.SIGINT in signals:  # shut down gracefully, then the exit code of Ctrl-C
+        raise KeyboardInterrupt
+
+
 def serve(settings: ServerSettings) -> None:
     """Run until SIGTERM / Ctrl-C (module docstring); Ctrl-C ends in ``KeyboardInterrupt``
     once the requests in flight are answered (the command's exit code 130); SIGTERM returns."""
@@ -228,17 +243,7 @@ def serve(settings: ServerSettings) -> None:
         "timeout_graceful_shutdown": settings.graceful_seconds, **protocols(settings),
     }  # fmt: skip
     if settings.workers == 1:
-        server = uvicorn.Server(uvicorn.Config(build_app(settings), **options))
-        signals: list[int] = []
-        server.handle_exit = _recording(server.handle_exit, signals)
-        with _sigterm_returns():
-            try:
-                server.run()
-            except SystemExit:  # uvicorn's start-up failure (e.g. the port taken meanwhile)
-                message = f"the service could not start on {settings.host}:{settings.port}"
-                raise OSError(message) from None
-        if signal.SIGINT in signals:  # shut down gracefully, then the exit code of Ctrl-C
-            raise KeyboardInterrupt
+        run_until_stopped(uvicorn.Server(uvicorn.Config(build_app(settings), **options)))
         return
     os.environ[ENVIRONMENT] = json.dumps(asdict(settings))
     uvicorn.run(
@@ -263,7 +268,8 @@ def build_label_app(label: LabelSettings, service: ServeSettings | None = None):
 def serve_label(
     label: LabelSettings, host: str = "127.0.0.1", port: int = 8000, open_browser: bool = True
 ) -> None:
-    """Run the labelling app until Ctrl-C; every change is already saved when it stops."""
+    """Run the labelling app until SIGTERM (returns) or Ctrl-C (``KeyboardInterrupt``, exit
+    code 130); every change is already saved when it stops."""
     import webbrowser
 
     uvicorn = require("serve", "uvicorn")
@@ -278,4 +284,6 @@ def serve_label(
     )
     if open_browser:
         threading.Timer(1.5, webbrowser.open, [url]).start()
-    uvicorn.run(app, host=host, port=port, log_level="warning")
+    run_until_stopped(
+        uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="warning"))
+    )
