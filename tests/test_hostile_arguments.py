@@ -85,6 +85,12 @@ def test_the_learning_rate_is_bounded(capsys, lr):
     assert "train.lr must be > 0 and <= 10" in err
 
 
+@pytest.mark.parametrize("gamma", ["1.5", "1e38", "0", "-0.5", ".inf", "nan"])
+def test_the_learning_rate_decay_is_bounded(capsys, gamma):
+    err = error_of(capsys, "model-summary", "--config", CPU_SMALL, f"train.lr_gamma={gamma}")
+    assert "train.lr_gamma must be > 0 and <= 1" in err
+
+
 def test_a_predictions_json_nested_100000_deep(tmp_path, capsys):
     from sgdn.io import MAX_JSON_DEPTH
 

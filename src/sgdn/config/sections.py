@@ -118,8 +118,9 @@ class TrainConfig:
             f"train.lr must be > 0 and <= {MAX_LR:g}, got {self.lr} (the paper's is 1e-4)",
         )
         _check(
-            _finite(self.lr_gamma) and self.lr_gamma > 0,
-            f"train.lr_gamma must be > 0, got {self.lr_gamma}",
+            _finite(self.lr_gamma) and 0 < self.lr_gamma <= 1,
+            f"train.lr_gamma must be > 0 and <= 1 (the rate is multiplied by it at each "
+            f"milestone; the paper's is 0.5), got {self.lr_gamma}",
         )
         _check(
             _finite(self.weight_decay) and self.weight_decay >= 0,
