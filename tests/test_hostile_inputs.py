@@ -242,3 +242,35 @@ def test_training_on_labels_that_are_all_empty_warns():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert warn_if_unlabelled(object(), None) is None  # nothing to check
+
+
+# --- sgdn label: files found in its output folder -------------------------------------------
+
+
+@pytest.mark.parametrize("stored", ["[]", "3", '"text"', "null"])
+def test_a_label_document_that_is_not_an_object_is_kept_not_a_500(tmp_path, stored):
+    from fastapi.testclient import TestClient
+
+    from sgdn.label.session import LabelSession, LabelSettings
+    from sgdn.serve.app import create_app
+
+    (tmp_path / "images").mkdir()
+    cv2.imwrite(str(tmp_path / "images" / "a.png"), np.full((48, 64, 3), 128, np.uint8))
+    out = tmp_path / "out"
+    for opened_first in (True, False):  # the page opens the image first; a client may not
+        out.mkdir(exist_ok=True)
+        (out / "aGrasps.json").write_text(stored)
+        session = LabelSession(LabelSettings(tmp_path / "images", out))
+        app = create_app(None, labelling=session)
+        with TestClient(app, raise_server_exceptions=False) as client:
+            if opened_first:
+                opened = client.get("/v1/label/images/0")
+                assert opened.status_code == 200, opened.text
+                (message,) = opened.json()["messages"]
+                assert "aGrasps.json cannot be read" in message and "not an object" in message
+            saved = client.put("/v1/label/images/0", json={"items": []})
+        assert saved.status_code == 200, saved.text
+        assert "kept the earlier aGrasps.json as" in saved.json()["messages"][0]
+        (kept,) = out.glob("aGrasps.json.unreadable-*")
+        assert kept.read_text() == stored
+        shutil.rmtree(out)

@@ -28,6 +28,7 @@ class ImageEntry:
     out_dir: Path
     shape: tuple[int, int] | None = None  # (H, W) once opened
     keep: dict[Path, str] = field(default_factory=dict)  # files to rename on the first save
+    examined: bool = False  # its files in the output folder were looked at (keep is known)
 
     @property
     def label_path(self) -> Path:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import json
 import threading
 import time
 from dataclasses import dataclass
@@ -192,6 +193,8 @@ class LabelSession:
         except DocumentError as error:
             raise LabelError(422, f"not saved: {error}") from None
         text, label = saved_label(document, shape, self.region)
+        if not entry.examined:  # saved before it was opened: keep what it would have kept
+            self._saved_document(entry, shape, [])
         messages = []
         with self._lock:
             for path, why in list(entry.keep.items()):
@@ -269,6 +272,7 @@ class LabelSession:
 
     def _saved_document(self, entry: ImageEntry, shape, messages: list[str]):
         """The saved document (module docstring), or ``(None, None)``."""
+        entry.examined = True
         label_text = None
         if entry.label_path.exists():
             try:
@@ -278,6 +282,8 @@ class LabelSession:
         if entry.document_path.exists():
             try:
                 stored = loads_json(read_text_file(entry.document_path, "JSON"))
+                if not isinstance(stored, dict):  # another tool's file, or a damaged one
+                    raise ValueError(f"its JSON is {json.dumps(stored)[:40]}, not an object")
                 digest = stored.pop("label_sha256", None)
                 for key in ("image", "image_size", "gripper_base_px"):
                     stored.pop(key, None)
