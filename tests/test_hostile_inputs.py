@@ -116,12 +116,14 @@ def predict(capsys, folder: Path, *args) -> tuple[int, str]:
 
 
 def test_predict_of_a_1x1_image_is_a_counted_failure(capsys, photo, tmp_path):
-    code, text = predict(
-        capsys, photo, str(photo / "one.png"), str(photo / "a.png"), "--out", tmp_path
-    )
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"not a PNG")
+    inputs = [photo / "one.png", broken, photo / "a.png"]
+    code, text = predict(capsys, photo, *inputs, "--out", tmp_path / "o")
     assert code == 1, text
     assert "one.png: skipped" in text and "at least 16 px" in text and "Traceback" not in text
-    assert list(json.loads((tmp_path / "predictions.json").read_text())["images"]) != []
+    assert "skipped 2 of 3 image(s): 1 smaller than 16 px a side, 1 could not be read" in text
+    assert list(json.loads((tmp_path / "o" / "predictions.json").read_text())["images"]) != []
 
 
 def test_predict_top_k_0_is_one_error_before_the_work(capsys, photo, tmp_path):

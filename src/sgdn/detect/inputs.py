@@ -29,6 +29,11 @@ class ImageTooLarge(ValueError):
     """An image over :data:`MAX_IMAGE_PIXELS` (the message says its size and the limit)."""
 
 
+class ImageTooSmall(ValueError):
+    """An image with a side under :data:`MIN_IMAGE_SIDE` pixels (the message says its size and
+    the limit)."""
+
+
 def check_image_pixels(width: int, height: int, what: str = "the image") -> None:
     """:class:`ImageTooLarge` saying the size and the limit when ``width x height`` exceeds
     :data:`MAX_IMAGE_PIXELS`."""
@@ -102,10 +107,10 @@ def load_rgb(image: ImageInput) -> np.ndarray:
 
 
 def check_image_side(height: int, width: int, what: str = "the image") -> None:
-    """ValueError when a side of an image is under :data:`MIN_IMAGE_SIDE` pixels, saying its
-    size and the limit (0 x W images included)."""
+    """:class:`ImageTooSmall` (a ValueError) when a side of an image is under
+    :data:`MIN_IMAGE_SIDE` pixels, saying its size and the limit (0 x W images included)."""
     if min(height, width) < MIN_IMAGE_SIDE:
-        raise ValueError(
+        raise ImageTooSmall(
             f"{what} is {width} x {height} px, too small to detect grasps in: each side must be "
             f"at least {MIN_IMAGE_SIDE} px (the network's coarsest cell)"
         )

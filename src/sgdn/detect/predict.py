@@ -8,8 +8,8 @@ best one outlined in yellow; confidence / angle / width maps beside it), plus
 each image named by its loader's id (:func:`sgdn.data.spec.image_id_of_file`: ``pcd0100`` for
 Cornell's ``pcd0100r.png``), so the file scores against the dataset it came from.
 
-An image (or depth map) that cannot be read is skipped, named and counted; the others are
-written all the same.
+An image (or depth map) that cannot be read or used (an image under ``MIN_IMAGE_SIDE`` px a
+side) is skipped, named and counted by reason; the others are written all the same.
 
 Nothing is overwritten unasked (:func:`plan_outputs`, before any detection): an ``OUT`` that
 holds any of these files (an earlier run's results, or a user's ``cam.json`` beside
@@ -22,6 +22,7 @@ would be the combined file (``predictions.png``) is refused: rename it.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -29,7 +30,7 @@ import numpy as np
 
 from sgdn.data.spec import image_id_of_file
 from sgdn.detect.detector import Detection, GraspDetector
-from sgdn.detect.inputs import load_rgb, read_depth
+from sgdn.detect.inputs import MIN_IMAGE_SIDE, ImageTooSmall, load_rgb, read_depth
 from sgdn.geometry import TriangleGrasp
 
 
@@ -60,13 +61,17 @@ def predict_files(
         raise ValueError("depth maps need the camera intrinsics to compute 7D poses")
     out = Path(out)
     images = plan_outputs(images, out, overwrite, log)
-    predictions, skipped = {}, {}
+    predictions, skipped, reasons = {}, {}, Counter()
     for image_path, depth_path in zip(images, depth_files, strict=True):
+        stage = "could not be read"
         try:
             rgb = load_rgb(image_path)
+            stage = "had an unusable depth map" if depth_path else "failed in detection"
             result = _detect_one(detector, rgb, depth_path, camera, top_k, top_down, overlays)
-        except (OSError, ValueError) as error:  # unreadable image or depth: skip, name, count
+        except (OSError, ValueError) as error:  # unusable image or depth: skip, name, count
             skipped[str(image_path)] = str(error)
+            too_small = isinstance(error, ImageTooSmall)
+            reasons[f"smaller than {MIN_IMAGE_SIDE} px a side" if too_small else stage] += 1
             log(f"{image_path.name}: skipped ({error})")
             continue
         image_id = image_id_of_file(image_path)
@@ -82,7 +87,8 @@ def predict_files(
     write_predictions(out / COMBINED, predictions)
     log(f"wrote {len(predictions)} result(s) to {out}")
     if skipped:
-        log(f"skipped {len(skipped)} of {len(images)} image(s) that could not be read")
+        why = ", ".join(f"{count} {reason}" for reason, count in reasons.most_common())
+        log(f"skipped {len(skipped)} of {len(images)} image(s): {why}")
     return predictions, skipped
 
 
