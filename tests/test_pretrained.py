@@ -106,7 +106,7 @@ def test_predict_and_eval_with_a_named_model(tmp_path, capsys, cornell_samples):
     grasp = written["grasps"][0]
     # on the remote control: its labelled grasps are centred at x 280-290, y 270-335
     assert 260 <= grasp["x"] <= 310 and 250 <= grasp["y"] <= 370
-    assert main(["predict", "--model", "nope", str(image), "--out", str(tmp_path)]) == 2
+    assert main(["predict", "--model", "nope", str(image), "--out", str(tmp_path / "o")]) == 2
     assert "known models" in capsys.readouterr().err
 
 
