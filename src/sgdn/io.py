@@ -10,6 +10,7 @@ file's ``0600``. A process killed mid-write leaves only such a temporary file, w
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
@@ -182,6 +183,15 @@ def read_text_file(path: str | Path, what: str = "text") -> str:
             f"{path}: not a {what} file (byte {error.object[error.start]:#04x} at offset "
             f"{error.start} is not UTF-8 text)"
         ) from None
+
+
+def sha256_of(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes, as hex (read in 1 MB blocks)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def read_number_lines(

@@ -17,13 +17,14 @@ its sha256 for the table (``benchmarks/ship_model.py`` does both).
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import torch
+
+from sgdn.io import sha256_of
 
 FOLDER = Path(str(resources.files(__name__)))
 MAX_BYTES = 25 * 1024 * 1024  # a shipped model stays below this
@@ -66,14 +67,6 @@ def entry(name: str) -> PretrainedModel:
     if name not in REGISTRY:
         raise ValueError(f"unknown pretrained model {name!r}; known models: {available()}")
     return REGISTRY[name]
-
-
-def sha256_of(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def model_path(name: str) -> Path:
