@@ -115,6 +115,58 @@ def test_a_second_predict_into_its_out_is_refused_unless_overwrite(checkpoint, t
     assert run(capsys, *predict, second, "--overwrite")[0] == 0
 
 
+def test_overwrite_removes_the_earlier_runs_outputs_and_nothing_else(checkpoint, tmp_path, capsys):
+    cornell, other, later = write_images(tmp_path / "in", "pcd0100r", "b", "c")
+    out = tmp_path / "P"
+    write_images(out, "holiday")  # the user's files in --out: never removed
+    (out / "notes.json").write_text('{"mine": true}')
+    predict = ["predict", "--checkpoint", checkpoint, "--out", out]
+    assert run(capsys, *predict, cornell, other)[0] == 0
+    record = json.loads((out / "pcd0100r.json").read_text())  # named by the file, the id inside
+    assert record["id"] == "pcd0100" and (out / "pcd0100r_overlay.png").is_file()
+    (out / "b.json").write_text('{"edited": true}')  # changed since sgdn wrote it: kept
+    manifest = json.loads((out / ".sgdn-predict.json").read_text())
+    manifest["files"].update({"holiday.png": None, "../outside.json": None})  # not sgdn's names
+    (out / ".sgdn-predict.json").write_text(json.dumps(manifest))
+    (tmp_path / "outside.json").write_text("{}")
+    code, said, _ = run(capsys, *predict, later, "--overwrite")
+    assert code == 0 and "removed 4 file(s) of the earlier sgdn predict run" in said
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".sgdn-predict.json", "b.json", "c.json", "c_overlay.png", "holiday.png", "notes.json",
+        "predictions.json",
+    ]  # fmt: skip
+    assert (tmp_path / "outside.json").exists()
+    ids = [i["id"] for i in json.loads((out / "predictions.json").read_text())["images"]]
+    assert ids == ["c"]
+
+
+def write_video(path: Path, frames: int = 3) -> Path:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10, (64, 48))
+    for frame in np.random.default_rng(0).integers(0, 255, (frames, 48, 64, 3), dtype=np.uint8):
+        writer.write(frame)
+    writer.release()
+    return path
+
+
+def test_video_and_camera_into_an_out_with_results_are_refused(checkpoint, tmp_path, capsys):
+    video = write_video(tmp_path / "clip.mp4")
+    (image,) = write_images(tmp_path / "in", "a")
+    out = tmp_path / "P"
+    predict = ["predict", "--checkpoint", checkpoint, "--out", out]
+    assert run(capsys, *predict, "--video", video)[0] == 0
+    for source in (["--video", video], ["--camera", "0"], [image]):
+        err = refused(capsys, *predict, *source)
+        assert "pass --overwrite" in err and "frames.jsonl" in err and "video.mp4" in err
+    assert run(capsys, *predict, image, "--overwrite")[0] == 0  # the video's files go
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".sgdn-predict.json", "a.json", "a_overlay.png", "predictions.json"
+    ]  # fmt: skip
+    assert "a.json" in refused(capsys, *predict, "--camera", "0")  # an image run's results too
+    assert run(capsys, *predict, "--video", video, "--overwrite")[0] == 0
+    assert sorted(p.name for p in out.iterdir()) == [".sgdn-predict.json", "frames.jsonl",
+                                                    "video.mp4"]  # fmt: skip
+
+
 def test_an_image_named_predictions_is_refused(checkpoint, tmp_path, capsys):
     images = write_images(tmp_path / "in", "a", "predictions")
     err = refused(capsys, "predict", "--checkpoint", checkpoint, *images, "--out", tmp_path / "P")

@@ -89,8 +89,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _video(args: argparse.Namespace, source) -> int:
-    from sgdn.detect.video import predict_video
+    from sgdn.detect.video import plan_video_outputs, predict_video
 
+    plan_video_outputs(Path(args.out), args.overwrite)  # before the model loads
     detector = detector_from_args(args)
-    predict_video(detector, source, args.out, args.top_k, args.max_frames)
+    predict_video(detector, source, args.out, args.top_k, args.max_frames, overwrite=args.overwrite)
     return 0

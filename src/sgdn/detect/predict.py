@@ -12,11 +12,12 @@ An image (or depth map) that cannot be read or used (an image under ``MIN_IMAGE_
 side) is skipped, named and counted by reason; the others are written all the same.
 
 Nothing is overwritten unasked (:func:`plan_outputs`, before any detection): an ``OUT`` that
-holds any of these files (an earlier run's results, or a user's ``cam.json`` beside
-``cam.png``) is refused unless ``overwrite``, since merging would mix two runs' settings in one
-``predictions.json``; with ``overwrite``, inputs that are outputs of this run (the overlays of
-an earlier run into the image folder) are left out, not detected on. An image whose own JSON
-would be the combined file (``predictions.png``) is refused: rename it.
+holds any of these files (a user's ``cam.json`` beside ``cam.png``) or an earlier run's
+(:mod:`sgdn.detect.outputs`) is refused unless ``overwrite``, since merging would mix two runs'
+settings in one ``predictions.json``; with ``overwrite``, the earlier run's files are removed
+before the first write, and inputs that are outputs of this run or of the earlier one (the
+overlays of an earlier run into the image folder) are left out, not detected on. An image whose
+own JSON would be the combined file (``predictions.png``) is refused: rename it.
 """
 
 from __future__ import annotations
@@ -31,6 +32,13 @@ import numpy as np
 from sgdn.data.spec import image_id_of_file
 from sgdn.detect.detector import Detection, GraspDetector
 from sgdn.detect.inputs import MIN_IMAGE_SIDE, ImageTooSmall, load_rgb, read_depth
+from sgdn.detect.outputs import (
+    COMBINED,
+    check_outputs,
+    output_names,
+    record_outputs,
+    remove_earlier_outputs,
+)
 from sgdn.geometry import TriangleGrasp
 
 
@@ -61,7 +69,12 @@ def predict_files(
         raise ValueError("depth maps need the camera intrinsics to compute 7D poses")
     out = Path(out)
     images = plan_outputs(images, out, overwrite, log)
-    predictions, skipped, reasons = {}, {}, Counter()
+    if overwrite:
+        remove_earlier_outputs(out, log)
+    per_image = 2 if overlays else 1  # of output_names: the JSON, and the overlay
+    planned = [name for image in images for name in output_names(image)[:per_image]]
+    record_outputs(out, [*planned, COMBINED], done=False)
+    predictions, skipped, reasons, written = {}, {}, Counter(), []
     for image_path, depth_path in zip(images, depth_files, strict=True):
         stage = "could not be read"
         try:
@@ -78,26 +91,21 @@ def predict_files(
         record = {"image": str(image_path), "id": image_id, **result.as_dict()}
         json_name, overlay_name = output_names(image_path)
         atomic_write_json(out / json_name, record)
+        written.append(json_name)
         if overlays:
             zoom = float(max(1, round(256 / rgb.shape[0])))  # enlarge small images
             panel = overlay_panel(rgb, result.grasps, result.maps, zoom=zoom)
             save_png(out / overlay_name, panel)
+            written.append(overlay_name)
         predictions[image_id] = result.grasps
         log(f"{image_path.name}: {len(result.grasps)} grasp(s); best {describe(result.best)}")
     write_predictions(out / COMBINED, predictions)
+    record_outputs(out, [*written, COMBINED], done=True)
     log(f"wrote {len(predictions)} result(s) to {out}")
     if skipped:
         why = ", ".join(f"{count} {reason}" for reason, count in reasons.most_common())
         log(f"skipped {len(skipped)} of {len(images)} image(s): {why}")
     return predictions, skipped
-
-
-COMBINED = "predictions.json"
-
-
-def output_names(image: Path) -> tuple[str, str]:
-    """The per-image outputs' file names: ``<stem>.json`` and ``<stem>_overlay.png``."""
-    return f"{image.stem}.json", f"{image.stem}_overlay.png"
 
 
 def plan_outputs(images: Sequence[Path], out: Path, overwrite: bool, log=print) -> list[Path]:
@@ -114,15 +122,9 @@ def plan_outputs(images: Sequence[Path], out: Path, overwrite: bool, log=print) 
                 "rename the image"
             )
     outputs = {out / COMBINED} | {out / name for image in images for name in output_names(image)}
-    resolved = {p.resolve() for p in outputs}
-    own = [p for p in images if p.resolve() in resolved]
-    existing = sorted(p for p in outputs if p.exists())
-    if existing and not overwrite:
-        names = ", ".join(p.name for p in existing[:3]) + (", ..." if len(existing) > 3 else "")
-        raise ValueError(
-            f"{out} already holds {len(existing)} file(s) this run would replace ({names}): "
-            "pass --overwrite to replace them, or choose another --out"
-        )
+    earlier = check_outputs(out, outputs, overwrite)
+    replaced = {p.resolve() for p in outputs | set(earlier)}
+    own = [p for p in images if p.resolve() in replaced]
     if own:
         log(f"left out {len(own)} image(s) in {out} that are outputs of sgdn predict")
         images = [p for p in images if p not in own]

@@ -5,7 +5,9 @@ ones, so detection never waits for decoding; the frames waiting when the network
 detected together, up to ``max_batch`` (a camera that runs faster than the network is never
 more than a few frames behind). Writes ``OUT/video.mp4`` (the frames with the detected
 triangles) and ``OUT/frames.jsonl`` (``{"frame", "time_s", "grasps", "no_grasp"}`` a line, the
-grasp keys of PRED.json in the frame's pixels).
+grasp keys of PRED.json in the frame's pixels). An ``OUT`` holding either, or an earlier run's
+results, is refused before any work unless ``overwrite`` (:func:`plan_video_outputs`), which
+removes the earlier run's files first (:mod:`sgdn.detect.outputs`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import time
 from pathlib import Path
 
 from sgdn.detect.detector import GraspDetector
-from sgdn.io import atomic_write
+from sgdn.detect.outputs import VIDEO_OUTPUTS, check_outputs, record_outputs, remove_earlier_outputs
+from sgdn.io import atomic_write, check_writable
 
 _END = object()
 
@@ -50,6 +53,14 @@ def open_source(source: str | int):
     return capture
 
 
+def plan_video_outputs(out: Path, overwrite: bool) -> None:
+    """Refuse, before any work, an ``out`` holding ``video.mp4``, ``frames.jsonl`` or an
+    earlier run's results unless ``overwrite`` (``ValueError``: exit 2), and one that cannot
+    be written."""
+    check_outputs(out, [out / name for name in VIDEO_OUTPUTS], overwrite)
+    check_writable(out / VIDEO_OUTPUTS[0])
+
+
 def predict_video(
     detector: GraspDetector,
     source: str | int,
@@ -58,17 +69,22 @@ def predict_video(
     max_frames: int | None = None,
     max_batch: int = 4,
     log=print,
+    overwrite: bool = False,
 ) -> dict:
     """Detect grasps in every frame of ``source`` (module docstring); returns ``{"frames",
-    "seconds", "fps"}`` (frames per second end to end: reading, detection, drawing, writing)."""
+    "seconds", "fps"}`` (frames per second end to end: reading, detection, drawing, writing).
+    ``overwrite``: see the module docstring."""
     import cv2
 
     from sgdn.detect.drawing import draw_grasps
 
+    out = Path(out)
+    plan_video_outputs(out, overwrite)
     capture = open_source(source)
     rate = capture.get(cv2.CAP_PROP_FPS) or 30.0
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if overwrite:
+        remove_earlier_outputs(out, log)
+    record_outputs(out, VIDEO_OUTPUTS, done=False)
     frames: queue.Queue = queue.Queue(maxsize=2 * max_batch)
     stop = threading.Event()
     reader = threading.Thread(target=_reader, args=(capture, frames, max_frames, stop), daemon=True)
@@ -103,6 +119,7 @@ def predict_video(
     atomic_write(
         out / "frames.jsonl", lambda f: f.write("".join(f"{ln}\n" for ln in lines).encode())
     )
+    record_outputs(out, ["video.mp4"] * (writer is not None) + ["frames.jsonl"], done=True)
     if count == 0:
         raise ValueError(f"no frame could be read from {source}")
     result = {"frames": count, "seconds": seconds, "fps": count / seconds if seconds else 0.0}
