@@ -246,7 +246,14 @@ def test_training_on_labels_that_are_all_empty_warns():
         assert warn_if_unlabelled(object(), None) is None  # nothing to check
 
 
-# --- sgdn label: files found in its output folder -------------------------------------------
+# --- sgdn label: files found in its output folder and documents sent to it ------------------
+
+
+def images_to_label(tmp_path: Path) -> Path:
+    """A folder holding one grey 64 x 48 image, ``a.png``."""
+    (tmp_path / "images").mkdir()
+    cv2.imwrite(str(tmp_path / "images" / "a.png"), np.full((48, 64, 3), 128, np.uint8))
+    return tmp_path / "images"
 
 
 @pytest.mark.parametrize("stored", ["[]", "3", '"text"', "null"])
@@ -256,13 +263,11 @@ def test_a_label_document_that_is_not_an_object_is_kept_not_a_500(tmp_path, stor
     from sgdn.label.session import LabelSession, LabelSettings
     from sgdn.serve.app import create_app
 
-    (tmp_path / "images").mkdir()
-    cv2.imwrite(str(tmp_path / "images" / "a.png"), np.full((48, 64, 3), 128, np.uint8))
-    out = tmp_path / "out"
+    images, out = images_to_label(tmp_path), tmp_path / "out"
     for opened_first in (True, False):  # the page opens the image first; a client may not
         out.mkdir(exist_ok=True)
         (out / "aGrasps.json").write_text(stored)
-        session = LabelSession(LabelSettings(tmp_path / "images", out))
+        session = LabelSession(LabelSettings(images, out))
         app = create_app(None, labelling=session)
         with TestClient(app, raise_server_exceptions=False) as client:
             if opened_first:
@@ -276,3 +281,17 @@ def test_a_label_document_that_is_not_an_object_is_kept_not_a_500(tmp_path, stor
         (kept,) = out.glob("aGrasps.json.unreadable-*")
         assert kept.read_text() == stored
         shutil.rmtree(out)
+
+
+@pytest.mark.parametrize("kind", [[], {}, None, 3])
+def test_a_saved_item_whose_kind_is_not_text_is_a_422(tmp_path, kind):
+    from fastapi.testclient import TestClient
+
+    from sgdn.label.session import LabelSession, LabelSettings
+    from sgdn.serve.app import create_app
+
+    session = LabelSession(LabelSettings(images_to_label(tmp_path), tmp_path / "out"))
+    with TestClient(create_app(None, labelling=session), raise_server_exceptions=False) as client:
+        saved = client.put("/v1/label/images/0", json={"items": [{"kind": kind}]})
+    assert saved.status_code == 422, saved.text
+    assert "items[0].kind must be 'grasp', 'paint' or 'erase'" in saved.json()["error"]

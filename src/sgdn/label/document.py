@@ -197,7 +197,7 @@ def _item(record: Any, where: str) -> DrawnGrasp | Stroke:
         "paint": {"kind", "points", "radius", "mode", "theta", "width"},
         "erase": {"kind", "points", "radius"},
     }
-    if kind not in fields:
+    if not isinstance(kind, str) or kind not in fields:  # a list or an object is unhashable
         raise DocumentError(f"{where}.kind must be 'grasp', 'paint' or 'erase', got {kind!r}")
     missing = sorted(fields[kind] - set(record))
     unknown = sorted(set(record) - fields[kind])
