@@ -116,12 +116,14 @@ def predict(capsys, folder: Path, *args) -> tuple[int, str]:
 
 
 def test_predict_of_a_1x1_image_is_a_counted_failure(capsys, photo, tmp_path):
-    code, text = predict(
-        capsys, photo, str(photo / "one.png"), str(photo / "a.png"), "--out", tmp_path
-    )
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"not a PNG")
+    inputs = [photo / "one.png", broken, photo / "a.png"]
+    code, text = predict(capsys, photo, *inputs, "--out", tmp_path / "o")
     assert code == 1, text
     assert "one.png: skipped" in text and "at least 16 px" in text and "Traceback" not in text
-    assert list(json.loads((tmp_path / "predictions.json").read_text())["images"]) != []
+    assert "skipped 2 of 3 image(s): 1 smaller than 16 px a side, 1 could not be read" in text
+    assert list(json.loads((tmp_path / "o" / "predictions.json").read_text())["images"]) != []
 
 
 def test_predict_top_k_0_is_one_error_before_the_work(capsys, photo, tmp_path):
@@ -242,3 +244,54 @@ def test_training_on_labels_that_are_all_empty_warns():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert warn_if_unlabelled(object(), None) is None  # nothing to check
+
+
+# --- sgdn label: files found in its output folder and documents sent to it ------------------
+
+
+def images_to_label(tmp_path: Path) -> Path:
+    """A folder holding one grey 64 x 48 image, ``a.png``."""
+    (tmp_path / "images").mkdir()
+    cv2.imwrite(str(tmp_path / "images" / "a.png"), np.full((48, 64, 3), 128, np.uint8))
+    return tmp_path / "images"
+
+
+@pytest.mark.parametrize("stored", ["[]", "3", '"text"', "null"])
+def test_a_label_document_that_is_not_an_object_is_kept_not_a_500(tmp_path, stored):
+    from fastapi.testclient import TestClient
+
+    from sgdn.label.session import LabelSession, LabelSettings
+    from sgdn.serve.app import create_app
+
+    images, out = images_to_label(tmp_path), tmp_path / "out"
+    for opened_first in (True, False):  # the page opens the image first; a client may not
+        out.mkdir(exist_ok=True)
+        (out / "aGrasps.json").write_text(stored)
+        session = LabelSession(LabelSettings(images, out))
+        app = create_app(None, labelling=session)
+        with TestClient(app, raise_server_exceptions=False) as client:
+            if opened_first:
+                opened = client.get("/v1/label/images/0")
+                assert opened.status_code == 200, opened.text
+                (message,) = opened.json()["messages"]
+                assert "aGrasps.json cannot be read" in message and "not an object" in message
+            saved = client.put("/v1/label/images/0", json={"items": []})
+        assert saved.status_code == 200, saved.text
+        assert "kept the earlier aGrasps.json as" in saved.json()["messages"][0]
+        (kept,) = out.glob("aGrasps.json.unreadable-*")
+        assert kept.read_text() == stored
+        shutil.rmtree(out)
+
+
+@pytest.mark.parametrize("kind", [[], {}, None, 3])
+def test_a_saved_item_whose_kind_is_not_text_is_a_422(tmp_path, kind):
+    from fastapi.testclient import TestClient
+
+    from sgdn.label.session import LabelSession, LabelSettings
+    from sgdn.serve.app import create_app
+
+    session = LabelSession(LabelSettings(images_to_label(tmp_path), tmp_path / "out"))
+    with TestClient(create_app(None, labelling=session), raise_server_exceptions=False) as client:
+        saved = client.put("/v1/label/images/0", json={"items": [{"kind": kind}]})
+    assert saved.status_code == 422, saved.text
+    assert "items[0].kind must be 'grasp', 'paint' or 'erase'" in saved.json()["error"]
