@@ -162,7 +162,7 @@ def public_spec(spec: str) -> str:
 
 def records(args, rows: list[dict], command: str, cpu: str, date: str) -> list[dict]:
     """The results/accuracy.json records of a sweep, one per scale."""
-    model = args.model or Path(args.checkpoint).name
+    model = args.model_name or args.model or Path(args.checkpoint).name
     return [
         {
             "id": f"{args.record}-x{row['scale']:g}",
@@ -198,6 +198,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--json", dest="json_out", help="write the sweep as JSON to this file")
     parser.add_argument("--record", help="record id prefix: add the rows to results/accuracy.json")
     parser.add_argument("--data-name", help="the public data's name for the record (no paths)")
+    parser.add_argument(
+        "--model-name", help="the record's name of the model (default: --model, or the file's)"
+    )
     parser.add_argument("--results", default=str(ROOT / "results" / "accuracy.json"))
     args = parser.parse_args(argv)
     if args.record and not args.data_name:

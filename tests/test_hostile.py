@@ -73,6 +73,14 @@ def test_train_refuses_a_finished_run_unless_resume_or_overwrite(tmp_path, capsy
     assert not set(events) & set((out / "tensorboard").iterdir())  # old events gone
 
 
+def test_a_run_stopped_by_a_bad_argument_can_be_run_again(tmp_path, capsys):
+    out = tmp_path / "run"
+    bad = ["train", "--data", "synth:6:0:64", "--out", out, *TINY_TRAIN, "data.train_repeats=[1,1]"]
+    assert "train_repeats" in error_of(capsys, *bad)  # after the outputs were checked
+    assert not [p for p in out.rglob("*") if not p.is_dir()]
+    assert run(capsys, "train", "--data", "synth:6:0:64", "--out", out, *TINY_TRAIN)[0] == 0
+
+
 def test_a_diverging_run_stops_and_writes_no_non_finite_checkpoint(tmp_path, capsys, monkeypatch):
     step = torch.optim.Adam.step
 

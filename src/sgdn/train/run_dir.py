@@ -68,13 +68,14 @@ class RunDirectory:
     def claim(self, overwrite: bool = False) -> None:
         """Make sure a new run does not mix with or replace an earlier one.
 
-        A folder that is missing or empty is fine. One with files is refused (they would be
-        overwritten and TensorBoard would mix runs), unless ``overwrite``: then this run's
-        outputs (:attr:`OUTPUTS`) are deleted; other files stay.
+        A folder that is missing or holds no file (empty folders only: what a run that stopped
+        on a bad argument left) is fine. One with files is refused (they would be overwritten
+        and TensorBoard would mix runs), unless ``overwrite``: then this run's outputs
+        (:attr:`OUTPUTS`) are deleted; other files stay.
         """
         if self.path.exists() and not self.path.is_dir():
             raise NotADirectoryError(f"run directory {self.path} is a file")
-        if not self.path.is_dir() or not any(self.path.iterdir()):
+        if not self.path.is_dir() or not any(not p.is_dir() for p in self.path.rglob("*")):
             return
         if not overwrite:
             raise FileExistsError(
