@@ -132,9 +132,9 @@ def test_serve_sim_and_label_take_a_shipped_model_name():
 
 
 def test_tabletop_small_was_trained_with_the_shipped_config():
-    """The card says: configs/tabletop_small.yaml as shipped in this version of sgdn, started
-    from ImageNet alone (the config starts from the shipped model; the card's commands say
-    ``model.init_weights=null``)."""
+    """The card says: configs/tabletop_small.yaml as shipped in this version of sgdn, in two
+    steps: from ImageNet alone (``model.init_weights=null``), then fine-tuned from that model
+    with the config's zoom range (the shipped config names its start, the earlier model)."""
     from dataclasses import asdict
 
     from sgdn.checkpoint import checkpoint_config, load_checkpoint
@@ -142,15 +142,16 @@ def test_tabletop_small_was_trained_with_the_shipped_config():
 
     shipped = checkpoint_config(load_checkpoint(pretrained.model_path("tabletop-small")))
     config = load_config(Path(__file__).resolve().parents[1] / "configs" / "tabletop_small.yaml")
-    assert config.model.init_weights == "tabletop-small"
-    assert shipped.model.init_weights is None
-    assert asdict(shipped.model) == {**asdict(config.model), "init_weights": None}
+    assert config.model.init_weights == shipped.model.init_weights == "tabletop-small"
+    assert asdict(shipped.model) == asdict(config.model)
+    assert asdict(shipped.data.augment) == asdict(config.data.augment)  # zoom 0.5-2 included
     card = pretrained.card("tabletop-small")
     reproduce = card.split("## Reproduce", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
-    assert "model.init_weights=null" in reproduce
-    assert asdict(shipped.train)["epochs"] == config.train.epochs
-    assert asdict(shipped.train)["lr_milestones"] == config.train.lr_milestones
-    assert asdict(shipped.data.augment) == asdict(config.data.augment)
+    assert "model.init_weights=null" in reproduce and "--init-weights" in reproduce
+    step2 = reproduce.split("--init-weights", 1)[1]  # the command that made the shipped file
+    assert f"train.epochs={shipped.train.epochs} " in step2
+    assert float(step2.split("train.lr=", 1)[1].split()[0]) == shipped.train.lr
+    assert f'"train.lr_milestones={list(shipped.train.lr_milestones)}"'.replace(" ", "") in step2
     assert shipped.data.region_opening_fraction == config.data.region_opening_fraction
     # the shipped file's train.* decoding keys (an earlier release) read as its detect section
     assert asdict(shipped.detect) == asdict(config.detect)

@@ -1,6 +1,7 @@
 # Real tabletop photos on a CPU: SGDN with the ImageNet EfficientNet-Lite0 backbone (offline
 # weights, fine-tuned), the whole network started from the shipped grasp model tabletop-small
-# (itself trained with this recipe from ImageNet alone: model.init_weights=null), 160 px
+# (made in two steps, its card says how: this recipe from ImageNet alone, then fine-tuned on
+# every real photo with objects zoomed from half to twice their size), 160 px
 # object-centred crops, images brought to a 640 px longer side so Cornell (640 x 480) and
 # Jacquard (1024 x 1024) objects look alike (then 0.55 of that: a 290 px window), strong
 # photometric and geometric augmentation, and training images decoded once into a cache at
@@ -46,7 +47,7 @@ data:
     long_side: 640
     scale: 0.55
     rotate: true
-    zoom_range: [0.8, 1.25]
+    zoom_range: [0.5, 2.0]  # objects from half to twice their size (docs/experiments.md)
     center: label
     translate_px: 40
     color_jitter: 0.3
