@@ -155,6 +155,16 @@ def test_bench_reports_latency_memory_and_environment(checkpoint, tmp_path, caps
     assert main(["bench", "--checkpoint", str(checkpoint), "--batch-sizes", "0"]) == 2
 
 
+def test_bench_takes_a_shipped_model_by_name(tmp_path):
+    out = tmp_path / "bench.json"
+    args = ["bench", "--model", "tabletop-small", "--batch-sizes", "1", "--warmup", "0",
+            "--iterations", "1", "--image-size", "48x64", "--json", str(out)]  # fmt: skip
+    assert main(args) == 0
+    report = json.loads(out.read_text())
+    assert report["results"][0]["end_to_end"]["images_per_s"] > 0
+    assert main(["bench", "--model", "no-such-model", "--batch-sizes", "1"]) == 2
+
+
 def test_predict_video_writes_an_annotated_mp4_and_a_json_line_per_frame(
     checkpoint, tmp_path, capsys
 ):

@@ -5,15 +5,26 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sgdn.commands._options import add_detect_arguments, add_float_heads_argument, detect_overrides
+from sgdn.commands._options import (
+    add_detect_arguments,
+    add_float_heads_argument,
+    checkpoint_path,
+    detect_overrides,
+)
 
 NAME = "bench"
-HELP = "Benchmark a checkpoint or a config: latency, images/s (network and end to end), memory."
+HELP = (
+    "Benchmark a checkpoint, a shipped model or a config: latency, images/s (network and end to "
+    "end), memory."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo")
+    source.add_argument(
+        "--model", metavar="NAME", help="a model shipped with sgdn (sgdn.pretrained: tabletop-small)"
+    )
     source.add_argument("--config", help="experiment YAML: random weights of its model")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 (default cpu)")
     parser.add_argument("--batch-sizes", default="1,8,32", help="comma separated (default 1,8,32)")
@@ -77,7 +88,7 @@ def make_detectors(args: argparse.Namespace, tmp: str) -> dict:
     if args.overrides and not args.config:
         raise ValueError("config overrides go with --config (a checkpoint carries its config)")
     # --config: its random weights, saved once, so every precision runs the same weights
-    checkpoint = args.checkpoint or _random_checkpoint(args, Path(tmp) / "random.pt")
+    checkpoint = checkpoint_path(args) or _random_checkpoint(args, Path(tmp) / "random.pt")
 
     def build(dtype):
         precision = {} if dtype is None else {"dtype": dtype}
