@@ -23,7 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo")
     source.add_argument(
-        "--model", metavar="NAME", help="a model shipped with sgdn (sgdn.pretrained: tabletop-small)"
+        "--model",
+        metavar="NAME",
+        help="a model shipped with sgdn (sgdn.pretrained: tabletop-small)",
     )
     source.add_argument("--config", help="experiment YAML: random weights of its model")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 (default cpu)")
