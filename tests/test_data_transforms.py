@@ -76,22 +76,6 @@ def test_train_transform_moves_image_and_label_together(seed, hflip):
     assert out.image.shape == (96, 96, 3) and out.label.shape == (96, 96)
 
 
-@pytest.mark.parametrize("log", [False, True])
-def test_zoom_draw_linear_or_in_log_zoom(log):
-    """``zoom_log``: as many samples shrunk by up to half as enlarged by up to twice (median
-    zoom 1); the linear draw of 0.5-2 has its median at 1.25."""
-    cfg = AugmentConfig(crop_size=32, rotate=False, translate_px=0, zoom_range=(0.5, 2.0),
-                        zoom_log=log, center="image")  # fmt: skip
-    transform, rng = build_train_transform(cfg), np.random.default_rng(0)
-    image = np.zeros((32, 32, 3), np.uint8)
-    sample = Sample(image_id="blank", image=image, rectangles=np.zeros((0, 5)))
-    zooms = [
-        math.sqrt(abs(np.linalg.det(transform.affine(sample, rng)[:, :2]))) for _ in range(2000)
-    ]
-    assert 0.5 <= min(zooms) and max(zooms) <= 2.0
-    assert np.median(zooms) == pytest.approx(1.0 if log else 1.25, abs=0.05)
-
-
 def test_rotation_convention_matches_cv2():
     import cv2
 

@@ -154,7 +154,6 @@ class AugmentConfig:
     crop_size: int = 320  # network input side; the paper crops 320 x 320 from Cornell's 640 x 480
     rotate: bool = True  # random angle in [0, 2*pi): the direction is learnt, so all of them
     zoom_range: tuple[float, float] = (0.9, 1.1)  # random zoom about the crop centre
-    zoom_log: bool = False  # draw the zoom uniformly in log(zoom) (shrinking as often as enlarging)
     hflip: bool = False  # mirrors angles too (theta -> pi - theta); off in the paper
     color_jitter: float = 0.0  # max relative brightness / contrast / saturation change
     center: str = "label"  # "label": mean of grasp pixels (paper); "image": image centre

@@ -71,11 +71,7 @@ class TrainTransform:
         if cfg.translate_px:
             center = tuple(np.asarray(center) + rng.uniform(-cfg.translate_px, cfg.translate_px, 2))
         angle = float(rng.uniform(0.0, TWO_PI)) if cfg.rotate else 0.0
-        low, high = cfg.zoom_range
-        if cfg.zoom_log:  # one draw either way: the augmentations after it stay the same
-            zoom = float(np.exp(rng.uniform(np.log(low), np.log(high))))
-        else:
-            zoom = float(rng.uniform(low, high))
+        zoom = float(rng.uniform(*cfg.zoom_range))
         flip = bool(cfg.hflip and rng.random() < 0.5)
         out_center = ((cfg.crop_size - 1) / 2.0, (cfg.crop_size - 1) / 2.0)
         scale = image_scale(image.shape, cfg.scale, cfg.long_side, sample.pixel_scale)
