@@ -46,7 +46,10 @@ def test_model_policies_run_the_detector_path(tmp_path):
     from conftest import write_tiny_checkpoint
 
     checkpoint = write_tiny_checkpoint(tmp_path / "tiny.pt", num_angle_bins=12, seed=0)
-    runs = (("model", None, None, None), ("symmetric", "network", 1, 0.5))
+    runs = (
+        ("model", None, None, None), ("symmetric", "network", 1, 0.5),
+        ("symmetric-checked", None, 3, None),
+    )  # fmt: skip
     for policy, opening, candidates, floor in runs:
         summary = run_trials(
             policy, 2, seed=1, settings=SINGLE, checkpoint=checkpoint, opening=opening,
@@ -66,6 +69,41 @@ def test_model_policies_run_the_detector_path(tmp_path):
     assert detector.candidates == 1  # the demo's detector itself is left as it was
     assert set(metrics) >= {"sim_success_rate", "sim_ci95", "sim_num_trials", "sim_seconds"}
     assert metrics["sim_num_trials"] == 1 and 0.0 <= metrics["sim_success_rate"] <= 1.0
+
+
+def test_symmetric_checked_turns_the_grasp_whose_single_finger_lands_on_a_wall():
+    """``symmetric-checked`` reads the network modulo pi: of a peak and its turn by pi it takes
+    the one whose fingertips are clear in depth, in random order when both are."""
+    import numpy as np
+
+    from sgdn.detect.results import Detection
+    from sgdn.geometry import TriangleGrasp
+    from sgdn.sim.observe import Observation
+    from sgdn.sim.policies import ModelPolicy
+
+    peak = TriangleGrasp(64.0, 48.0, 0.0, 30.0, 20.0)  # single finger at x 79, base at x 49
+
+    class Peaks:  # a detector whose only peak is ``peak``
+        opening, candidates = "network", 1
+
+        def with_settings(self, **overrides):
+            return self
+
+        def detect(self, rgb, depth=None, top_k=1):
+            return Detection([peak], [(peak.theta,)], rgb.shape[:2], np.eye(2, 3))
+
+    def picked(depth, seed):
+        camera = np.array([[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 1], [0, 0, 0, 1]], float)
+        rgb = np.zeros((96, 128, 3), np.uint8)
+        seen = Observation(rgb, depth, (100.0, 100.0, 64.0, 48.0), camera)
+        policy = ModelPolicy(detector=Peaks(), turn="checked")
+        return policy.propose(seen, np.random.default_rng(seed)).grasp.theta
+
+    depth = np.full((96, 128), 1.0, np.float32)
+    depth[40:57, 56:73] = 0.95  # the object
+    assert {round(picked(depth, seed), 3) for seed in range(8)} == {0.0, round(math.pi, 3)}
+    depth[42:55, 75:85] = 0.9  # a wall where the single finger lands
+    assert all(picked(depth, seed) == pytest.approx(math.pi) for seed in range(8))
 
 
 def test_one_way_scenes_hold_only_one_directional_labels():

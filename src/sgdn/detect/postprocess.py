@@ -69,6 +69,15 @@ def clear_first(grasps, angles, request: DetectRequest, foreground, clearance_px
     return [grasps[i] for i in order], [angles[i] for i in order]
 
 
+def read_openings(grasps, depth, shape, foreground, opening: str) -> list[TriangleGrasp]:
+    """``grasps`` with their openings read as ``opening`` says (:data:`sgdn.config.OPENINGS`:
+    ``network`` as decoded, ``depth`` / ``fingers`` widened on ``depth``)."""
+    if opening == "network":
+        return list(grasps)
+    clear = clear_object if opening == "depth" else clear_fingers
+    return clear(grasps, depth, shape, foreground)
+
+
 def postprocess(
     request: DetectRequest,
     found: list[GraspDecoding],
@@ -85,9 +94,7 @@ def postprocess(
     shape = request.rgb.shape[:2]
     if checked and foreground is None and np.shape(request.depth)[:2] == shape:
         foreground = table_foreground(request.depth)  # once, for the openings and the check
-    if settings.opening != "network":
-        clear = clear_object if settings.opening == "depth" else clear_fingers
-        grasps = clear(grasps, request.depth, shape, foreground)
+    grasps = read_openings(grasps, request.depth, shape, foreground, settings.opening)
     if checked:
         grasps, angles = clear_first(grasps, angles, request, foreground, settings.clearance_px)
     return Detection(grasps, angles, shape, affine)

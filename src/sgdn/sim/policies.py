@@ -12,6 +12,9 @@ calibrated camera over a known table would compute them.
 * ``flipped``: the model's grasp turned by ``pi`` (single finger and base swapped);
 * ``symmetric``: the model's grasp or its flip, chosen at random (a detector that cannot tell
   the two apart);
+* ``symmetric-checked``: the detector read modulo ``pi`` as a parallel-jaw detector with a good
+  post-processor would be: the same peaks as ``model``, each in its best direction and turned
+  by ``pi`` in random order, the first whose fingertips are clear in depth (the model's check);
 * ``oracle``: the geometric labeller's best grasp on the true mask (:mod:`sgdn.sim.oracle`);
 * ``random``: a random centre on a raised depth pixel, random direction and opening.
 """
@@ -33,7 +36,9 @@ from sgdn.sim.observe import Observation
 from sgdn.sim.oracle import gripper_pixels, oracle_grasps
 from sgdn.sim.settings import POLICIES, SimSettings
 
-MODEL_POLICIES = POLICIES[:3]  # the ones that run the trained detector
+MODEL_POLICIES = POLICIES[:4]  # the ones that run the trained detector
+TURNS = {"model": "none", "flipped": "flip", "symmetric": "random", "symmetric-checked": "checked"}
+"""Each model policy's ``turn`` of :class:`ModelPolicy`."""
 CANDIDATES = 10  # peaks a model policy checks for clear fingertips ("Simulated grasp trials")
 
 
@@ -68,7 +73,8 @@ def _pose(grasp: TriangleGrasp, observation: Observation) -> Proposal:
 
 
 class ModelPolicy:
-    """The trained detector, optionally turned (``turn``: ``none``, ``flip``, ``random``).
+    """The trained detector, optionally turned (``turn``: ``none``, ``flip``, ``random``, or
+    ``checked``: read modulo pi, both turns checked against depth; module docstring).
 
     Give ``detector`` (a :class:`sgdn.detect.detector.GraspDetector`) or ``checkpoint`` (a
     path, loaded on the CPU on first use: worker processes load their own copy); ``opening``
@@ -95,8 +101,8 @@ class ModelPolicy:
     ):
         if (detector is None) == (checkpoint is None):
             raise ValueError("a model policy needs exactly one of detector= or checkpoint=")
-        if turn not in ("none", "flip", "random"):
-            raise ValueError(f"turn must be 'none', 'flip' or 'random', got {turn!r}")
+        if turn not in TURNS.values():
+            raise ValueError(f"turn must be one of {list(TURNS.values())}, got {turn!r}")
         if opening is not None and (detector is not None or opening not in OPENINGS):
             raise ValueError(
                 f"opening= is for a checkpoint's detector and one of {OPENINGS}, got {opening!r}"
@@ -118,7 +124,7 @@ class ModelPolicy:
         if direction_floor is not None and not 0 <= direction_floor < 1:
             raise ValueError(f"direction_floor must be in [0, 1), got {direction_floor!r}")
         self._direction_floor = direction_floor
-        self.name = {"none": "model", "flip": "flipped", "random": "symmetric"}[turn]
+        self.name = {t: name for name, t in TURNS.items()}[turn]
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -164,6 +170,8 @@ class ModelPolicy:
         return self._detector
 
     def propose(self, observation: Observation, rng: np.random.Generator) -> Proposal:
+        if self.turn == "checked":
+            return self._propose_modulo_pi(observation, rng)
         detection = self.detector.detect(
             observation.rgb,
             depth=observation.depth,
@@ -182,6 +190,29 @@ class ModelPolicy:
         if pose is None:
             return Proposal(None, None, f"no pose for the grasp: {detection.pose_errors[0]}")
         return Proposal(grasp, pose)
+
+    def _propose_modulo_pi(self, observation: Observation, rng: np.random.Generator) -> Proposal:
+        """``symmetric-checked``: the :attr:`candidates` most confident peaks, each in its best
+        direction and turned by pi (in random order: the network's preference is not used),
+        openings read as the detector reads them, the first clear one in depth (else the
+        first)."""
+        from sgdn.detect.opening import fingers_clear
+        from sgdn.detect.postprocess import read_openings
+
+        detector = self.detector
+        peaks = detector.with_settings(candidates=1, opening="network").detect(
+            observation.rgb, depth=observation.depth, top_k=self.candidates
+        )
+        if not peaks.grasps:
+            return Proposal(None, None, "the model found no pixel above its confidence threshold")
+        turns = []
+        for grasp in peaks.grasps:
+            pair = [grasp, grasp.flipped()]
+            turns.extend(pair[::-1] if rng.integers(2) else pair)
+        depth, shape = observation.depth, observation.rgb.shape[:2]
+        turns = read_openings(turns, depth, shape, None, detector.opening)
+        free = fingers_clear(turns, depth, shape, None, self.clearance_px)
+        return _pose(turns[int(np.argmax(free))], observation)
 
 
 class OraclePolicy:
@@ -248,9 +279,8 @@ def make_policy(
             raise ValueError(
                 f"policy {name!r} needs a trained model: pass --checkpoint CKPT or --model NAME"
             )
-        turn = {"model": "none", "flipped": "flip", "symmetric": "random"}[name]
         return ModelPolicy(
-            detector=detector, checkpoint=checkpoint, turn=turn, opening=opening,
+            detector=detector, checkpoint=checkpoint, turn=TURNS[name], opening=opening,
             candidates=candidates, clearance_px=clearance_px(settings),
             direction_floor=direction_floor,
         )  # fmt: skip

@@ -21,7 +21,14 @@ from dataclasses import dataclass, field
 from sgdn.gripper import PAPER_GRIPPER, Gripper
 
 GRIPPER_KINDS = ("three-finger", "parallel")
-POLICIES = ("model", "flipped", "symmetric", "oracle", "random")  # see sgdn.sim.policies
+POLICIES = (
+    "model",
+    "flipped",
+    "symmetric",
+    "symmetric-checked",
+    "oracle",
+    "random",
+)  # see sgdn.sim.policies
 SCENE_KINDS = ("all", "one-way", "single")
 
 
