@@ -5,8 +5,8 @@
         [--candidates N] [--direction-floor P]
 
 Measures, with the default settings of :mod:`sgdn.sim.settings` and the three-finger gripper:
-the oracle on single-object scenes; the model, its flipped grasp and the symmetric policy on
-one-way scenes; the model and the oracle on all scenes, whose model run is also the timing of
+the oracle on single-object scenes; the model, its flipped grasp, the symmetric policy and
+the symmetric policy checked against depth on one-way scenes; the model and the oracle on all scenes, whose model run is also the timing of
 ``--num`` trials with ``--workers`` processes. Prints every rate with its 95 % interval, the
 goals, the machine (CPU, cores, load before and after), library versions and settings.
 """
@@ -24,6 +24,7 @@ RUNS = [  # (scenes, policy)
     ("one-way", "model"),
     ("one-way", "flipped"),
     ("one-way", "symmetric"),
+    ("one-way", "symmetric-checked"),
     ("all", "model"),
     ("all", "oracle"),
 ]
@@ -56,6 +57,7 @@ def machine() -> dict:
 
 def main() -> None:
     from sgdn.detect.opening import OPENINGS
+    from sgdn.sim.policies import MODEL_POLICIES
     from sgdn.sim.runner import run_trials
     from sgdn.sim.settings import SimSettings
 
@@ -83,7 +85,7 @@ def main() -> None:
     rates, results = {}, {}
     for scenes, policy in RUNS:
         settings = SimSettings().with_overrides(scene={"kind": scenes})
-        checkpoint = args.checkpoint if policy in ("model", "flipped", "symmetric") else None
+        checkpoint = args.checkpoint if policy in MODEL_POLICIES else None
         summary = run_trials(
             policy, args.num, args.seed, settings, args.workers, checkpoint,
             opening=args.opening, candidates=args.candidates,
@@ -96,7 +98,7 @@ def main() -> None:
             for k in ("success_rate", "ci95", "num_trials", "per_reason", "wall_seconds")
         }
         print(
-            f"{scenes:<8} {policy:<10} {100 * summary['success_rate']:5.1f} % "
+            f"{scenes:<8} {policy:<17} {100 * summary['success_rate']:5.1f} % "
             f"[{100 * low:.1f}-{100 * high:.1f}]  {summary['wall_seconds']:5.1f} s  "
             f"{ {k: v for k, v in summary['per_reason'].items() if v} }",
             flush=True,
@@ -109,6 +111,9 @@ def main() -> None:
         "one-way: model >= symmetric + 15 points": rates[("one-way", "model")]
         - rates[("one-way", "symmetric")]
         >= 0.15,
+        "one-way: model >= symmetric-checked + 10 points": rates[("one-way", "model")]
+        - rates[("one-way", "symmetric-checked")]
+        >= 0.1,
         "all: model within 10 points of the oracle": rates[("all", "oracle")]
         - rates[("all", "model")]
         <= 0.1,
