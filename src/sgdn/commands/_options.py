@@ -149,8 +149,9 @@ def detect_overrides(args: argparse.Namespace) -> dict:
     return {name: value for name, value in chosen.items() if value is not None}
 
 
-def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--checkpoint FILE`` or ``--model NAME`` (a model shipped with sgdn): one is needed."""
+def add_model_arguments(parser: argparse.ArgumentParser):
+    """``--checkpoint FILE`` or ``--model NAME`` (a model shipped with sgdn): one is needed.
+    Returns their mutually exclusive group (a command may add another source to it)."""
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo (.pt or .onnx)")
     source.add_argument(
@@ -158,6 +159,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="a model shipped with sgdn (sgdn.pretrained: tabletop-small)",
     )
+    return source
 
 
 def detector_from_args(args: argparse.Namespace, **options):

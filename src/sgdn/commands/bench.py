@@ -8,6 +8,7 @@ from pathlib import Path
 from sgdn.commands._options import (
     add_detect_arguments,
     add_float_heads_argument,
+    add_model_arguments,
     checkpoint_path,
     detect_overrides,
 )
@@ -20,13 +21,7 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--checkpoint", help="checkpoint of sgdn train / demo")
-    source.add_argument(
-        "--model",
-        metavar="NAME",
-        help="a model shipped with sgdn (sgdn.pretrained: tabletop-small)",
-    )
+    source = add_model_arguments(parser)
     source.add_argument("--config", help="experiment YAML: random weights of its model")
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:1 (default cpu)")
     parser.add_argument("--batch-sizes", default="1,8,32", help="comma separated (default 1,8,32)")
