@@ -7,8 +7,9 @@
 Measures, with the default settings of :mod:`sgdn.sim.settings` and the three-finger gripper:
 the oracle on single-object scenes; the model, its flipped grasp, the symmetric policy and
 the symmetric policy checked against depth on one-way scenes; the model and the oracle on all
-scenes, whose model run is also the timing of ``--num`` trials with ``--workers`` processes. Prints every rate with its 95 % interval, the
-goals, the machine (CPU, cores, load before and after), library versions and settings.
+scenes, whose model run is also the timing of ``--num`` trials with ``--workers`` processes.
+Prints every rate with its 95 % interval, the goals, the machine (CPU, cores, load before and
+after), library versions and settings.
 """
 
 from __future__ import annotations
